@@ -1,0 +1,80 @@
+"""Load courses by bundled name or from a TOML file, with one-line errors."""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from tensegrity_mpc.courses.schema import Course
+from tensegrity_mpc.courses.variants import RANDOMIZED_BASES, VARIANT_SUFFIX, randomize_course
+from tensegrity_mpc.errors import UserError
+
+_DATA_PACKAGE = "tensegrity_mpc.courses.data"
+
+
+def bundled_course_names() -> list[str]:
+    """Names of the courses shipped with the package, sorted."""
+    folder = resources.files(_DATA_PACKAGE)
+    return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def describe_validation_error(error: ValidationError) -> str:
+    """The first problem pydantic found, as ``field 'a.b': message``."""
+    first = error.errors()[0]
+    location = ".".join(str(part) for part in first["loc"]) or "(top level)"
+    message = first["msg"]
+    if first["type"] == "extra_forbidden":
+        message = "unknown key"
+    elif first["type"] == "missing":
+        message = "missing key"
+    message = message.removeprefix("Value error, ")
+    return f"field '{location}': {message}"
+
+
+def parse_course(text: str, source: str) -> Course:
+    """Parse and validate course TOML text; ``source`` names it in error messages."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise UserError(f"course file {source}: TOML syntax error: {error}") from None
+    try:
+        return Course.model_validate(data)
+    except ValidationError as error:
+        raise UserError(f"course file {source}: {describe_validation_error(error)}") from None
+
+
+def known_course_names() -> list[str]:
+    """Bundled course names and the names of their randomised variants."""
+    return bundled_course_names() + [f"{base}{VARIANT_SUFFIX}" for base in RANDOMIZED_BASES]
+
+
+def load_course(name_or_path: str | Path, variant_seed: int = 0) -> Course:
+    """A bundled course by name (e.g. ``"flat"``), or a course TOML file by path.
+
+    ``NAME_random`` (for the courses in ``RANDOMIZED_BASES``) gives the randomised variant
+    of ``NAME`` drawn with ``variant_seed``.
+    """
+    text_name = str(name_or_path)
+    names = bundled_course_names()
+    base = text_name.removesuffix(VARIANT_SUFFIX)
+    if text_name.endswith(VARIANT_SUFFIX) and base in RANDOMIZED_BASES:
+        return randomize_course(load_course(base), variant_seed)
+    if text_name in names:
+        data = resources.files(_DATA_PACKAGE).joinpath(f"{text_name}.toml").read_text()
+        return parse_course(data, f"<bundled {text_name}>")
+    path = Path(text_name)
+    looks_like_path = path.suffix == ".toml" or "/" in text_name or path.exists()
+    if not looks_like_path:
+        raise UserError(
+            f"unknown course {text_name!r}; known courses: {', '.join(known_course_names())}"
+        )
+    if not path.is_file():
+        raise UserError(f"course file {path}: no such file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise UserError(f"course file {path}: cannot read: {error}") from None
+    return parse_course(text, str(path))

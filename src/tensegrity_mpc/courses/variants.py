@@ -1,0 +1,71 @@
+"""Randomised training variants of the bundled courses, for data collection.
+
+A variant of course ``NAME`` is named ``NAME_random``; each seed gives one concrete,
+validated course. All walls and ceilings shift together by one random offset (so that
+passages keep their width), then each a little on its own and turns a little; ceilings
+rise or sink a little; the start position is jittered and its heading drawn uniformly.
+Ramps and floors stay where they are (moving them would open steps in the terrain).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import ValidationError
+
+from tensegrity_mpc.courses.schema import Box, Course
+from tensegrity_mpc.courses.summary import distance_to_footprint
+
+VARIANT_SUFFIX = "_random"
+#: Courses with randomised variants (the paper's four training courses).
+RANDOMIZED_BASES = ("flat_obstacles", "incline", "narrow_passage", "low_clearance")
+
+COMMON_SHIFT = 0.15  # m, largest shift of all walls and ceilings together, in x and y
+OWN_SHIFT = 0.02  # m, largest further shift of each wall or ceiling, in x and y
+OWN_YAW = 1.0  # degrees, largest turn of a wall or ceiling about z
+CEILING_RAISE = 0.015  # m, largest change of a ceiling's height
+START_SHIFT = 0.1  # m, largest shift of the start position in x and y
+START_CLEARANCE = 0.2  # m, least distance from the start to a wall's footprint
+MAX_ATTEMPTS = 100
+
+
+def _jitter_box(box: Box, common: np.ndarray, rng: np.random.Generator) -> Box:
+    if box.kind not in ("wall", "ceiling"):
+        return box
+    dx, dy = common + rng.uniform(-OWN_SHIFT, OWN_SHIFT, 2)
+    dz = rng.uniform(-CEILING_RAISE, CEILING_RAISE) if box.kind == "ceiling" else 0.0
+    yaw = rng.uniform(-OWN_YAW, OWN_YAW)
+    x, y, z = box.center
+    roll, pitch, heading = box.euler
+    return box.model_copy(
+        update={"center": (x + dx, y + dy, z + dz), "euler": (roll, pitch, heading + yaw)}
+    )
+
+
+def randomize_course(course: Course, seed: int) -> Course:
+    """A validated random variant of ``course``; the same seed gives the same variant."""
+    rng = np.random.default_rng(seed)
+    for _ in range(MAX_ATTEMPTS):
+        common = rng.uniform(-COMMON_SHIFT, COMMON_SHIFT, 2)
+        boxes = tuple(_jitter_box(box, common, rng) for box in course.boxes)
+        dx, dy = rng.uniform(-START_SHIFT, START_SHIFT, 2)
+        start = {
+            "x": course.start.x + dx,
+            "y": course.start.y + dy,
+            "heading": float(rng.uniform(-np.pi, np.pi)),
+        }
+        data = course.model_dump()
+        data.update(
+            name=f"{course.name}{VARIANT_SUFFIX}",
+            description=f"{course.description} (randomised, seed {seed})",
+            boxes=[box.model_dump() for box in boxes],
+            start=start,
+        )
+        try:
+            variant = Course.model_validate(data)
+        except ValidationError:
+            continue
+        point = np.array([variant.start.x, variant.start.y])
+        walls = [box for box in variant.boxes if box.kind == "wall"]
+        if all(distance_to_footprint(point, wall) >= START_CLEARANCE for wall in walls):
+            return variant
+    raise RuntimeError(f"no valid variant of {course.name} after {MAX_ATTEMPTS} attempts")

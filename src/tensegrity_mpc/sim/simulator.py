@@ -1,0 +1,261 @@
+"""``TensegritySim``: the three-bar tensegrity on a course, in MuJoCo.
+
+The simulator exposes what the real robot observes (end-cap positions as from a camera
+tracker, and the actuated cables' rest lengths as the motor encoders report them) through
+``observation()``, and the full MuJoCo state separately (``state()``,
+``physics_state()``) for evaluation and oracles; learned models must use observations only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from tensegrity_mpc import geometry
+from tensegrity_mpc.courses.schema import Course
+from tensegrity_mpc.robot import (
+    NUM_ACTUATED_CABLES,
+    NUM_RODS,
+    RobotParameters,
+)
+from tensegrity_mpc.sim.mjcf import GOAL_MARKER_RADIUS, build_mjcf
+from tensegrity_mpc.sim.rest_poses import (
+    configure_damping,
+    end_cap_site_ids,
+    rest_poses,
+    set_rod_poses,
+)
+
+#: The physics state that fully determines the future given the commands.
+PHYSICS_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+PLACEMENT_CLEARANCE = 0.002  # m, gap left under the lowest end cap when placing the robot
+
+
+@dataclass(frozen=True)
+class ObservationNoise:
+    """Standard deviations of the zero-mean Gaussian noise added to observations."""
+
+    end_cap_std: float = 0.0  # m, per coordinate of each end cap
+    rest_length_std: float = 0.0  # m, per encoder reading
+
+    def __post_init__(self) -> None:
+        if self.end_cap_std < 0 or self.rest_length_std < 0:
+            raise ValueError("noise standard deviations must be >= 0")
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the robot observes at one instant.
+
+    ``end_caps`` ``[6, 3]`` (m; rows ``2i`` and ``2i+1`` are the left and right ends of
+    rod ``i``); ``rest_lengths`` ``[6]`` (m, the actuated cables' encoders); ``time`` (s
+    since the end of ``reset``).
+    """
+
+    time: float
+    end_caps: np.ndarray
+    rest_lengths: np.ndarray
+
+
+@dataclass(frozen=True)
+class RodState:
+    """Full rigid-body state of the rods (world frame, SI units).
+
+    ``positions`` ``[3, 3]`` (m, rod centres), ``orientations`` ``[3, 4]`` (unit
+    quaternions w, x, y, z; each rod's local +z runs from its left to its right end),
+    ``linear_velocities`` ``[3, 3]`` (m/s), ``angular_velocities`` ``[3, 3]`` (rad/s).
+    """
+
+    positions: np.ndarray
+    orientations: np.ndarray
+    linear_velocities: np.ndarray
+    angular_velocities: np.ndarray
+
+
+class TensegritySim:
+    """The robot on ``course``, stepped at the control period (0.01 s by default).
+
+    Args:
+        course: the course (``tensegrity_mpc.courses.load_course``).
+        seed: seeds the resting-face choice and the observation noise.
+        params: robot parameters; the defaults model the real robot.
+        noise: observation noise; none by default.
+        face: index into ``faces()`` of the side face to rest on at reset; ``None``
+            chooses one from the seed.
+        settle_time: seconds simulated with the cables held after placing the robot,
+            so that ``reset`` returns a robot at rest.
+    """
+
+    def __init__(
+        self,
+        course: Course,
+        seed: int = 0,
+        params: RobotParameters | None = None,
+        noise: ObservationNoise | None = None,
+        face: int | None = None,
+        settle_time: float = 1.0,
+    ) -> None:
+        self.course = course
+        self.params = params or RobotParameters()
+        self.noise = noise or ObservationNoise()
+        self.settle_time = float(settle_time)
+        self._seed = int(seed)
+        self._face_option = face
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(self.params, course))
+        configure_damping(self.model, self.params)
+        self.data = mujoco.MjData(self.model)
+        self._site_ids = end_cap_site_ids(self.model)
+        self._rest_poses = rest_poses(self.params)
+        self._cable_speed = self.params.max_cable_speed
+        self._passive_rest = self.params.passive_rest_lengths()
+        self._rng = np.random.default_rng(self._seed)
+        self._observation: Observation | None = None
+        self.face: int = 0
+        self._place_goal_marker()
+
+    # Set-up ------------------------------------------------------------------------------
+    def faces(self) -> list[tuple[int, int, int]]:
+        """The side faces the robot can rest on, as end-cap index triples."""
+        return [face for face, _ in self._rest_poses]
+
+    def terrain_height(self, x: float, y: float) -> float:
+        """Height (m) of the walkable surface under (x, y): the floor or a box top.
+
+        Ceilings are ignored (the robot goes under them).
+        """
+        height = 0.0
+        for box in self.course.boxes:
+            if box.kind == "ceiling":
+                continue
+            extent = box.vertical_extent(x, y)
+            if extent is not None:
+                height = max(height, extent[1])
+        return height
+
+    def _place_goal_marker(self) -> None:
+        goal = self.course.goal
+        ground = self.terrain_height(goal.x, goal.y)
+        for name, z in (("goal", ground + GOAL_MARKER_RADIUS), ("goal_region", ground + 0.002)):
+            site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name)
+            self.model.site_pos[site, 2] = z
+
+    def reset(self, seed: int | None = None, face: int | None = None) -> Observation:
+        """Place the robot at rest on the course's start pose and return the observation.
+
+        ``seed`` re-seeds the face choice and noise; ``face`` overrides the face option.
+        """
+        if seed is not None:
+            self._seed = int(seed)
+        self._rng = np.random.default_rng(self._seed)
+        chosen = face if face is not None else self._face_option
+        if chosen is None:
+            chosen = int(self._rng.integers(len(self._rest_poses)))
+        if not 0 <= chosen < len(self._rest_poses):
+            raise ValueError(f"face must be in [0, {len(self._rest_poses)}), got {chosen}")
+        self.face = chosen
+        start = self.course.start
+        local = self._rest_poses[chosen][1]
+        world = local @ geometry.rotation_about_z(start.heading).T + [start.x, start.y, 0.0]
+        ground = np.array([self.terrain_height(x, y) for x, y in world[:, :2]])
+        lift = np.max(ground + self.params.end_cap_radius + PLACEMENT_CLEARANCE - world[:, 2])
+        world[:, 2] += lift
+        mujoco.mj_resetData(self.model, self.data)
+        set_rod_poses(self.data, world)
+        self.data.act[:] = self.params.initial_rest_lengths()
+        self.data.ctrl[:] = 0.0
+        settle_steps = round(self.settle_time / self.params.physics_timestep)
+        if settle_steps:
+            mujoco.mj_step(self.model, self.data, nstep=settle_steps)
+        self.data.time = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        return self._observe()
+
+    # Stepping ----------------------------------------------------------------------------
+    def step(self, u: np.ndarray) -> Observation:
+        """Apply motor commands ``u`` ``[6]`` in [-1, 1] for one control period.
+
+        ``u > 0`` reels a cable in (its rest length shortens) at up to
+        ``params.max_cable_speed`` m/s; rest lengths stay within the motor limits.
+        """
+        command = np.asarray(u, dtype=float).reshape(-1)
+        if command.shape != (NUM_ACTUATED_CABLES,):
+            raise ValueError(f"u must have {NUM_ACTUATED_CABLES} entries, got {command.size}")
+        if not np.all(np.isfinite(command)):
+            raise ValueError("u must be finite")
+        self.data.ctrl[:] = -np.clip(command, -1.0, 1.0) * self._cable_speed
+        mujoco.mj_step(self.model, self.data, nstep=self.params.substeps)
+        return self._observe()
+
+    @property
+    def time(self) -> float:
+        """Seconds since the end of ``reset``."""
+        return float(self.data.time)
+
+    # Observations and state ------------------------------------------------------------
+    def true_end_caps(self) -> np.ndarray:
+        """Noise-free end-cap positions ``[6, 3]`` (m)."""
+        return self.data.site_xpos[self._site_ids].copy()
+
+    def true_rest_lengths(self) -> np.ndarray:
+        """Noise-free actuated cable rest lengths ``[6]`` (m): the motors' state."""
+        return self.data.act.copy()
+
+    def _observe(self) -> Observation:
+        end_caps = self.true_end_caps()
+        rest = self.true_rest_lengths()
+        if self.noise.end_cap_std > 0:
+            end_caps = end_caps + self._rng.normal(0.0, self.noise.end_cap_std, end_caps.shape)
+        if self.noise.rest_length_std > 0:
+            rest = rest + self._rng.normal(0.0, self.noise.rest_length_std, rest.shape)
+        self._observation = Observation(time=self.time, end_caps=end_caps, rest_lengths=rest)
+        return self._observation
+
+    def observation(self) -> Observation:
+        """The latest observation (from ``reset`` or ``step``)."""
+        if self._observation is None:
+            raise RuntimeError("call reset() before observation()")
+        return self._observation
+
+    def state(self) -> RodState:
+        """The rods' full rigid-body state (hidden from learned models)."""
+        rotations = self.data.xmat[1 : NUM_RODS + 1].reshape(NUM_RODS, 3, 3)
+        qvel = self.data.qvel.reshape(NUM_RODS, 6)
+        # Free joints report angular velocity in the body frame: rotate it to the world.
+        angular = np.einsum("rij,rj->ri", rotations, qvel[:, 3:])
+        return RodState(
+            positions=self.data.xpos[1 : NUM_RODS + 1].copy(),
+            orientations=self.data.xquat[1 : NUM_RODS + 1].copy(),
+            linear_velocities=qvel[:, :3].copy(),
+            angular_velocities=angular,
+        )
+
+    def cable_tensions(self) -> np.ndarray:
+        """Tension ``[9]`` (N) of the 6 actuated cables then the 3 tendons; never negative."""
+        actuated = 0.0 - self.data.actuator_force
+        lengths = self.data.ten_length[NUM_ACTUATED_CABLES:]
+        passive = self.params.passive_stiffness * np.maximum(lengths - self._passive_rest, 0.0)
+        return np.concatenate([actuated, passive])
+
+    def cable_lengths(self) -> np.ndarray:
+        """Current length ``[9]`` (m) of the 6 actuated cables then the 3 tendons."""
+        return self.data.ten_length.copy()
+
+    def physics_state(self) -> np.ndarray:
+        """MuJoCo's full physics state (time, positions, velocities, motor rest lengths)."""
+        state = np.empty(mujoco.mj_stateSize(self.model, PHYSICS_STATE))
+        mujoco.mj_getState(self.model, self.data, state, PHYSICS_STATE)
+        return state
+
+    def set_physics_state(self, state: np.ndarray) -> Observation:
+        """Restore a state from ``physics_state`` and return the (new) observation."""
+        mujoco.mj_setState(self.model, self.data, np.asarray(state, dtype=float), PHYSICS_STATE)
+        mujoco.mj_forward(self.model, self.data)
+        return self._observe()
+
+    def lowest_penetration(self) -> float:
+        """Deepest contact penetration right now (m, >= 0): how far geoms sink."""
+        if self.data.ncon == 0:
+            return 0.0
+        return float(max(0.0, -np.min(self.data.contact.dist[: self.data.ncon])))
