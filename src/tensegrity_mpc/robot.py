@@ -69,9 +69,14 @@ class RobotParameters:
         np.deg2rad(150.0), "rad", "equilibrium twist of a triangular tensegrity prism"
     )
     actuated_stiffness: float = _parameter(
-        1500.0, "N/m", "estimate: braided line in series with a winch"
+        3000.0, "N/m", "estimate: braided line in series with a winch"
     )
-    passive_stiffness: float = _parameter(120.0, "N/m", "estimate: elastic tendon")
+    passive_stiffness: float = _parameter(
+        400.0,
+        "N/m",
+        "estimate; measured here: with the pre-stretch below the shape holds within 1 % "
+        "of design at rest (120 N/m sagged 3 %)",
+    )
     actuated_pretension_strain: float = _parameter(
         0.02, "1", "estimate: rest length = design length * (1 - strain)"
     )

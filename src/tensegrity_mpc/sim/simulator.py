@@ -16,8 +16,10 @@ import numpy as np
 from tensegrity_mpc import geometry
 from tensegrity_mpc.courses.schema import Course
 from tensegrity_mpc.robot import (
+    ACTUATED_CABLE_END_CAPS,
     NUM_ACTUATED_CABLES,
     NUM_RODS,
+    PASSIVE_TENDON_END_CAPS,
     RobotParameters,
 )
 from tensegrity_mpc.sim.mjcf import GOAL_MARKER_RADIUS, build_mjcf
@@ -28,8 +30,9 @@ from tensegrity_mpc.sim.rest_poses import (
     set_rod_poses,
 )
 
-#: The physics state that fully determines the future given the commands.
-PHYSICS_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+#: The state that fully determines the future given the commands (warm start included,
+#: so that a restored state continues bit for bit).
+PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 PLACEMENT_CLEARANCE = 0.002  # m, gap left under the lowest end cap when placing the robot
 
 
@@ -110,6 +113,8 @@ class TensegritySim:
         self._rest_poses = rest_poses(self.params)
         self._cable_speed = self.params.max_cable_speed
         self._passive_rest = self.params.passive_rest_lengths()
+        pairs = np.array(ACTUATED_CABLE_END_CAPS + PASSIVE_TENDON_END_CAPS)
+        self._cable_end_caps = (pairs[:, 0], pairs[:, 1])
         self._rng = np.random.default_rng(self._seed)
         self._observation: Observation | None = None
         self.face: int = 0
@@ -194,9 +199,33 @@ class TensegritySim:
         return float(self.data.time)
 
     # Observations and state ------------------------------------------------------------
+    def _rod_frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rod centres ``[3, 3]``, quaternions ``[3, 4]`` and rotations ``[3, 3, 3]``.
+
+        Read from ``qpos``, not from MuJoCo's derived ``xpos``: after ``mj_step`` those
+        hold the state before the last integration, one physics step stale.
+        """
+        qpos = self.data.qpos.reshape(NUM_RODS, 7)
+        quaternions = qpos[:, 3:] / np.linalg.norm(qpos[:, 3:], axis=1, keepdims=True)
+        w, x, y, z = quaternions.T
+        rotations = np.stack(
+            [
+                np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+            ],
+            axis=1,
+        )
+        return qpos[:, :3].copy(), quaternions, rotations
+
     def true_end_caps(self) -> np.ndarray:
-        """Noise-free end-cap positions ``[6, 3]`` (m)."""
-        return self.data.site_xpos[self._site_ids].copy()
+        """Noise-free end-cap positions ``[6, 3]`` (m), of the current state."""
+        centres, _, rotations = self._rod_frames()
+        half_axis = 0.5 * self.params.rod_length * rotations[:, :, 2]
+        end_caps = np.empty((2 * NUM_RODS, 3))
+        end_caps[0::2] = centres - half_axis
+        end_caps[1::2] = centres + half_axis
+        return end_caps
 
     def true_rest_lengths(self) -> np.ndarray:
         """Noise-free actuated cable rest lengths ``[6]`` (m): the motors' state."""
@@ -220,27 +249,36 @@ class TensegritySim:
 
     def state(self) -> RodState:
         """The rods' full rigid-body state (hidden from learned models)."""
-        rotations = self.data.xmat[1 : NUM_RODS + 1].reshape(NUM_RODS, 3, 3)
+        centres, quaternions, rotations = self._rod_frames()
         qvel = self.data.qvel.reshape(NUM_RODS, 6)
         # Free joints report angular velocity in the body frame: rotate it to the world.
         angular = np.einsum("rij,rj->ri", rotations, qvel[:, 3:])
         return RodState(
-            positions=self.data.xpos[1 : NUM_RODS + 1].copy(),
-            orientations=self.data.xquat[1 : NUM_RODS + 1].copy(),
+            positions=centres,
+            orientations=quaternions,
             linear_velocities=qvel[:, :3].copy(),
             angular_velocities=angular,
         )
 
     def cable_tensions(self) -> np.ndarray:
-        """Tension ``[9]`` (N) of the 6 actuated cables then the 3 tendons; never negative."""
-        actuated = 0.0 - self.data.actuator_force
-        lengths = self.data.ten_length[NUM_ACTUATED_CABLES:]
-        passive = self.params.passive_stiffness * np.maximum(lengths - self._passive_rest, 0.0)
+        """Tension ``[9]`` (N) of the 6 actuated cables then the 3 tendons; never negative.
+
+        The same force laws MuJoCo applies (see ``mjcf``), evaluated at the current state:
+        ``k (length - rest)`` while taut, exactly zero while slack.
+        """
+        lengths = self.cable_lengths()
+        params = self.params
+        stretch = lengths[:NUM_ACTUATED_CABLES] - self.data.act
+        actuated = np.clip(params.actuated_stiffness * stretch, 0.0, params.max_cable_force)
+        passive_stretch = lengths[NUM_ACTUATED_CABLES:] - self._passive_rest
+        passive = params.passive_stiffness * np.maximum(passive_stretch, 0.0)
         return np.concatenate([actuated, passive])
 
     def cable_lengths(self) -> np.ndarray:
         """Current length ``[9]`` (m) of the 6 actuated cables then the 3 tendons."""
-        return self.data.ten_length.copy()
+        end_caps = self.true_end_caps()
+        first, second = self._cable_end_caps
+        return np.linalg.norm(end_caps[first] - end_caps[second], axis=-1)
 
     def physics_state(self) -> np.ndarray:
         """MuJoCo's full physics state (time, positions, velocities, motor rest lengths)."""

@@ -1,0 +1,34 @@
+"""Shared fixtures: real MuJoCo, tiny sizes."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import pytest
+
+from tensegrity_mpc.courses import load_course
+from tensegrity_mpc.sim import TensegritySim
+
+
+@pytest.fixture
+def flat_sim() -> TensegritySim:
+    sim = TensegritySim(load_course("flat"), seed=0, face=0)
+    sim.reset()
+    return sim
+
+
+def course_text(**overrides: str) -> str:
+    """A valid course file; ``overrides`` replace whole sections by name."""
+    sections = {
+        "top": 'name = "test"\ntime_limit = 60.0\nbounds = [-1.0, 3.0, -1.0, 1.0]\n',
+        "start": "[start]\nx = 0.0\ny = 0.0\nheading = 0.0\n",
+        "goal": "[goal]\nx = 2.0\ny = 0.0\nradius = 0.3\n",
+        "boxes": (
+            '[[boxes]]\nname = "wall"\nkind = "wall"\ncenter = [1.0, 0.0, 0.2]\n'
+            "half_size = [0.05, 0.3, 0.2]\neuler = [0.0, 0.0, 0.0]\n"
+        ),
+    }
+    sections.update(overrides)
+    return "\n".join(sections.values())
