@@ -130,6 +130,24 @@ def demo(
 
 @app.command()
 @user_errors_as_one_line
+def robot() -> None:
+    """Print every robot parameter with its unit and source, and the resting size."""
+    from tensegrity_mpc.robot import RobotParameters
+    from tensegrity_mpc.sim.rest_poses import resting_dimensions
+
+    params = RobotParameters()
+    for name, value, unit, source in params.as_table():
+        typer.echo(f"{name:28s} {value:12.6g} {unit:10s} {source}")
+    depth, width, height = resting_dimensions(params)
+    typer.echo(
+        f"at rest: {height:.3f} m high, {width:.3f} m wide along the axis, "
+        f"{depth:.3f} m deep along the heading; mass {3 * params.rod_mass:.2f} kg; "
+        f"cables reel at up to {params.max_cable_speed * 100:.2f} cm/s"
+    )
+
+
+@app.command()
+@user_errors_as_one_line
 def version() -> None:
     """Print the package version."""
     from tensegrity_mpc import __version__

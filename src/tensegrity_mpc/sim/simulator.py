@@ -187,9 +187,10 @@ class TensegritySim:
         command = np.asarray(u, dtype=float).reshape(-1)
         if command.shape != (NUM_ACTUATED_CABLES,):
             raise ValueError(f"u must have {NUM_ACTUATED_CABLES} entries, got {command.size}")
-        if not np.all(np.isfinite(command)):
+        if not np.isfinite(command).all():
             raise ValueError("u must be finite")
-        self.data.ctrl[:] = -np.clip(command, -1.0, 1.0) * self._cable_speed
+        np.clip(command, -1.0, 1.0, out=self.data.ctrl)
+        self.data.ctrl *= -self._cable_speed
         mujoco.mj_step(self.model, self.data, nstep=self.params.substeps)
         return self._observe()
 
@@ -220,11 +221,15 @@ class TensegritySim:
 
     def true_end_caps(self) -> np.ndarray:
         """Noise-free end-cap positions ``[6, 3]`` (m), of the current state."""
-        centres, _, rotations = self._rod_frames()
-        half_axis = 0.5 * self.params.rod_length * rotations[:, :, 2]
+        # Hot path (every control period): only each rod's local z axis is needed.
+        # MuJoCo keeps free-joint quaternions normalised when it integrates.
+        qpos = self.data.qpos.reshape(NUM_RODS, 7)
+        w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
+        half_axis = np.column_stack((x * z + w * y, y * z - w * x, 0.5 - (x * x + y * y)))
+        half_axis *= self.params.rod_length  # 2 * (rod_length / 2) for the z-axis formula
         end_caps = np.empty((2 * NUM_RODS, 3))
-        end_caps[0::2] = centres - half_axis
-        end_caps[1::2] = centres + half_axis
+        end_caps[0::2] = qpos[:, :3] - half_axis
+        end_caps[1::2] = qpos[:, :3] + half_axis
         return end_caps
 
     def true_rest_lengths(self) -> np.ndarray:

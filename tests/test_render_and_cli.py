@@ -1,0 +1,116 @@
+"""Rendering to PNG and MP4, the demo, and the command line (real MuJoCo, tiny sizes)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+from tensegrity_mpc.courses import load_course
+from tensegrity_mpc.sim import TensegritySim
+from tensegrity_mpc.sim.render import SimRenderer, VideoWriter, write_png
+
+
+def run_cli(*arguments: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "tensegrity_mpc", *arguments],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+
+
+@pytest.fixture
+def renderer():
+    sim = TensegritySim(load_course("flat_obstacles"), seed=0, face=0)
+    sim.reset()
+    with SimRenderer(sim, width=160, height=120) as renderer:
+        yield renderer
+
+
+def test_frames_from_both_cameras(renderer, tmp_path: Path):
+    follow, top = renderer.frame("follow"), renderer.frame("top")
+    assert follow.shape == top.shape == (120, 160, 3) and follow.dtype == np.uint8
+    assert not np.array_equal(follow, top)
+    # The top-down view shows the green goal marker.
+    green = (top[..., 1] > 150) & (top[..., 0] < 120) & (top[..., 2] < 120)
+    assert green.sum() > 5
+    path = tmp_path / "frame.png"
+    write_png(path, follow)
+    np.testing.assert_array_equal(iio.imread(path), follow)
+    with pytest.raises(ValueError, match="unknown camera"):
+        renderer.frame("side")
+
+
+def test_video_is_written_atomically(renderer, tmp_path: Path):
+    path = tmp_path / "clip.mp4"
+    with VideoWriter(path, fps=10) as video:
+        for _ in range(5):
+            renderer.sim.step(np.ones(6))
+            video.append(renderer.frame())
+        assert not path.exists(), "nothing under the final name until finished"
+    assert path.stat().st_size > 0
+    assert len(iio.imread(path, index=None)) == 5
+    assert not list(tmp_path.glob(".*partial*"))
+
+
+def test_an_aborted_video_leaves_nothing(renderer, tmp_path: Path):
+    path = tmp_path / "clip.mp4"
+    with pytest.raises(RuntimeError), VideoWriter(path, fps=10) as video:
+        video.append(renderer.frame())
+        raise RuntimeError("stop")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_courses_list_and_show(tmp_path: Path):
+    listed = run_cli("courses", "list")
+    assert listed.returncode == 0
+    assert "obstacle_course_3d" in listed.stdout and "evaluation only" in listed.stdout
+    assert "incline_random" in listed.stdout
+    picture = tmp_path / "incline.png"
+    shown = run_cli("courses", "show", "incline", "--out", str(picture))
+    assert shown.returncode == 0, shown.stderr
+    assert "steepest ramp 5.0 degrees" in shown.stdout
+    assert iio.imread(picture).ndim == 3
+
+
+def test_unknown_course_on_the_cli_lists_known_ones():
+    result = run_cli("courses", "show", "atlantis")
+    assert result.returncode == 2
+    assert result.stderr.strip() == (
+        "error: unknown course 'atlantis'; known courses: flat, flat_obstacles, incline, "
+        "low_clearance, narrow_passage, obstacle_course_3d, flat_obstacles_random, "
+        "incline_random, narrow_passage_random, low_clearance_random"
+    )
+
+
+def test_demo_writes_video_pictures_and_summary(tmp_path: Path):
+    out = tmp_path / "demo"
+    result = run_cli("demo", "--seconds", "0.5", "--out", str(out), "--fps", "10")
+    assert result.returncode == 0, result.stderr
+    for name in ("demo.mp4", "top_down.png", "course.png", "summary.json"):
+        assert (out / name).stat().st_size > 0, name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["simulated_seconds"] == pytest.approx(0.5)
+    assert str(out / "demo.mp4") in result.stdout
+
+
+def test_demo_refuses_an_output_path_that_is_a_file(tmp_path: Path):
+    target = tmp_path / "taken"
+    target.write_text("keep me")
+    result = run_cli("demo", "--seconds", "0.1", "--out", str(target))
+    assert result.returncode == 2
+    assert result.stderr.strip() == f"error: output folder {target} is a file"
+    assert target.read_text() == "keep me"
+
+
+def test_robot_command_prints_parameters_with_units_and_sources():
+    result = run_cli("robot")
+    assert result.returncode == 0
+    assert "rod_length" in result.stdout and "paper: three identical 33 cm rods" in result.stdout
+    assert "at rest: 0.20" in result.stdout
