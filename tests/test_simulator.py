@@ -331,3 +331,16 @@ def test_observed_quantities_match_mujoco_at_the_current_state(flat_sim):
     np.testing.assert_allclose(end_caps, sites, atol=1e-12)
     np.testing.assert_allclose(lengths, flat_sim.data.ten_length, atol=1e-12)
     np.testing.assert_allclose(tensions[:6], -flat_sim.data.actuator_force, atol=1e-9)
+
+
+def test_a_drop_onto_the_ramp_stays_finite_and_sinks_less_than_5_mm():
+    data = load_course("incline").model_dump()
+    data["start"] = {"x": 2.0, "y": 0.3, "heading": 0.7}
+    sim = TensegritySim(parse_course_from_dict(data), seed=0, face=3)
+    sim.reset()
+    sim.data.qpos[2::7] += 0.5
+    mujoco.mj_forward(sim.model, sim.data)
+    assert run_and_track_sinking(sim, 1500) < SINK_LIMIT
+    assert np.abs(sim.data.qvel).max() < 0.5
+    # It came to rest on the ramp, not through it.
+    assert sim.true_end_caps()[:, 2].min() > 0.1
