@@ -11,13 +11,16 @@ import os
 # Headless rendering: MuJoCo picks its OpenGL back end when first imported.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+import contextlib
 import functools
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Annotated, Any
 
+import numpy as np
 import typer
+from rich.progress import TextColumn
 
 from tensegrity_mpc.errors import UserError
 
@@ -100,6 +103,18 @@ def courses_show(
     typer.echo(f"picture written to {path}")
 
 
+@contextlib.contextmanager
+def _progress(label: str, total: int) -> Iterator[Callable[[], None]]:
+    """A progress bar; yields a function that advances it by one."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    with Progress(
+        TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn()
+    ) as progress:
+        task = progress.add_task(label, total=total)
+        yield lambda: progress.advance(task)
+
+
 def _check_writable_file(path: Path) -> None:
     if path.exists() and path.is_dir():
         raise UserError(f"{path} is a folder, not a file")
@@ -126,6 +141,175 @@ def demo(
     result = run_simulation_demo(course, seconds=seconds, seed=seed, out=out, fps=fps)
     for label, path in result.items():
         typer.echo(f"{label}: {path}")
+
+
+primitives_app = typer.Typer(
+    help="Motion primitives: their effect, videos, and the gait search.", no_args_is_help=True
+)
+app.add_typer(primitives_app, name="primitives")
+
+
+@primitives_app.command("show")
+@user_errors_as_one_line
+def primitives_show(
+    measure: Annotated[
+        bool, typer.Option(help="Measure now in simulation instead of printing the stored table.")
+    ] = False,
+    trials: Annotated[int, typer.Option(help="Trials per resting face when measuring.", min=1)] = 2,
+    gaits: Annotated[Path | None, typer.Option(help="Gait TOML file; default: bundled.")] = None,
+    out: Annotated[Path | None, typer.Option(help="Write the measured table here (JSON).")] = None,
+) -> None:
+    """Print each primitive's SE(2) effect: mean ± std of dx, dy, dtheta and duration."""
+    from tensegrity_mpc.primitives import load_gait_library
+    from tensegrity_mpc.primitives.effects import (
+        CONDITIONS,
+        format_table,
+        load_effects_table,
+        measure_effects,
+        save_effects_table,
+    )
+
+    if not measure:
+        if gaits is not None or out is not None:
+            raise UserError("--gaits and --out need --measure")
+        table = load_effects_table()
+        typer.echo("stored table (measure again with --measure):")
+    else:
+        library = load_gait_library(gaits)
+        total = len(CONDITIONS) * 4 * 6 * trials
+        with _progress("measuring primitives", total) as advance:
+            table = measure_effects(library=library, trials_per_face=trials, progress=advance)
+        if out is not None:
+            _check_writable_file(out)
+            save_effects_table(table, out)
+    for line in format_table(table):
+        typer.echo(line)
+
+
+@primitives_app.command("video")
+@user_errors_as_one_line
+def primitives_video(
+    name: Annotated[str, typer.Argument(help="roll_forward, roll_backward, cw or ccw.")],
+    course: Annotated[str, typer.Option(help="Course name or TOML path.")] = "flat",
+    face: Annotated[int, typer.Option(help="Resting face index (0-5).", min=0, max=5)] = 0,
+    repeat: Annotated[int, typer.Option(help="Times to run it in a row.", min=1)] = 3,
+    seed: Annotated[int, typer.Option(help="Simulation seed.")] = 0,
+    out: Annotated[Path | None, typer.Option(help="MP4 to write; default: NAME.mp4.")] = None,
+) -> None:
+    """Render a primitive, run a few times in a row from a resting face, to MP4."""
+    from tensegrity_mpc.primitives import NAMES
+    from tensegrity_mpc.primitives.video import render_primitive_video
+
+    if name not in NAMES:
+        raise UserError(f"unknown primitive {name!r}; known: {', '.join(NAMES)}")
+    path = out if out is not None else Path(f"{name}.mp4")
+    _check_writable_file(path)
+    results = render_primitive_video(name, course, face=face, repeat=repeat, seed=seed, out=path)
+    for result in results:
+        dx, dy, dtheta = result.delta
+        typer.echo(
+            f"{name}: dx {100 * dx:+.1f} cm, dy {100 * dy:+.1f} cm, "
+            f"dtheta {np.degrees(dtheta):+.1f} deg in {result.duration:.2f} s"
+        )
+    typer.echo(f"video written to {path}")
+
+
+@primitives_app.command("search")
+@user_errors_as_one_line
+def primitives_search(
+    seed: Annotated[int, typer.Option(help="Search seed.")] = 0,
+    generations: Annotated[int, typer.Option(help="CMA-ES generations.", min=1)] = 20,
+    population: Annotated[int, typer.Option(help="CMA-ES population.", min=2)] = 10,
+    out: Annotated[Path, typer.Option(help="Gait TOML file to write.")] = Path("gaits.toml"),
+) -> None:
+    """Search the gaits by CMA-ES in simulation and write them as a gait TOML file.
+
+    The bundled file is src/tensegrity_mpc/primitives/data/gaits.toml; the same seed and
+    settings give the same file.
+    """
+    from tensegrity_mpc.io import write_text_atomic
+    from tensegrity_mpc.primitives.gaits import NAMES, gait_library_to_toml
+    from tensegrity_mpc.primitives.search import search_gaits
+
+    _check_writable_file(out)
+    with _progress("searching gaits", len(NAMES) * generations) as advance:
+        library = search_gaits(
+            seed=seed,
+            generations=generations,
+            population=population,
+            progress=lambda name, generation, best: advance(),
+        )
+    write_text_atomic(out, gait_library_to_toml(library))
+    for name in NAMES:
+        typer.echo(f"{name}: objective {library.search[f'objective_{name}']}")
+    typer.echo(f"gaits written to {out}")
+
+
+@app.command(context_settings={"allow_extra_args": True})
+@user_errors_as_one_line
+def collect(
+    context: typer.Context,
+    out: Annotated[Path, typer.Option(help="Dataset folder (created; resumed if it exists).")],
+    courses: Annotated[
+        list[str],
+        typer.Option(help="Training courses: names or TOML paths (--courses a b c)."),
+    ],
+    controller: Annotated[str, typer.Option(help="What chooses the commands.")] = "primitives",
+    episodes: Annotated[int, typer.Option(help="Number of episodes.")] = 10,
+    seed: Annotated[int, typer.Option(help="Dataset seed.")] = 0,
+    duration: Annotated[float, typer.Option(help="Seconds simulated per episode.")] = 60.0,
+    end_cap_noise: Annotated[float, typer.Option(help="Observation noise std (m).")] = 0.0,
+    rest_length_noise: Annotated[float, typer.Option(help="Encoder noise std (m).")] = 0.0,
+    skip_corrupt: Annotated[
+        bool, typer.Option(help="Re-record corrupt episodes found when resuming.")
+    ] = False,
+) -> None:
+    """Collect a trajectory dataset; restarting the same command resumes it."""
+    from tensegrity_mpc.data.collect import collect as run_collection
+    from tensegrity_mpc.data.manifest import CollectionSettings
+
+    courses = list(courses) + [arg for arg in context.args if not arg.startswith("-")]
+    unknown = [arg for arg in context.args if arg.startswith("-")]
+    if unknown:
+        raise UserError(f"unknown option {unknown[0]}")
+    if episodes <= 0:
+        raise UserError(f"--episodes must be > 0, got {episodes}")
+    if duration <= 0:
+        raise UserError(f"--duration must be > 0, got {duration}")
+    if end_cap_noise < 0 or rest_length_noise < 0:
+        raise UserError("noise standard deviations must be >= 0")
+    settings = CollectionSettings(
+        controller=controller,
+        courses=courses,
+        episodes=episodes,
+        seed=seed,
+        episode_duration=duration,
+        end_cap_noise=end_cap_noise,
+        rest_length_noise=rest_length_noise,
+    )
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    from tensegrity_mpc.data.collect import validate_settings
+
+    validate_settings(settings, out)
+    with Progress(
+        TextColumn("collecting episodes"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[rate]}"),
+        TimeRemainingColumn(),
+    ) as progress:
+        task = progress.add_task("collect", total=episodes, rate="")
+
+        def report(done: int, total: int, rate: float) -> None:
+            progress.update(task, completed=done, rate=f"{rate:.0f} sim-s/s")
+
+        manifest = run_collection(settings, out, rerecord_corrupt=skip_corrupt, progress=report)
+    hours = sum(entry.sim_time for entry in manifest.episodes) / 3600.0
+    size = sum(entry.bytes for entry in manifest.episodes)
+    typer.echo(
+        f"{len(manifest.episodes)} episodes, {hours:.2f} h simulated, {size / 1e6:.1f} MB in {out}"
+    )
 
 
 @app.command()

@@ -19,6 +19,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import ConvexHull
 
 NUM_RODS = 3
 NUM_END_CAPS = 6
@@ -173,6 +174,16 @@ class RobotParameters:
         """Passive tendons' rest lengths, ``[3]`` (m)."""
         lengths = self.design_cable_lengths()[NUM_ACTUATED_CABLES:]
         return lengths * (1.0 - self.passive_pretension_strain)
+
+    def side_faces(self) -> list[tuple[int, int, int]]:
+        """The six side faces of the prism: hull triangles with end caps from both ends.
+
+        Sorted triples of end-cap indices. The robot rests on these; the two end triangles
+        (all left or all right ends) are not rolling poses.
+        """
+        hull = ConvexHull(self.design_end_caps())
+        faces = {tuple(sorted(int(i) for i in simplex)) for simplex in hull.simplices}
+        return sorted(face for face in faces if len({i % 2 for i in face}) == 2)
 
     def as_table(self) -> list[tuple[str, float, str, str]]:
         """``(name, value, unit, source)`` for every parameter, for docs and notes."""

@@ -41,6 +41,34 @@ def _jitter_box(box: Box, common: np.ndarray, rng: np.random.Generator) -> Box:
     )
 
 
+def _start_is_clear(course: Course) -> bool:
+    point = np.array([course.start.x, course.start.y])
+    walls = [box for box in course.boxes if box.kind == "wall"]
+    return all(distance_to_footprint(point, wall) >= START_CLEARANCE for wall in walls)
+
+
+def random_start(course: Course, rng: np.random.Generator) -> Course:
+    """``course`` with its start jittered by up to ``START_SHIFT`` and a random heading.
+
+    The start stays at least ``START_CLEARANCE`` from walls; after ``MAX_ATTEMPTS``
+    failures only the heading is drawn.
+    """
+    for _ in range(MAX_ATTEMPTS):
+        dx, dy = rng.uniform(-START_SHIFT, START_SHIFT, 2)
+        heading = float(rng.uniform(-np.pi, np.pi))
+        start = {"x": course.start.x + dx, "y": course.start.y + dy, "heading": heading}
+        data = course.model_dump()
+        data["start"] = start
+        try:
+            moved = Course.model_validate(data)
+        except ValidationError:
+            continue
+        if _start_is_clear(moved):
+            return moved
+    heading = float(rng.uniform(-np.pi, np.pi))
+    return course.model_copy(update={"start": course.start.model_copy(update={"heading": heading})})
+
+
 def randomize_course(course: Course, seed: int) -> Course:
     """A validated random variant of ``course``; the same seed gives the same variant."""
     rng = np.random.default_rng(seed)
@@ -64,8 +92,6 @@ def randomize_course(course: Course, seed: int) -> Course:
             variant = Course.model_validate(data)
         except ValidationError:
             continue
-        point = np.array([variant.start.x, variant.start.y])
-        walls = [box for box in variant.boxes if box.kind == "wall"]
-        if all(distance_to_footprint(point, wall) >= START_CLEARANCE for wall in walls):
+        if _start_is_clear(variant):
             return variant
     raise RuntimeError(f"no valid variant of {course.name} after {MAX_ATTEMPTS} attempts")

@@ -15,24 +15,12 @@ import functools
 
 import mujoco
 import numpy as np
-from scipy.spatial import ConvexHull
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.robot import RobotParameters
 from tensegrity_mpc.sim.mjcf import build_mjcf, end_cap_site, rod_poses_from_end_caps
 
 SETTLE_TIME = 3.0  # s, long enough for the design pose to come to rest on a floor
-
-
-def side_faces(end_caps: np.ndarray) -> list[tuple[int, int, int]]:
-    """Triangles ``(a, b, c)`` (sorted end-cap indices) of the hull touching both ends."""
-    hull = ConvexHull(end_caps)
-    faces = []
-    for simplex in hull.simplices:
-        face = tuple(sorted(int(i) for i in simplex))
-        if len({i % 2 for i in face}) == 2:
-            faces.append(face)
-    return sorted(faces)
 
 
 def _rotation_taking(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -69,7 +57,7 @@ def rest_poses(params: RobotParameters) -> tuple[tuple[tuple[int, int, int], np.
     design = params.design_end_caps()
     site_ids = end_cap_site_ids(model)
     poses = []
-    for face in side_faces(design):
+    for face in params.side_faces():
         a, b, c = (design[i] for i in face)
         outward = np.cross(b - a, c - a)
         if outward @ (a - design.mean(axis=0)) < 0:

@@ -32,7 +32,11 @@ from tensegrity_mpc.sim.rest_poses import (
 
 #: The state that fully determines the future given the commands (warm start included,
 #: so that a restored state continues bit for bit).
-PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+PHYSICS_STATE = (
+    mujoco.mjtState.mjSTATE_TIME
+    | mujoco.mjtState.mjSTATE_PHYSICS
+    | mujoco.mjtState.mjSTATE_WARMSTART
+)
 PLACEMENT_CLEARANCE = 0.002  # m, gap left under the lowest end cap when placing the robot
 
 

@@ -1,0 +1,243 @@
+"""Collect trajectory datasets: ``tensegrity-mpc collect``.
+
+Episode ``i`` of a dataset is fully decided by the collection settings and ``i``: its
+course (the settings' courses in turn; randomised variants drawn per episode), its seed,
+its random start (position, heading, resting face) and its controller's random choices.
+So a killed collection, restarted with the same command, skips the episodes the manifest
+lists and re-records the rest, losing and duplicating nothing.
+
+The ``primitives`` controller (iteration 0 of the paper's loop) runs random sequences of
+the motion primitives, mixed with stretches of random cable commands for coverage.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from tensegrity_mpc.courses import Course, load_course
+from tensegrity_mpc.courses.variants import VARIANT_SUFFIX, random_start
+from tensegrity_mpc.data.episode import (
+    CorruptEpisodeError,
+    EpisodeRecorder,
+    load_episode,
+    save_episode,
+)
+from tensegrity_mpc.data.manifest import (
+    MANIFEST_NAME,
+    CollectionSettings,
+    DatasetManifest,
+    EpisodeEntry,
+    read_manifest,
+    write_manifest,
+)
+from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.primitives import NAMES, PrimitiveRunner
+from tensegrity_mpc.provenance import provenance
+from tensegrity_mpc.robot import RobotParameters
+from tensegrity_mpc.sim import ObservationNoise, TensegritySim
+
+CONTROLLERS = ("primitives",)
+PRIMITIVE_PROBABILITY = 0.75  # chance that the next stretch is a primitive, not random
+RANDOM_STRETCH = (0.5, 2.0)  # s, length of a stretch of random commands
+RANDOM_HOLD = (0.1, 0.5)  # s, each random command is held this long
+
+
+def episode_file(index: int) -> str:
+    return f"episode-{index:06d}.npz"
+
+
+def episode_seed(settings_seed: int, index: int) -> int:
+    """A 32-bit seed for episode ``index``, independent across episodes."""
+    return int(np.random.SeedSequence([settings_seed, index]).generate_state(1)[0])
+
+
+def check_training_courses(names: list[str]) -> list[Course]:
+    """Load the courses; refuse any kept out of training (``training = false``)."""
+    courses = []
+    for name in names:
+        course = load_course(name)
+        if not course.training:
+            raise UserError(f"course {name} is kept out of training data (training = false)")
+        courses.append(course)
+    return courses
+
+
+def episode_course(settings: CollectionSettings, index: int, seed: int) -> tuple[Course, int]:
+    """The course of episode ``index`` (with a random start) and its variant seed."""
+    name = settings.courses[index % len(settings.courses)]
+    variant_seed = seed if name.endswith(VARIANT_SUFFIX) else 0
+    course = load_course(name, variant_seed=variant_seed)
+    return random_start(course, np.random.default_rng([seed, 1])), variant_seed
+
+
+def _run_primitives_controller(
+    sim: TensegritySim, recorder: EpisodeRecorder, duration: float, rng: np.random.Generator
+) -> None:
+    """Random primitives and random-command stretches until ``duration`` or out of bounds."""
+    dt = sim.params.control_period
+    steps = round(duration / dt)
+
+    def step(command: np.ndarray, mode: str) -> bool:
+        recorder.record_command(command, mode)
+        sim.step(command)
+        recorder.record_state()
+        x, y = sim.true_end_caps().mean(axis=0)[:2]
+        return recorder.steps < steps and sim.course.inside_bounds(x, y)
+
+    going = True
+    while going:
+        if rng.random() < PRIMITIVE_PROBABILITY:
+            name = NAMES[int(rng.integers(len(NAMES)))]
+            runner = PrimitiveRunner(name, params=sim.params)
+            runner.start(sim.observation())
+            while going:
+                command = runner.command(sim.observation())
+                if runner.done:
+                    break
+                going = step(command, name)
+        else:
+            stretch = rng.uniform(*RANDOM_STRETCH)
+            elapsed = 0.0
+            while going and elapsed < stretch:
+                hold = rng.uniform(*RANDOM_HOLD)
+                command = rng.uniform(-1.0, 1.0, 6)
+                for _ in range(max(1, round(hold / dt))):
+                    going = step(command, "random")
+                    if not going:
+                        break
+                elapsed += hold
+
+
+def record_episode(settings: CollectionSettings, index: int) -> tuple:
+    """Simulate episode ``index``; returns ``(episode, entry fields)``."""
+    seed = episode_seed(settings.seed, index)
+    course, variant_seed = episode_course(settings, index, seed)
+    noise = ObservationNoise(
+        end_cap_std=settings.end_cap_noise, rest_length_std=settings.rest_length_noise
+    )
+    sim = TensegritySim(course, seed=seed, noise=noise)
+    sim.reset()
+    metadata = {
+        "episode_index": index,
+        "controller": settings.controller,
+        "course": course.model_dump(mode="json"),
+        "course_name": settings.courses[index % len(settings.courses)],
+        "variant_seed": variant_seed,
+        "seed": seed,
+        "face": sim.face,
+        "settle_time": sim.settle_time,
+        "noise": {"end_cap_std": noise.end_cap_std, "rest_length_std": noise.rest_length_std},
+    }
+    recorder = EpisodeRecorder(sim, metadata)
+    recorder.record_state()
+    rng = np.random.default_rng([seed, 2])
+    if settings.controller == "primitives":
+        _run_primitives_controller(sim, recorder, settings.episode_duration, rng)
+    else:  # guarded by collect(); other controllers come with the MPPI loop
+        raise UserError(f"unknown controller {settings.controller!r}")
+    episode = recorder.episode()
+    fields = {
+        "course": metadata["course_name"],
+        "variant_seed": variant_seed,
+        "seed": seed,
+        "face": sim.face,
+        "steps": episode.steps,
+        "sim_time": episode.steps * sim.params.control_period,
+    }
+    return episode, fields
+
+
+def validate_settings(settings: CollectionSettings, out: Path) -> None:
+    """Refuse bad settings or an unusable output folder before any work starts."""
+    if settings.controller not in CONTROLLERS:
+        raise UserError(
+            f"unknown controller {settings.controller!r}; known: {', '.join(CONTROLLERS)}"
+        )
+    check_training_courses(settings.courses)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"output {out} is a file, not a dataset folder")
+    if out.is_dir() and (out / MANIFEST_NAME).exists():
+        manifest = read_manifest(out)
+        if manifest.settings != settings:
+            old, new = manifest.settings.model_dump(), settings.model_dump()
+            differing = [key for key in new if old.get(key) != new[key]]
+            raise UserError(
+                f"output {out} holds another dataset (different {', '.join(differing)}); "
+                "use a new folder"
+            )
+    elif out.is_dir() and any(out.iterdir()):
+        raise UserError(f"output {out} is not empty and holds no dataset manifest")
+
+
+def _prepare_folder(out: Path, settings: CollectionSettings) -> DatasetManifest:
+    if (out / MANIFEST_NAME).exists():
+        return read_manifest(out)
+    out.mkdir(parents=True, exist_ok=True)
+    manifest = DatasetManifest(settings=settings, provenance=provenance(RobotParameters()))
+    write_manifest(out, manifest)
+    return manifest
+
+
+def collect(
+    settings: CollectionSettings,
+    out: Path,
+    rerecord_corrupt: bool = False,
+    progress: Callable[[int, int, float], None] | None = None,
+) -> DatasetManifest:
+    """Collect (or resume) the dataset in ``out``.
+
+    ``progress(done, total, sim_seconds_per_second)`` is called after each episode.
+    """
+    validate_settings(settings, Path(out))
+    manifest = _prepare_folder(Path(out), settings)
+    done = {entry.index: entry for entry in manifest.episodes}
+    for index, entry in sorted(done.items()):
+        try:
+            load_episode(Path(out) / entry.file)
+        except CorruptEpisodeError as error:
+            if not rerecord_corrupt:
+                raise UserError(f"{error}; re-record it with --skip-corrupt") from None
+            del done[index]
+    begin = time.perf_counter()
+    simulated = 0.0
+    for index in range(settings.episodes):
+        if index in done:
+            continue
+        episode, fields = record_episode(settings, index)
+        path = Path(out) / episode_file(index)
+        save_episode(path, episode)
+        done[index] = EpisodeEntry(
+            index=index, file=episode_file(index), bytes=path.stat().st_size, **fields
+        )
+        manifest = manifest.model_copy(update={"episodes": [done[i] for i in sorted(done)]})
+        write_manifest(out, manifest)
+        simulated += fields["sim_time"]
+        if progress is not None:
+            rate = simulated / max(time.perf_counter() - begin, 1e-9)
+            progress(len(done), settings.episodes, rate)
+    return manifest
+
+
+def replay_episode(path: Path) -> float:
+    """Re-run an episode's commands from its recorded seed; the largest end-cap deviation (m)."""
+    episode = load_episode(path)
+    metadata = episode.metadata
+    course = Course.model_validate(metadata["course"])
+    noise = ObservationNoise(**metadata["noise"])
+    sim = TensegritySim(
+        course,
+        seed=metadata["seed"],
+        noise=noise,
+        face=metadata["face"],
+        settle_time=metadata["settle_time"],
+    )
+    sim.reset()
+    replayed = [sim.true_end_caps()]
+    for command in episode["commands"]:
+        sim.step(command)
+        replayed.append(sim.true_end_caps())
+    return float(np.max(np.abs(np.array(replayed) - episode["true_end_caps"])))

@@ -1,0 +1,227 @@
+"""Datasets: collection, manifest, replay, determinism, resume after a kill, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tensegrity_mpc.data.collect import collect, replay_episode
+from tensegrity_mpc.data.episode import CorruptEpisodeError, load_episode
+from tensegrity_mpc.data.manifest import CollectionSettings, read_manifest
+from tensegrity_mpc.data.windows import TrajectoryDataset
+from tensegrity_mpc.errors import UserError
+
+
+def settings(**changes) -> CollectionSettings:
+    values = dict(
+        controller="primitives",
+        courses=["flat", "incline_random"],
+        episodes=2,
+        seed=0,
+        episode_duration=2.0,
+        end_cap_noise=0.001,
+        rest_length_noise=0.0005,
+    )
+    values.update(changes)
+    return CollectionSettings(**values)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("data") / "iteration0"
+    collect(settings(), out)
+    return out
+
+
+def run_cli(*arguments: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "tensegrity_mpc", *arguments],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+
+
+def test_manifest_says_what_produced_the_data(dataset: Path):
+    manifest = read_manifest(dataset)
+    assert manifest.settings.controller == "primitives" and manifest.settings.model is None
+    assert manifest.provenance["package_version"] == "0.1.0"
+    assert manifest.provenance["git_commit"]
+    assert manifest.provenance["robot_parameters"]["rod_length"] == 0.33
+    assert [e.index for e in manifest.episodes] == [0, 1]
+    assert [e.course for e in manifest.episodes] == ["flat", "incline_random"]
+    for entry in manifest.episodes:
+        assert entry.steps == 200 and entry.sim_time == pytest.approx(2.0)
+        assert (dataset / entry.file).stat().st_size == entry.bytes
+
+
+def test_episode_records_observations_state_commands_and_modes(dataset: Path):
+    episode = load_episode(dataset / "episode-000001.npz")
+    steps = episode.steps
+    assert episode["end_caps"].shape == (steps + 1, 6, 3)
+    assert episode["rest_lengths"].shape == (steps + 1, 6)
+    assert episode["commands"].shape == (steps, 6)
+    assert episode["physics_state"].shape[0] == steps + 1
+    np.testing.assert_allclose(np.diff(episode["time"]), 0.01, atol=1e-9)
+    # Observation noise is in the observations, not in the true values.
+    noise = episode["end_caps"] - episode["true_end_caps"]
+    assert 0.0005 < noise.std() < 0.0015
+    assert set(episode.mode_names) <= {"random", "roll_forward", "roll_backward", "cw", "ccw"}
+    assert episode.metadata["course"]["name"] == "incline_random"
+
+
+def test_replay_reproduces_the_recorded_trajectory(dataset: Path):
+    for name in ("episode-000000.npz", "episode-000001.npz"):
+        assert replay_episode(dataset / name) <= 1e-10
+
+
+def test_the_same_settings_give_the_same_episodes(dataset: Path, tmp_path: Path):
+    again = tmp_path / "again"
+    collect(settings(episodes=1), again)  # episode 0 of a shorter run: the same episode
+    first = load_episode(dataset / "episode-000000.npz")
+    second = load_episode(again / "episode-000000.npz")
+    for key in ("end_caps", "commands", "physics_state"):
+        np.testing.assert_array_equal(first[key], second[key])
+
+
+def test_a_killed_collection_resumes_without_loss_or_duplicates(tmp_path: Path):
+    out = tmp_path / "killed"
+    command = [
+        sys.executable,
+        "-m",
+        "tensegrity_mpc",
+        "collect",
+        "--courses",
+        "flat",
+        "--episodes",
+        "4",
+        "--duration",
+        "3",
+        "--seed",
+        "5",
+        "--out",
+        str(out),
+    ]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        manifest = out / "manifest.json"
+        if manifest.exists() and json.loads(manifest.read_text())["episodes"]:
+            break
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    partial = read_manifest(out)
+    assert 1 <= len(partial.episodes) < 4, "killed midway"
+    finished = subprocess.run(command, capture_output=True, text=True, check=False)
+    assert finished.returncode == 0, finished.stderr
+    manifest = read_manifest(out)
+    assert [e.index for e in manifest.episodes] == [0, 1, 2, 3]
+    assert sorted(p.name for p in out.glob("episode-*.npz")) == [
+        f"episode-{i:06d}.npz" for i in range(4)
+    ]
+    assert not list(out.glob(".*partial*"))
+    # The resumed dataset equals one collected without interruption.
+    reference = tmp_path / "reference"
+    collect(
+        settings(
+            courses=["flat"],
+            episodes=4,
+            episode_duration=3.0,
+            seed=5,
+            end_cap_noise=0.0,
+            rest_length_noise=0.0,
+        ),
+        reference,
+    )
+    for index in range(4):
+        name = f"episode-{index:06d}.npz"
+        np.testing.assert_array_equal(
+            load_episode(out / name)["end_caps"], load_episode(reference / name)["end_caps"]
+        )
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        (["--courses", "atlantis"], "error: unknown course 'atlantis'; known courses: flat"),
+        (["--courses", "obstacle_course_3d"], "kept out of training data"),
+        (["--courses", "flat", "--controller", "magic"], "unknown controller 'magic'"),
+        (["--courses", "flat", "--episodes", "0"], "--episodes must be > 0, got 0"),
+        (["--courses", "flat", "--episodes", "-3"], "--episodes must be > 0, got -3"),
+    ],
+)
+def test_collect_refuses_bad_arguments_in_one_line(arguments, message, tmp_path: Path):
+    result = run_cli("collect", *arguments, "--out", str(tmp_path / "new"))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0]
+    assert not (tmp_path / "new").exists()
+
+
+def test_collect_refuses_a_file_or_another_dataset(dataset: Path, tmp_path: Path):
+    a_file = tmp_path / "file"
+    a_file.write_text("mine")
+    result = run_cli("collect", "--courses", "flat", "--out", str(a_file))
+    assert result.returncode == 2 and "is a file" in result.stderr
+    assert a_file.read_text() == "mine"
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in dataset.iterdir())
+    result = run_cli("collect", "--courses", "flat", "--episodes", "3", "--out", str(dataset))
+    assert result.returncode == 2
+    assert "holds another dataset (different courses, episodes" in result.stderr
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in dataset.iterdir()) == before
+
+
+def test_a_corrupt_episode_is_named_and_skipped_only_when_asked(dataset: Path, tmp_path: Path):
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for path in dataset.iterdir():
+        (copy / path.name).write_bytes(path.read_bytes())
+    broken = copy / "episode-000001.npz"
+    broken.write_bytes(broken.read_bytes()[:1000])
+    with pytest.raises(CorruptEpisodeError, match=r"episode-000001\.npz: unreadable"):
+        load_episode(broken)
+    with pytest.raises(UserError, match=r"episode-000001\.npz.*--skip-corrupt"):
+        TrajectoryDataset([copy])
+    loaded = TrajectoryDataset([copy], skip_corrupt=True)
+    assert len(loaded.episodes) == 1 and loaded.skipped == [str(broken)]
+    # Resuming a collection over it stops too, unless asked to re-record.
+    with pytest.raises(UserError, match="--skip-corrupt"):
+        collect(settings(), copy)
+    collect(settings(), copy, rerecord_corrupt=True)
+    np.testing.assert_array_equal(
+        load_episode(broken)["end_caps"], load_episode(dataset / broken.name)["end_caps"]
+    )
+
+
+def test_a_folder_without_manifest_is_not_a_dataset(tmp_path: Path):
+    with pytest.raises(UserError, match=r"no manifest\.json"):
+        TrajectoryDataset([tmp_path])
+
+
+def test_training_windows_and_split_by_episode(dataset: Path):
+    data = TrajectoryDataset([dataset])
+    training, validation = data.split(validation_fraction=0.5, seed=0)
+    assert sorted(training + validation) == [0, 1] and not set(training) & set(validation)
+    index = data.window_index(training, history=4, horizon=10)
+    assert len(index) == 200 - 4 + 1 - 10 + 1
+    batch = data.batch(index[:2], history=4, horizon=10)
+    assert batch["history_end_caps"].shape == (2, 4, 6, 3)
+    assert batch["future_end_caps"].shape == (2, 10, 6, 3)
+    assert batch["future_commands"].shape == (2, 10, 6)
+    episode = data.episodes[training[0]]
+    t = int(index[0, 1])
+    np.testing.assert_array_equal(batch["future_end_caps"][0, 0], episode.end_caps[t + 1])
+    np.testing.assert_array_equal(batch["history_end_caps"][0, -1], episode.end_caps[t])
+    np.testing.assert_array_equal(batch["future_commands"][0, 0], episode.commands[t])
+    # The first window's command history starts before the episode: zero padded.
+    np.testing.assert_array_equal(batch["history_commands"][0, 0], np.zeros(6))
+    np.testing.assert_array_equal(batch["history_commands"][0, -1], episode.commands[t - 1])
