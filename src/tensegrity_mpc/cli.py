@@ -314,6 +314,92 @@ def collect(
 
 @app.command()
 @user_errors_as_one_line
+def train(
+    datasets: Annotated[list[Path], typer.Argument(help="Dataset folders (with manifest.json).")],
+    out: Annotated[Path, typer.Option(help="Run folder: best.pt, latest.pt, history.json.")],
+    config: Annotated[Path | None, typer.Option(help="Training config TOML.")] = None,
+    variant: Annotated[
+        str | None, typer.Option(help="flat_ground, edges_only, distances_only or full.")
+    ] = None,
+    steps: Annotated[int | None, typer.Option(help="Override the config's steps.", min=1)] = None,
+    seed: Annotated[int | None, typer.Option(help="Override the config's seed.")] = None,
+    resume: Annotated[bool, typer.Option(help="Continue the run in --out.")] = False,
+    skip_corrupt: Annotated[bool, typer.Option(help="Skip corrupt episodes.")] = False,
+) -> None:
+    """Train the GNN dynamics model on multi-step rollouts."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    from tensegrity_mpc.model.config import load_train_config
+    from tensegrity_mpc.model.train import train as run_training
+
+    train_config = load_train_config(config, variant=variant, steps=steps, seed=seed)
+    with Progress(
+        TextColumn("training"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("loss {task.fields[loss]}  val e_pos {task.fields[validation]}"),
+        TimeRemainingColumn(),
+    ) as progress:
+        task = progress.add_task("train", total=train_config.steps, loss="-", validation="-")
+
+        def report(step: int, total: int, loss: float, record: dict) -> None:
+            fields = {"loss": f"{loss:.4f}"}
+            if "validation_e_pos" in record:
+                fields["validation"] = f"{record['validation_e_pos']:.5f} m"
+            progress.update(task, completed=step, **fields)
+
+        summary = run_training(
+            datasets, train_config, out, resume=resume, skip_corrupt=skip_corrupt, progress=report
+        )
+    best = summary["best"]
+    typer.echo(
+        f"best validation 2 s rollout: e_pos {best['e_pos']:.5f} m, "
+        f"e_rot {np.degrees(best['e_rot']):.2f} deg at step {best['step']}; "
+        f"model {out / 'best.pt'}"
+    )
+
+
+@app.command("evaluate-model")
+@user_errors_as_one_line
+def evaluate_model(
+    model: Annotated[
+        list[str], typer.Option(help="NAME=CHECKPOINT or CHECKPOINT; repeat for several.")
+    ],
+    data: Annotated[list[Path], typer.Option(help="Held-out dataset folder(s).")],
+    out: Annotated[Path, typer.Option(help="Folder for JSON, CSV, plot and table.")],
+    starts: Annotated[int, typer.Option(help="Start states per trajectory.", min=1)] = 10,
+    horizon: Annotated[float, typer.Option(help="Rollout horizon (s).", min=0.01)] = 2.0,
+    seed: Annotated[int, typer.Option(help="Seed of the start-state draw.")] = 0,
+    skip_corrupt: Annotated[bool, typer.Option(help="Skip corrupt episodes.")] = False,
+) -> None:
+    """The paper's e_pos / e_rot of one or more models on held-out trajectories."""
+    from tensegrity_mpc.model.evaluate import evaluate_models, write_evaluation
+
+    checkpoints: dict[str, Path] = {}
+    for item in model:
+        name, _, path = item.rpartition("=")
+        path_obj = Path(path)
+        name = name or (path_obj.parent.name if path_obj.parent.name else path_obj.stem)
+        if name in checkpoints:
+            raise UserError(f"model name {name!r} given twice; use NAME=CHECKPOINT")
+        checkpoints[name] = path_obj
+    _check_output_folder(out)
+    results = evaluate_models(
+        checkpoints, data, starts=starts, horizon=horizon, seed=seed, skip_corrupt=skip_corrupt
+    )
+    paths = write_evaluation(results, out)
+    for name, values in results["models"].items():
+        overall = values["courses"]["all"]
+        typer.echo(
+            f"{name:16s} e_pos {overall['e_pos']:.5f} m  e_rot "
+            f"{np.degrees(overall['e_rot']):.2f} deg ({overall['windows']} windows)"
+        )
+    for label, path in paths.items():
+        typer.echo(f"{label}: {path}")
+
+
+@app.command()
+@user_errors_as_one_line
 def robot() -> None:
     """Print every robot parameter with its unit and source, and the resting size."""
     from tensegrity_mpc.robot import RobotParameters

@@ -25,6 +25,8 @@ OWN_YAW = 1.0  # degrees, largest turn of a wall or ceiling about z
 CEILING_RAISE = 0.015  # m, largest change of a ceiling's height
 START_SHIFT = 0.1  # m, largest shift of the start position in x and y
 START_CLEARANCE = 0.2  # m, least distance from the start to a wall's footprint
+ANYWHERE_CLEARANCE = 0.25  # m, from walls and ceilings, for starts drawn over the bounds
+ANYWHERE_MARGIN = 0.3  # m, from the bounds, for starts drawn over the bounds
 MAX_ATTEMPTS = 100
 
 
@@ -67,6 +69,35 @@ def random_start(course: Course, rng: np.random.Generator) -> Course:
             return moved
     heading = float(rng.uniform(-np.pi, np.pi))
     return course.model_copy(update={"start": course.start.model_copy(update={"heading": heading})})
+
+
+def _clear_of_obstacles(course: Course, clearance: float) -> bool:
+    point = np.array([course.start.x, course.start.y])
+    blocking = [box for box in course.boxes if box.kind in ("wall", "ceiling")]
+    return all(distance_to_footprint(point, box) >= clearance for box in blocking)
+
+
+def start_anywhere(course: Course, rng: np.random.Generator) -> Course:
+    """``course`` with a start drawn uniformly over its bounds and a random heading.
+
+    The start keeps ``ANYWHERE_CLEARANCE`` from walls and from under ceilings (the robot
+    would not fit) and ``ANYWHERE_MARGIN`` from the bounds; after ``MAX_ATTEMPTS``
+    failures, ``random_start`` near the course's own start is used.
+    """
+    xmin, xmax, ymin, ymax = course.bounds
+    for _ in range(MAX_ATTEMPTS):
+        x = rng.uniform(xmin + ANYWHERE_MARGIN, xmax - ANYWHERE_MARGIN)
+        y = rng.uniform(ymin + ANYWHERE_MARGIN, ymax - ANYWHERE_MARGIN)
+        heading = float(rng.uniform(-np.pi, np.pi))
+        data = course.model_dump()
+        data["start"] = {"x": float(x), "y": float(y), "heading": heading}
+        try:
+            moved = Course.model_validate(data)
+        except ValidationError:
+            continue
+        if _clear_of_obstacles(moved, ANYWHERE_CLEARANCE):
+            return moved
+    return random_start(course, rng)
 
 
 def randomize_course(course: Course, seed: int) -> Course:

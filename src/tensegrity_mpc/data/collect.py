@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from tensegrity_mpc.courses import Course, load_course
-from tensegrity_mpc.courses.variants import VARIANT_SUFFIX, random_start
+from tensegrity_mpc.courses.variants import VARIANT_SUFFIX, start_anywhere
 from tensegrity_mpc.data.episode import (
     CorruptEpisodeError,
     EpisodeRecorder,
@@ -67,11 +67,16 @@ def check_training_courses(names: list[str]) -> list[Course]:
 
 
 def episode_course(settings: CollectionSettings, index: int, seed: int) -> tuple[Course, int]:
-    """The course of episode ``index`` (with a random start) and its variant seed."""
+    """The course of episode ``index`` and its variant seed.
+
+    The start is drawn anywhere over the course (clear of walls and ceilings) with a
+    random heading, so that the data covers contact with every obstacle, not only the
+    neighbourhood of the course's start.
+    """
     name = settings.courses[index % len(settings.courses)]
     variant_seed = seed if name.endswith(VARIANT_SUFFIX) else 0
     course = load_course(name, variant_seed=variant_seed)
-    return random_start(course, np.random.default_rng([seed, 1])), variant_seed
+    return start_anywhere(course, np.random.default_rng([seed, 1])), variant_seed
 
 
 def _run_primitives_controller(

@@ -32,6 +32,7 @@ OBSERVED_KEYS = ("end_caps", "rest_lengths", "commands")
 class LoadedEpisode:
     name: str  # "dataset-folder/episode-000000.npz"
     course: dict
+    course_name: str  # as the collection named it, e.g. "incline_random"
     end_caps: np.ndarray  # [T+1, 6, 3]
     rest_lengths: np.ndarray  # [T+1, 6]
     commands: np.ndarray  # [T, 6]
@@ -64,6 +65,7 @@ class TrajectoryDataset:
                     LoadedEpisode(
                         name=f"{folder.name}/{entry.file}",
                         course=episode.metadata.get("course", {}),
+                        course_name=entry.course,
                         end_caps=episode["end_caps"],
                         rest_lengths=episode["rest_lengths"],
                         commands=episode["commands"],

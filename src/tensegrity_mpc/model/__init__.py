@@ -1,0 +1,1 @@
+"""The contact-aware GNN dynamics model: contact features, graph, network, training."""

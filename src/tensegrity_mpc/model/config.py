@@ -1,0 +1,123 @@
+"""Model and training configuration: typed, validated, loaded from TOML."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from tensegrity_mpc.courses.loader import describe_validation_error
+from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.model.graph import GraphSettings
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class ModelConfig(_Strict):
+    """The network and what its graph contains."""
+
+    latent: int = Field(64, ge=4, description="width of every latent and hidden layer")
+    message_passing_steps: int = Field(3, ge=1)
+    horizon: int = Field(10, ge=1, description="h: control steps predicted per call")
+    command_history: int = Field(10, ge=0, description="past commands on cable edges")
+    contact_threshold: float = Field(0.05, gt=0.0, description="m: contact edges below this")
+    distance_clamp: float = Field(0.1, gt=0.0, description="m: node distance features clamp")
+    nearest_surfaces: int = Field(3, ge=1, description="k smallest distances per node")
+    contact_edges: bool = True
+    distance_features: bool = True
+    flat_ground_only: bool = Field(False, description="see only the plane z = 0 (baseline)")
+
+    def graph_settings(self) -> GraphSettings:
+        return GraphSettings(
+            command_history=self.command_history,
+            horizon=self.horizon,
+            contact_threshold=self.contact_threshold,
+            distance_clamp=self.distance_clamp,
+            nearest_surfaces=self.nearest_surfaces,
+            contact_edges=self.contact_edges,
+            distance_features=self.distance_features,
+            flat_ground_only=self.flat_ground_only,
+        )
+
+
+#: The paper's four variants: (a) the flat-ground baseline of the earlier GNN, (b)
+#: contact edges only, (c) distance-to-contact node features only, (d) both.
+VARIANTS: dict[str, dict[str, bool]] = {
+    "flat_ground": {"contact_edges": True, "distance_features": True, "flat_ground_only": True},
+    "edges_only": {"contact_edges": True, "distance_features": False, "flat_ground_only": False},
+    "distances_only": {
+        "contact_edges": False,
+        "distance_features": True,
+        "flat_ground_only": False,
+    },
+    "full": {"contact_edges": True, "distance_features": True, "flat_ground_only": False},
+}
+
+
+class CurriculumStage(_Strict):
+    until_step: int = Field(ge=1, description="this stage lasts up to this optimiser step")
+    calls: int = Field(ge=1, description="autoregressive model calls per training rollout")
+
+
+class TrainConfig(_Strict):
+    """How to train. Every field has a default; a TOML file overrides any of them."""
+
+    model: ModelConfig = ModelConfig()
+    variant: str | None = Field(None, description="one of VARIANTS; sets the contact flags")
+    seed: int = 0
+    steps: int = Field(3000, ge=1, description="optimiser steps")
+    batch_size: int = Field(32, ge=1)
+    learning_rate: float = Field(1e-3, gt=0.0)
+    final_learning_rate: float = Field(1e-5, gt=0.0, description="exponential decay target")
+    weight_decay: float = Field(0.0, ge=0.0)
+    curriculum: tuple[CurriculumStage, ...] = (
+        CurriculumStage(until_step=1000, calls=1),
+        CurriculumStage(until_step=2000, calls=2),
+        CurriculumStage(until_step=1_000_000, calls=4),
+    )
+    input_noise: float = Field(1e-4, ge=0.0, description="m, std of noise on input positions")
+    rest_weight: float = Field(1.0, ge=0.0, description="weight of the rest-length loss")
+    position_weight: float = Field(
+        0.1, ge=0.0, description="weight of the position loss (positions / 1 cm), squared"
+    )
+    rotation_augmentation: bool = True
+    normalizer_batches: int = Field(50, ge=1, description="batches accumulated into statistics")
+    validation_fraction: float = Field(0.1, ge=0.0, lt=1.0)
+    validate_every: int = Field(250, ge=1, description="optimiser steps between validations")
+    validation_windows: int = Field(64, ge=1, description="2 s rollouts per validation")
+    selection_horizon: float = Field(2.0, gt=0.0, description="s: rollout error for selection")
+    threads: int = Field(0, ge=0, description="torch threads; 0 keeps torch's default")
+
+    @model_validator(mode="after")
+    def _apply_variant(self) -> TrainConfig:
+        if self.variant is None:
+            return self
+        if self.variant not in VARIANTS:
+            raise ValueError(f"unknown variant {self.variant!r}; known: {', '.join(VARIANTS)}")
+        flags = VARIANTS[self.variant]
+        if any(getattr(self.model, key) != value for key, value in flags.items()):
+            object.__setattr__(self, "model", self.model.model_copy(update=flags))
+        return self
+
+
+def load_train_config(path: Path | str | None, **overrides) -> TrainConfig:
+    """A training config from TOML (or the defaults), with ``overrides`` applied."""
+    data: dict = {}
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise UserError(f"training config {path}: no such file")
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except tomllib.TOMLDecodeError as error:
+            raise UserError(f"training config {path}: TOML syntax error: {error}") from None
+    data.update({key: value for key, value in overrides.items() if value is not None})
+    try:
+        return TrainConfig.model_validate(data)
+    except ValidationError as error:
+        raise UserError(
+            f"training config {path or '(defaults)'}: {describe_validation_error(error)}"
+        ) from None

@@ -1,0 +1,210 @@
+"""The GNN as a dynamics model: beliefs from observations, steps, batched rollouts.
+
+Physics post-processing lives here: decoded velocity changes are de-normalised, summed
+into velocities and positions, and the rods are kept rigid (each rod's end caps are put
+back at the rod's length about their midpoint).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from tensegrity_mpc.model.config import ModelConfig
+from tensegrity_mpc.model.environment import EnvironmentTensors
+from tensegrity_mpc.model.graph import Graph, RobotState, build_graph, feature_sizes
+from tensegrity_mpc.model.network import EncodeProcessDecode, Normalizer
+from tensegrity_mpc.robot import RobotParameters
+
+STIFFNESS_SCALE = 1000.0  # N/m: cable stiffness enters the graph divided by this
+
+
+@dataclass
+class Prediction:
+    """A batched rollout: ``end_caps`` ``[M, T, 6, 3]`` (m), ``rest_lengths`` ``[M, T, 6]`` (m)."""
+
+    end_caps: torch.Tensor
+    rest_lengths: torch.Tensor
+
+
+@dataclass
+class StepOutput:
+    end_caps: torch.Tensor  # [B, h, 6, 3]
+    velocities: torch.Tensor  # [B, h, 6, 3]
+    rest_lengths: torch.Tensor  # [B, h, 6]
+    state: RobotState  # after the h steps
+    velocity_change: torch.Tensor  # [B, h, 6, 3] normalised, as decoded
+    rest_change: torch.Tensor  # [B, h, 6] normalised, as decoded
+
+
+def rigid_rods(end_caps: torch.Tensor, rod_length: float) -> torch.Tensor:
+    """End caps ``[..., 6, 3]`` moved so every rod has length ``rod_length`` about its middle."""
+    left, right = end_caps[..., 0::2, :], end_caps[..., 1::2, :]
+    middle = 0.5 * (left + right)
+    axis = right - left
+    axis = axis / torch.sqrt((axis * axis).sum(-1, keepdim=True) + 1e-18)
+    half = 0.5 * rod_length * axis
+    out = torch.stack([middle - half, middle + half], dim=-2)
+    return out.reshape(end_caps.shape)
+
+
+class GNNModel(nn.Module):
+    """Encode-process-decode GNN with its normalisers and the robot's constants."""
+
+    NORMALIZED_FEATURES = ("robot_nodes", "body_edges", "cable_edges", "contact_edges")
+
+    def __init__(self, config: ModelConfig, params: RobotParameters) -> None:
+        super().__init__()
+        self.config = config
+        self.params = params
+        self.settings = config.graph_settings()
+        sizes = feature_sizes(self.settings)
+        self.normalizers = nn.ModuleDict(
+            {
+                "robot_nodes": Normalizer(sizes["robot_nodes"]),
+                "body_edges": Normalizer(sizes["body_edges"]),
+                "cable_edges": Normalizer(sizes["cable_edges"]),
+                "contact_edges": Normalizer(sizes["contact_edges"]),
+                "self_edges": Normalizer(sizes["contact_edges"]),
+                "velocity_change": Normalizer(3, std_floor=1e-5),
+                "rest_change": Normalizer(1, std_floor=1e-6),
+            }
+        )
+        self.network = EncodeProcessDecode(
+            sizes, config.latent, config.message_passing_steps, config.horizon
+        )
+        stiffness = [params.actuated_stiffness] * 6 + [params.passive_stiffness] * 3
+        self.register_buffer(
+            "stiffness", torch.tensor(stiffness) / STIFFNESS_SCALE, persistent=False
+        )
+        self.register_buffer(
+            "passive_rest_lengths",
+            torch.from_numpy(params.passive_rest_lengths()),
+            persistent=False,
+        )
+
+    @property
+    def horizon(self) -> int:
+        return self.config.horizon
+
+    @property
+    def dt(self) -> float:
+        return self.params.control_period
+
+    def graph(
+        self, state: RobotState, future_commands: torch.Tensor, environment: EnvironmentTensors
+    ) -> Graph:
+        return build_graph(
+            state,
+            future_commands,
+            environment,
+            self.settings,
+            rod_radius=self.params.rod_radius,
+            end_cap_radius=self.params.end_cap_radius,
+            passive_rest_lengths=self.passive_rest_lengths,
+            stiffness=self.stiffness,
+        )
+
+    def accumulate_statistics(self, graph: Graph) -> None:
+        """Add a graph's features to the input normalisers' statistics."""
+        self.normalizers["robot_nodes"].accumulate(graph.robot_nodes)
+        self.normalizers["body_edges"].accumulate(graph.body_edges)
+        self.normalizers["cable_edges"].accumulate(graph.cable_edges)
+        if graph.contact_mask.any():
+            self.normalizers["contact_edges"].accumulate(graph.contact_edges, graph.contact_mask)
+        if graph.self_mask.any():
+            self.normalizers["self_edges"].accumulate(graph.self_edges, graph.self_mask)
+
+    def decode(self, graph: Graph) -> tuple[torch.Tensor, torch.Tensor]:
+        """Normalised ``(velocity changes [B, h, 6, 3], rest changes [B, h, 6])``."""
+        n = self.normalizers
+        edges = {
+            "body": n["body_edges"](graph.body_edges),
+            "cable": n["cable_edges"](graph.cable_edges),
+            "contact": n["contact_edges"](graph.contact_edges),
+            "self": n["self_edges"](graph.self_edges),
+        }
+        masks = {"contact": graph.contact_mask, "self": graph.self_mask}
+        return self.network(
+            n["robot_nodes"](graph.robot_nodes), graph.environment_nodes, edges, masks
+        )
+
+    def step(
+        self, state: RobotState, future_commands: torch.Tensor, environment: EnvironmentTensors
+    ) -> StepOutput:
+        """Predict ``h`` control steps from ``state`` under ``future_commands`` ``[B, h, 6]``."""
+        graph = self.graph(state, future_commands, environment)
+        velocity_change, rest_change = self.decode(graph)
+        dv = self.normalizers["velocity_change"].inverse(velocity_change)
+        dl = self.normalizers["rest_change"].inverse(rest_change.unsqueeze(-1)).squeeze(-1)
+        velocities = state.velocities.unsqueeze(1) + torch.cumsum(dv, dim=1)
+        end_caps = state.end_caps.unsqueeze(1) + self.dt * torch.cumsum(velocities, dim=1)
+        end_caps = rigid_rods(end_caps, self.params.rod_length)
+        rest = state.rest_lengths.unsqueeze(1) + torch.cumsum(dl, dim=1)
+        rest = rest.clamp(self.params.min_rest_length, self.params.max_rest_length)
+        history = torch.cat([state.command_history, future_commands], dim=1)
+        history = history[:, history.shape[1] - state.command_history.shape[1] :]
+        new_state = RobotState(
+            end_caps=end_caps[:, -1],
+            velocities=velocities[:, -1],
+            rest_lengths=rest[:, -1],
+            command_history=history,
+        )
+        return StepOutput(end_caps, velocities, rest, new_state, velocity_change, rest_change)
+
+    def rollout(
+        self, state: RobotState, controls: torch.Tensor, environment: EnvironmentTensors
+    ) -> Prediction:
+        """Roll ``controls`` ``[B, T, 6]`` out from ``state``: ``ceil(T / h)`` model calls."""
+        batch, steps, _ = controls.shape
+        h = self.horizon
+        calls = -(-steps // h)
+        padded = steps if steps % h == 0 else calls * h
+        if padded != steps:
+            pad = controls[:, -1:].expand(batch, padded - steps, 6)
+            controls = torch.cat([controls, pad], dim=1)
+        end_caps, rest = [], []
+        for call in range(calls):
+            output = self.step(state, controls[:, call * h : (call + 1) * h], environment)
+            end_caps.append(output.end_caps)
+            rest.append(output.rest_lengths)
+            state = output.state
+        return Prediction(
+            end_caps=torch.cat(end_caps, dim=1)[:, :steps],
+            rest_lengths=torch.cat(rest, dim=1)[:, :steps],
+        )
+
+
+def state_from_history(
+    end_caps: np.ndarray | torch.Tensor,
+    rest_lengths: np.ndarray | torch.Tensor,
+    commands: np.ndarray | torch.Tensor,
+    command_history: int,
+    dt: float,
+    dtype: torch.dtype = torch.float32,
+    device: torch.device | str = "cpu",
+) -> RobotState:
+    """A belief from observations: end caps ``[B, K, 6, 3]`` (K >= 2, oldest first), the
+    latest encoder rest lengths ``[B, 6]``, and past commands ``[B, C', 6]`` (oldest first;
+    the last ``command_history`` are used, zero-padded in front when fewer).
+
+    Velocities are the backward difference of the last two observations, the same
+    estimator the model was trained with.
+    """
+    caps = torch.as_tensor(end_caps, dtype=dtype, device=device)
+    rest = torch.as_tensor(rest_lengths, dtype=dtype, device=device)
+    past = torch.as_tensor(commands, dtype=dtype, device=device)
+    if caps.shape[1] < 2:
+        raise ValueError("need at least two observations for a velocity")
+    velocities = (caps[:, -1] - caps[:, -2]) / dt
+    if past.shape[1] >= command_history:
+        history = past[:, past.shape[1] - command_history :]
+    else:
+        pad = past.new_zeros(past.shape[0], command_history - past.shape[1], 6)
+        history = torch.cat([pad, past], dim=1)
+    return RobotState(
+        end_caps=caps[:, -1], velocities=velocities, rest_lengths=rest, command_history=history
+    )

@@ -1,0 +1,308 @@
+"""The robot's graph and its features, computed from an observed state: physics pre-processing.
+
+Nodes: 9 robot nodes (per rod ``i``: ``3i`` left end cap, ``3i+1`` centre, ``3i+2`` right
+end cap; positions from the end caps because rods are rigid), then ``E`` environment
+nodes (the ground plane and the course's boxes). Edges, all of fixed count:
+
+- body: within each rod, (left, centre), (centre, right), (left, right), both ways (18);
+- cable: the 6 actuated cables and 3 tendons, both ways (18);
+- contact: every environment node to every robot node (``9 E`` candidates); an edge is
+  live (mask) only when the signed distance is below ``contact_threshold``;
+- self: between the rods' centre nodes, both ways (6), live below the threshold.
+
+Nothing here reads MuJoCo's hidden state: only end caps, their velocities (finite
+differences of observations), encoder rest lengths and commands.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from tensegrity_mpc.model import contact
+from tensegrity_mpc.model.environment import KINDS, EnvironmentTensors
+from tensegrity_mpc.robot import ACTUATED_CABLE_END_CAPS, PASSIVE_TENDON_END_CAPS
+
+NUM_ROBOT_NODES = 9
+END_CAP_NODES = (0, 2, 3, 5, 6, 8)  # node of end cap e = 3 (e // 2) + 2 (e % 2)
+CENTRE_NODES = (1, 4, 7)
+ROD_PAIRS = ((0, 1), (0, 2), (1, 2))
+
+
+def end_cap_node(index: int) -> int:
+    return 3 * (index // 2) + 2 * (index % 2)
+
+
+def _both_ways(pairs: list[tuple[int, int]]) -> tuple[list[int], list[int]]:
+    senders = [a for a, b in pairs] + [b for a, b in pairs]
+    receivers = [b for a, b in pairs] + [a for a, b in pairs]
+    return senders, receivers
+
+
+BODY_PAIRS = [(3 * r + a, 3 * r + b) for r in range(3) for a, b in ((0, 1), (1, 2), (0, 2))]
+BODY_SENDERS, BODY_RECEIVERS = _both_ways(BODY_PAIRS)
+CABLE_PAIRS = [
+    (end_cap_node(a), end_cap_node(b)) for a, b in ACTUATED_CABLE_END_CAPS + PASSIVE_TENDON_END_CAPS
+]
+CABLE_SENDERS, CABLE_RECEIVERS = _both_ways(CABLE_PAIRS)
+SELF_PAIRS = [(CENTRE_NODES[a], CENTRE_NODES[b]) for a, b in ROD_PAIRS]
+SELF_SENDERS, SELF_RECEIVERS = _both_ways(SELF_PAIRS)
+NUM_CABLES = 9
+NUM_ACTUATED = 6
+
+
+@dataclass(frozen=True)
+class GraphSettings:
+    """What the graph contains (the variants of the paper's ablation differ here)."""
+
+    command_history: int  # past commands on each actuated cable edge
+    horizon: int  # h: future commands on each edge, and steps predicted per call
+    contact_threshold: float  # m: contact edges live below this signed distance
+    distance_clamp: float  # m: node distance features are clamped at this
+    nearest_surfaces: int  # k: smallest distances per node
+    contact_edges: bool
+    distance_features: bool
+    flat_ground_only: bool
+
+
+@dataclass
+class RobotState:
+    """What the model knows of the robot at one instant (batched ``[B, ...]``, SI units)."""
+
+    end_caps: torch.Tensor  # [B, 6, 3] m
+    velocities: torch.Tensor  # [B, 6, 3] m/s
+    rest_lengths: torch.Tensor  # [B, 6] m, actuated cables
+    command_history: torch.Tensor  # [B, C, 6], oldest first
+
+
+@dataclass
+class Graph:
+    robot_nodes: torch.Tensor  # [B, 9, F_robot]
+    environment_nodes: torch.Tensor  # [B, E, F_env]
+    body_edges: torch.Tensor  # [B, 18, F_body]
+    cable_edges: torch.Tensor  # [B, 18, F_cable]
+    contact_edges: torch.Tensor  # [B, 9E, F_contact]
+    contact_mask: torch.Tensor  # [B, 9E]
+    self_edges: torch.Tensor  # [B, 6, F_contact]
+    self_mask: torch.Tensor  # [B, 6]
+
+
+def feature_sizes(settings: GraphSettings) -> dict[str, int]:
+    distances = settings.nearest_surfaces + 1 if settings.distance_features else 0
+    return {
+        "robot_nodes": 3 + 3 + distances,
+        "environment_nodes": len(KINDS),
+        "body_edges": 4,
+        "cable_edges": 8 + settings.command_history + settings.horizon,
+        "contact_edges": 8,
+    }
+
+
+def node_positions(end_caps: torch.Tensor) -> torch.Tensor:
+    """Robot node positions ``[B, 9, 3]`` from end caps ``[B, 6, 3]``."""
+    left, right = end_caps[:, 0::2], end_caps[:, 1::2]
+    return torch.stack([left, 0.5 * (left + right), right], dim=2).reshape(-1, 9, 3)
+
+
+def _plane_or_box_sphere(
+    points: torch.Tensor, radius: float, environment: EnvironmentTensors
+) -> contact.Contact:
+    """Spheres ``[B, N, 3]`` against every surface: ``[B, N, E]``."""
+    centers = points.unsqueeze(2)
+    radius_tensor = torch.full(centers.shape[:-1], radius, dtype=points.dtype, device=points.device)
+    up = torch.zeros_like(centers)
+    up[..., 2] = 1.0
+    plane = contact.sphere_plane(centers, radius_tensor, up, torch.zeros_like(radius_tensor))
+    box = contact.sphere_box(
+        centers,
+        radius_tensor,
+        environment.centers.unsqueeze(1),
+        environment.rotations.unsqueeze(1),
+        environment.half_sizes.unsqueeze(1),
+    )
+    return contact._select(environment.is_plane.unsqueeze(1).expand_as(box.distance), plane, box)
+
+
+def _plane_or_box_capsule(
+    left: torch.Tensor, right: torch.Tensor, radius: float, environment: EnvironmentTensors
+) -> contact.Contact:
+    """Capsules ``[B, 3, 3]`` (ends) against every surface: ``[B, 3, E]``."""
+    a0, a1 = left.unsqueeze(2), right.unsqueeze(2)
+    shape = torch.broadcast_shapes(a0.shape[:-1], environment.kinds.unsqueeze(1).shape)
+    radius_tensor = torch.full(shape, radius, dtype=left.dtype, device=left.device)
+    up = torch.zeros(*shape, 3, dtype=left.dtype, device=left.device)
+    up[..., 2] = 1.0
+    plane = contact.capsule_plane(a0, a1, radius_tensor, up, torch.zeros_like(radius_tensor))
+    box = contact.capsule_box(
+        a0,
+        a1,
+        radius_tensor,
+        environment.centers.unsqueeze(1),
+        environment.rotations.unsqueeze(1),
+        environment.half_sizes.unsqueeze(1),
+        iterations=16,
+    )
+    return contact._select(environment.is_plane.unsqueeze(1).expand(shape), plane, box)
+
+
+def _contact_features(
+    found: contact.Contact, velocity: torch.Tensor, threshold: float
+) -> torch.Tensor:
+    """``[..., 8]``: distance, normal (3), normal and tangential relative velocity (1 + 3)."""
+    normal_speed = (velocity * found.normal).sum(-1, keepdim=True)
+    tangential = velocity - normal_speed * found.normal
+    distance = found.distance.clamp(max=threshold).unsqueeze(-1)
+    return torch.cat([distance, found.normal, normal_speed, tangential], dim=-1)
+
+
+def build_graph(
+    state: RobotState,
+    future_commands: torch.Tensor,
+    environment: EnvironmentTensors,
+    settings: GraphSettings,
+    rod_radius: float,
+    end_cap_radius: float,
+    passive_rest_lengths: torch.Tensor,
+    stiffness: torch.Tensor,
+) -> Graph:
+    """Features of the graph at ``state``; ``future_commands`` ``[B, h, 6]``.
+
+    ``environment`` is batched ``[B, E, ...]``; ``passive_rest_lengths`` ``[3]`` (m) and
+    ``stiffness`` ``[9]`` (N/m, scaled as the caller likes) describe the cables.
+    """
+    batch = state.end_caps.shape[0]
+    dtype, device = state.end_caps.dtype, state.end_caps.device
+    positions = node_positions(state.end_caps)
+    left_velocity, right_velocity = state.velocities[:, 0::2], state.velocities[:, 1::2]
+    velocities = torch.stack(
+        [left_velocity, 0.5 * (left_velocity + right_velocity), right_velocity], dim=2
+    ).reshape(batch, 9, 3)
+
+    # Contacts: end caps as spheres, rods as capsules, against every surface.
+    caps = _plane_or_box_sphere(state.end_caps, end_cap_radius, environment)  # [B, 6, E]
+    rods = _plane_or_box_capsule(
+        state.end_caps[:, 0::2], state.end_caps[:, 1::2], rod_radius, environment
+    )  # [B, 3, E]
+    surface_mask = environment.mask.unsqueeze(1)  # [B, 1, E]
+    node_distance = torch.empty(batch, 9, environment.count, dtype=dtype, device=device)
+    node_distance[:, list(END_CAP_NODES)] = caps.distance
+    node_distance[:, list(CENTRE_NODES)] = rods.distance
+    node_distance = torch.where(
+        surface_mask, node_distance, torch.full_like(node_distance, settings.distance_clamp)
+    )
+    contact_features = torch.empty(batch, 9, environment.count, 8, dtype=dtype, device=device)
+    contact_features[:, list(END_CAP_NODES)] = _contact_features(
+        caps, state.velocities.unsqueeze(2), settings.contact_threshold
+    )
+    contact_features[:, list(CENTRE_NODES)] = _contact_features(
+        rods, velocities[:, list(CENTRE_NODES)].unsqueeze(2), settings.contact_threshold
+    )
+    live = (node_distance < settings.contact_threshold) & surface_mask
+    # Edge order: surface-major (all 9 robot nodes for surface 0, then surface 1, ...).
+    contact_edges = contact_features.permute(0, 2, 1, 3).reshape(batch, -1, 8)
+    contact_mask = live.permute(0, 2, 1).reshape(batch, -1)
+    if not settings.contact_edges:
+        contact_mask = torch.zeros_like(contact_mask)
+
+    # Self-collision between rods (capsules).
+    radius = torch.full((batch,), rod_radius, dtype=dtype, device=device)
+    pair_contacts = []
+    for a, b in ROD_PAIRS:
+        pair_contacts.append(
+            contact.capsule_capsule(
+                state.end_caps[:, 2 * a],
+                state.end_caps[:, 2 * a + 1],
+                radius,
+                state.end_caps[:, 2 * b],
+                state.end_caps[:, 2 * b + 1],
+                radius,
+            )
+        )
+    relative = [
+        velocities[:, CENTRE_NODES[a]] - velocities[:, CENTRE_NODES[b]] for a, b in ROD_PAIRS
+    ]
+    forward = torch.stack(
+        [
+            _contact_features(found, rel, settings.contact_threshold)
+            for found, rel in zip(pair_contacts, relative, strict=True)
+        ],
+        dim=1,
+    )
+    backward = forward.clone()
+    backward[..., 1:4] = -forward[..., 1:4]
+    backward[..., 5:8] = -forward[..., 5:8]
+    self_edges = torch.cat([forward, backward], dim=1)  # [B, 6, 8]
+    pair_distance = torch.stack([found.distance for found in pair_contacts], dim=1)  # [B, 3]
+    self_mask = (pair_distance < settings.contact_threshold).repeat(1, 2)
+    if not settings.contact_edges:
+        self_mask = torch.zeros_like(self_mask)
+
+    # Robot node features: velocity, node type, and the distance features.
+    node_type = torch.eye(3, dtype=dtype, device=device).repeat(3, 1).expand(batch, 9, 3)
+    robot_parts = [velocities, node_type]
+    if settings.distance_features:
+        nearest = torch.topk(
+            node_distance.clamp(max=settings.distance_clamp),
+            k=min(settings.nearest_surfaces, environment.count),
+            dim=-1,
+            largest=False,
+        ).values
+        if nearest.shape[-1] < settings.nearest_surfaces:
+            pad = settings.nearest_surfaces - nearest.shape[-1]
+            nearest = torch.cat(
+                [nearest, nearest.new_full((batch, 9, pad), settings.distance_clamp)], -1
+            )
+        rod_self = torch.stack(
+            [
+                torch.minimum(pair_distance[:, 0], pair_distance[:, 1]),
+                torch.minimum(pair_distance[:, 0], pair_distance[:, 2]),
+                torch.minimum(pair_distance[:, 1], pair_distance[:, 2]),
+            ],
+            dim=1,
+        ).clamp(max=settings.distance_clamp)
+        robot_parts += [nearest, rod_self.repeat_interleave(3, dim=1).unsqueeze(-1)]
+    robot_nodes = torch.cat(robot_parts, dim=-1)
+    environment_nodes = torch.nn.functional.one_hot(environment.kinds, len(KINDS)).to(dtype)
+
+    # Body edges: rigid offsets within each rod.
+    body_offset = positions[:, BODY_RECEIVERS] - positions[:, BODY_SENDERS]
+    body_edges = torch.cat([body_offset, contact.safe_norm(body_offset, keepdim=True)], dim=-1)
+
+    # Cable edges.
+    offset = positions[:, CABLE_RECEIVERS] - positions[:, CABLE_SENDERS]  # [B, 18, 3]
+    length = contact.safe_norm(offset, keepdim=True)
+    direction = offset / length
+    relative_velocity = velocities[:, CABLE_RECEIVERS] - velocities[:, CABLE_SENDERS]
+    stretch_rate = (relative_velocity * direction).sum(-1, keepdim=True)
+    rest = (
+        torch.cat([state.rest_lengths, passive_rest_lengths.to(dtype).expand(batch, 3)], dim=1)
+        .repeat(1, 2)
+        .unsqueeze(-1)
+    )
+    cable_stiffness = stiffness.to(dtype).repeat(2).expand(batch, 18).unsqueeze(-1)
+    commands = torch.cat([state.command_history, future_commands], dim=1)  # [B, C + h, 6]
+    per_cable = torch.zeros(batch, NUM_CABLES, commands.shape[1], dtype=dtype, device=device)
+    per_cable[:, :NUM_ACTUATED] = commands.transpose(1, 2)
+    cable_edges = torch.cat(
+        [
+            direction,
+            length,
+            rest,
+            length - rest,
+            stretch_rate,
+            cable_stiffness,
+            per_cable.repeat(1, 2, 1),
+        ],
+        dim=-1,
+    )
+    return Graph(
+        robot_nodes=robot_nodes,
+        environment_nodes=environment_nodes,
+        body_edges=body_edges,
+        cable_edges=cable_edges,
+        contact_edges=contact_edges,
+        contact_mask=contact_mask,
+        self_edges=self_edges,
+        self_mask=self_mask,
+    )

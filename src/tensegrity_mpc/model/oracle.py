@@ -1,0 +1,81 @@
+"""The MuJoCo oracle: the true simulator as a batched dynamics, from full states.
+
+Implements the same ``rollout`` contract as the GNN (end caps ``[M, T, 6, 3]``, rest
+lengths ``[M, T, 6]``), with MuJoCo's multi-threaded ``rollout`` module. It needs the
+full MuJoCo state (``TensegritySim.physics_state()``), which the real robot never has:
+it is an upper bound for comparisons, not a deployable model.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import torch
+from mujoco import rollout as mujoco_rollout
+
+from tensegrity_mpc.courses import Course
+from tensegrity_mpc.model.dynamics import Prediction
+from tensegrity_mpc.robot import NUM_RODS, RobotParameters
+from tensegrity_mpc.sim.simulator import PHYSICS_STATE, TensegritySim
+
+FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+class MujocoOracle:
+    """Rolls the simulator of ``course`` out from recorded physics states."""
+
+    def __init__(
+        self, course: Course, params: RobotParameters | None = None, threads: int = 2
+    ) -> None:
+        self.sim = TensegritySim(course, params=params, settle_time=0.0)
+        self.params = self.sim.params
+        self.model = self.sim.model
+        self.threads = threads
+        self._datas = [mujoco.MjData(self.model) for _ in range(threads)]
+        nq, nv = self.model.nq, self.model.nv
+        self._qpos = slice(1, 1 + nq)
+        self._act = slice(1 + nq + nv, 1 + nq + nv + self.model.na)
+
+    def full_states(self, physics_states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Our recorded states ``[M, S]`` -> MuJoCo full-physics states and warm starts."""
+        data = self.sim.data
+        full, warm = [], []
+        for state in np.atleast_2d(physics_states):
+            mujoco.mj_setState(self.model, data, state, PHYSICS_STATE)
+            vector = np.empty(mujoco.mj_stateSize(self.model, FULL))
+            mujoco.mj_getState(self.model, data, vector, FULL)
+            full.append(vector)
+            warm.append(data.qacc_warmstart.copy())
+        return np.array(full), np.array(warm)
+
+    def rollout(
+        self, physics_states: np.ndarray, controls: np.ndarray | torch.Tensor
+    ) -> Prediction:
+        """``physics_states`` ``[M, S]`` (or ``[S]``), ``controls`` ``[M, T, 6]`` in [-1, 1]."""
+        controls = np.asarray(controls.cpu() if isinstance(controls, torch.Tensor) else controls)
+        batch, steps, _ = controls.shape
+        states = np.atleast_2d(physics_states)
+        if states.shape[0] == 1 and batch > 1:
+            states = np.repeat(states, batch, axis=0)
+        initial, warm = self.full_states(states)
+        substeps = self.params.substeps
+        ctrl = -np.clip(controls, -1.0, 1.0) * self.params.max_cable_speed
+        ctrl = np.repeat(ctrl, substeps, axis=1)  # one row per physics step
+        output, _ = mujoco_rollout.rollout(
+            self.model, self._datas, initial, ctrl, initial_warmstart=warm, persistent_pool=False
+        )
+        sampled = output[:, substeps - 1 :: substeps]  # the state after each control period
+        qpos = sampled[..., self._qpos].reshape(batch, steps, NUM_RODS, 7)
+        end_caps = end_caps_from_qpos(qpos, self.params.rod_length)
+        rest = sampled[..., self._act]
+        return Prediction(end_caps=torch.from_numpy(end_caps), rest_lengths=torch.from_numpy(rest))
+
+
+def end_caps_from_qpos(qpos: np.ndarray, rod_length: float) -> np.ndarray:
+    """End caps ``[..., 6, 3]`` from free-joint poses ``[..., 3, 7]`` (position, quaternion)."""
+    w, x, y, z = (qpos[..., 3 + i] for i in range(4))
+    axis = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
+    half = 0.5 * rod_length * axis
+    centre = qpos[..., :3]
+    caps = np.stack([centre - half, centre + half], axis=-2)  # [..., 3, 2, 3]
+    return caps.reshape(*qpos.shape[:-2], 6, 3)

@@ -1,0 +1,340 @@
+"""Training the GNN on multi-step rollouts: ``tensegrity-mpc train``.
+
+Each optimiser step samples windows from the training episodes, turns robot and
+environment together by a random angle about z, adds noise to the input positions, and
+rolls the model out for the curriculum's number of calls (``h`` steps each) from the
+observed belief. The loss, summed over calls, is the MSE of the normalised velocity
+changes plus ``rest_weight`` times that of the normalised rest-length changes plus
+``position_weight`` times the squared position error in centimetres. Targets are taken
+relative to the model's own input state, so later calls learn to undo earlier drift.
+
+Every ``validate_every`` steps a 2 s rollout error on validation episodes (split by
+episode) is measured; ``best.pt`` keeps the best, ``latest.pt`` the latest (with the
+optimiser, for ``--resume``). Batches are drawn from ``(seed, step)``, so a resumed run
+continues exactly as an uninterrupted one would.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from tensegrity_mpc.courses import Course
+from tensegrity_mpc.data.windows import TrajectoryDataset
+from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.io import write_text_atomic
+from tensegrity_mpc.model.checkpoint import read_checkpoint, save_checkpoint
+from tensegrity_mpc.model.config import TrainConfig
+from tensegrity_mpc.model.dynamics import GNNModel, state_from_history
+from tensegrity_mpc.model.environment import (
+    EnvironmentTensors,
+    environment_tensors,
+    stack_environments,
+)
+from tensegrity_mpc.model.graph import RobotState
+from tensegrity_mpc.model.metrics import horizon_errors
+from tensegrity_mpc.provenance import provenance, robot_parameters_dict
+from tensegrity_mpc.robot import RobotParameters
+
+POSITION_SCALE = 0.01  # m: the position loss is in units of this
+
+
+@dataclass
+class Batch:
+    state: RobotState
+    true_end_caps: torch.Tensor  # [B, 6, 3] at the start, noise-free
+    future_commands: torch.Tensor  # [B, T, 6]
+    future_end_caps: torch.Tensor  # [B, T, 6, 3]
+    future_rest_lengths: torch.Tensor  # [B, T, 6]
+    environment: EnvironmentTensors
+    episodes: list[str]
+
+
+def _rotation_matrices(angles: np.ndarray) -> np.ndarray:
+    c, s = np.cos(angles), np.sin(angles)
+    rotation = np.zeros((len(angles), 3, 3))
+    rotation[:, 0, 0], rotation[:, 0, 1], rotation[:, 1, 0], rotation[:, 1, 1] = c, -s, s, c
+    rotation[:, 2, 2] = 1.0
+    return rotation
+
+
+class WindowSampler:
+    """Draws training or validation batches from a set of episodes."""
+
+    def __init__(
+        self,
+        dataset: TrajectoryDataset,
+        episode_ids: list[int],
+        config: TrainConfig,
+        params: RobotParameters,
+        surfaces: int,
+    ) -> None:
+        self.dataset, self.episode_ids, self.config, self.params = (
+            dataset,
+            episode_ids,
+            config,
+            params,
+        )
+        self.history = max(2, config.model.command_history)
+        self._indices: dict[int, np.ndarray] = {}
+        self.environments = {
+            i: environment_tensors(
+                Course.model_validate(dataset.episodes[i].course),
+                flat_ground_only=config.model.flat_ground_only,
+                surfaces=surfaces,
+            ).to("cpu", torch.float32)
+            for i in episode_ids
+        }
+
+    def index(self, steps: int) -> np.ndarray:
+        if steps not in self._indices:
+            self._indices[steps] = self.dataset.window_index(self.episode_ids, self.history, steps)
+            if len(self._indices[steps]) == 0:
+                raise UserError(f"no episode is long enough for {steps} step windows")
+        return self._indices[steps]
+
+    def batch(
+        self, rows: np.ndarray, steps: int, rng: np.random.Generator | None, noise: float
+    ) -> Batch:
+        arrays = self.dataset.batch(rows, self.history, steps)
+        history_caps = arrays["history_end_caps"][:, -2:]
+        future_caps = arrays["future_end_caps"]
+        environment = stack_environments([self.environments[int(e)] for e in rows[:, 0]])
+        if rng is not None and self.config.rotation_augmentation:
+            rotation = _rotation_matrices(rng.uniform(-np.pi, np.pi, len(rows)))
+            history_caps = np.einsum("bij,bknj->bkni", rotation, history_caps)
+            future_caps = np.einsum("bij,bknj->bkni", rotation, future_caps)
+            environment = environment.rotated_about_z(torch.from_numpy(rotation).float())
+        true_start = history_caps[:, -1].copy()
+        if rng is not None and noise > 0:
+            history_caps = history_caps + rng.normal(0.0, noise, history_caps.shape)
+        h = self.config.model
+        state = state_from_history(
+            history_caps,
+            arrays["history_rest_lengths"][:, -1],
+            arrays["history_commands"],
+            h.command_history,
+            self.params.control_period,
+        )
+        return Batch(
+            state=state,
+            true_end_caps=torch.as_tensor(true_start, dtype=torch.float32),
+            future_commands=torch.as_tensor(arrays["future_commands"], dtype=torch.float32),
+            future_end_caps=torch.as_tensor(future_caps, dtype=torch.float32),
+            future_rest_lengths=torch.as_tensor(arrays["future_rest_lengths"], dtype=torch.float32),
+            environment=environment,
+            episodes=sorted({self.dataset.episodes[int(e)].name for e in rows[:, 0]}),
+        )
+
+    def random_batch(self, rng: np.random.Generator, calls: int) -> Batch:
+        steps = calls * self.config.model.horizon
+        index = self.index(steps)
+        rows = index[rng.integers(len(index), size=self.config.batch_size)]
+        return self.batch(rows, steps, rng, self.config.input_noise)
+
+
+def targets_for_call(
+    batch: Batch, call: int, horizon: int, input_state: RobotState, dt: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """True velocity changes ``[B, h, 6, 3]``, rest changes ``[B, h, 6]`` and positions
+    ``[B, h, 6, 3]`` for call ``call``, relative to the model's input state."""
+    window = slice(call * horizon, (call + 1) * horizon)
+    positions = batch.future_end_caps[:, window]
+    previous = batch.true_end_caps if call == 0 else batch.future_end_caps[:, call * horizon - 1]
+    all_positions = torch.cat([previous.unsqueeze(1), positions], dim=1)
+    velocities = (all_positions[:, 1:] - all_positions[:, :-1]) / dt
+    with_input = torch.cat([input_state.velocities.unsqueeze(1), velocities], dim=1)
+    velocity_change = with_input[:, 1:] - with_input[:, :-1]
+    rest = batch.future_rest_lengths[:, window]
+    with_rest = torch.cat([input_state.rest_lengths.unsqueeze(1), rest], dim=1)
+    rest_change = with_rest[:, 1:] - with_rest[:, :-1]
+    return velocity_change, rest_change, positions
+
+
+def rollout_loss(model: GNNModel, batch: Batch, calls: int, config: TrainConfig) -> torch.Tensor:
+    h = model.horizon
+    state = batch.state
+    total = batch.state.end_caps.new_zeros(())
+    for call in range(calls):
+        output = model.step(
+            state, batch.future_commands[:, call * h : (call + 1) * h], batch.environment
+        )
+        velocity_change, rest_change, positions = targets_for_call(batch, call, h, state, model.dt)
+        velocity_target = model.normalizers["velocity_change"](velocity_change)
+        rest_target = model.normalizers["rest_change"](rest_change.unsqueeze(-1)).squeeze(-1)
+        total = total + ((output.velocity_change - velocity_target) ** 2).mean()
+        total = total + config.rest_weight * ((output.rest_change - rest_target) ** 2).mean()
+        position_error = ((output.end_caps - positions) / POSITION_SCALE) ** 2
+        total = total + config.position_weight * position_error.mean()
+        state = output.state
+    return total / calls
+
+
+def accumulate_normalizers(model: GNNModel, sampler: WindowSampler, config: TrainConfig) -> None:
+    """One pass over ``normalizer_batches`` batches into the normalisers' statistics."""
+    rng = np.random.default_rng([config.seed, 10**9])
+    for _ in range(config.normalizer_batches):
+        batch = sampler.random_batch(rng, calls=1)
+        h = model.horizon
+        graph = model.graph(batch.state, batch.future_commands[:, :h], batch.environment)
+        model.accumulate_statistics(graph)
+        velocity_change, rest_change, _ = targets_for_call(batch, 0, h, batch.state, model.dt)
+        model.normalizers["velocity_change"].accumulate(velocity_change)
+        model.normalizers["rest_change"].accumulate(rest_change.unsqueeze(-1))
+
+
+@torch.no_grad()
+def validation_errors(
+    model: GNNModel, sampler: WindowSampler, rows: np.ndarray, steps: int, chunk: int = 64
+) -> tuple[float, float]:
+    """Mean ``e_pos`` (m) and ``e_rot`` (rad) over ``steps``-step rollouts from ``rows``."""
+    e_pos, e_rot, count = 0.0, 0.0, 0
+    for start in range(0, len(rows), chunk):
+        part = rows[start : start + chunk]
+        batch = sampler.batch(part, steps, None, 0.0)
+        prediction = model.rollout(batch.state, batch.future_commands, batch.environment)
+        position, rotation = horizon_errors(
+            prediction.end_caps, batch.future_end_caps, model.params.rod_length
+        )
+        e_pos += float(position.mean()) * len(part)
+        e_rot += float(rotation.mean()) * len(part)
+        count += len(part)
+    return e_pos / count, e_rot / count
+
+
+def calls_at(config: TrainConfig, step: int) -> int:
+    for stage in config.curriculum:
+        if step < stage.until_step:
+            return stage.calls
+    return config.curriculum[-1].calls
+
+
+def learning_rate_at(config: TrainConfig, step: int) -> float:
+    fraction = min(1.0, step / max(1, config.steps))
+    return config.learning_rate * (config.final_learning_rate / config.learning_rate) ** fraction
+
+
+def train(
+    dataset_folders: list[Path],
+    config: TrainConfig,
+    out: Path,
+    resume: bool = False,
+    skip_corrupt: bool = False,
+    progress: Callable[[int, int, float, dict], None] | None = None,
+) -> dict:
+    """Train (or resume) into ``out``; returns the final summary."""
+    out = Path(out)
+    latest_path, best_path = out / "latest.pt", out / "best.pt"
+    if out.exists() and not out.is_dir():
+        raise UserError(f"output {out} is a file")
+    if resume and not latest_path.exists():
+        raise UserError(f"--resume: {latest_path} does not exist")
+    if not resume and latest_path.exists():
+        raise UserError(f"output {out} holds a training run; use --resume or a new folder")
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    params = RobotParameters()
+    dataset = TrajectoryDataset(dataset_folders, skip_corrupt=skip_corrupt)
+    training_ids, validation_ids = dataset.split(config.validation_fraction, config.seed)
+    if not validation_ids:
+        validation_ids = training_ids
+    surfaces = 1
+    if not config.model.flat_ground_only:
+        surfaces = max(1 + len(episode.course.get("boxes", [])) for episode in dataset.episodes)
+    train_sampler = WindowSampler(dataset, training_ids, config, params, surfaces)
+    validation_sampler = WindowSampler(dataset, validation_ids, config, params, surfaces)
+    selection_steps = round(config.selection_horizon / params.control_period)
+    validation_index = validation_sampler.index(selection_steps)
+    validation_rows = validation_index[
+        np.random.default_rng([config.seed, 7]).choice(
+            len(validation_index),
+            size=min(config.validation_windows, len(validation_index)),
+            replace=False,
+        )
+    ]
+    torch.manual_seed(config.seed)
+    model = GNNModel(config.model, params)
+    optimizer = torch.optim.Adam(
+        model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
+    )
+    step, best, history = 0, {"e_pos": math.inf, "e_rot": math.inf, "step": -1}, []
+    if resume:
+        payload = read_checkpoint(latest_path)
+        stored = TrainConfig.model_validate(payload["train_config"])
+        if stored != config:
+            raise UserError(f"--resume: {latest_path} was trained with another config")
+        model.load_state_dict(payload["state_dict"])
+        optimizer.load_state_dict(payload["optimizer"])
+        step, best, history = payload["step"], payload["best"], payload["history"]
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        accumulate_normalizers(model, train_sampler, config)
+    manifests = [manifest.model_dump(mode="json") for manifest in dataset.manifests]
+    base_payload = {
+        "train_config": config.model_dump(mode="json"),
+        "robot_parameters": robot_parameters_dict(params),
+        "datasets": [str(folder) for folder in dataset_folders],
+        "dataset_manifests": manifests,
+        "provenance": provenance(params),
+        "split": {"training": len(training_ids), "validation": len(validation_ids)},
+    }
+
+    def checkpoint(path: Path) -> None:
+        save_checkpoint(
+            path,
+            dict(
+                base_payload,
+                state_dict=model.state_dict(),
+                optimizer=optimizer.state_dict(),
+                step=step,
+                best=best,
+                history=history,
+            ),
+        )
+
+    model.train()
+    running = None
+    while step < config.steps:
+        rng = np.random.default_rng([config.seed, step])
+        calls = calls_at(config, step)
+        batch = train_sampler.random_batch(rng, calls)
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate_at(config, step)
+        loss = rollout_loss(model, batch, calls, config)
+        if not torch.isfinite(loss):
+            names = ", ".join(batch.episodes[:4]) + (", ..." if len(batch.episodes) > 4 else "")
+            raise UserError(
+                f"training stopped: the loss is {loss.item()} at step {step} "
+                f"(episodes {names}); the last good checkpoint {latest_path} is left as it was"
+            )
+        optimizer.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+        optimizer.step()
+        step += 1
+        value = loss.item()
+        running = value if running is None else 0.98 * running + 0.02 * value
+        record = {"step": step, "loss": running, "calls": calls}
+        if step % config.validate_every == 0 or step == config.steps:
+            model.eval()
+            e_pos, e_rot = validation_errors(
+                model, validation_sampler, validation_rows, selection_steps
+            )
+            model.train()
+            record.update(validation_e_pos=e_pos, validation_e_rot=e_rot)
+            history.append(record)
+            if e_pos < best["e_pos"]:
+                best = {"e_pos": e_pos, "e_rot": e_rot, "step": step}
+                checkpoint(best_path)
+            checkpoint(latest_path)
+            write_text_atomic(out / "history.json", json.dumps(history, indent=1) + "\n")
+        if progress is not None:
+            progress(step, config.steps, running, record)
+    summary = {"steps": step, "best": best, "history": history[-1] if history else None}
+    return summary

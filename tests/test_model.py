@@ -1,0 +1,402 @@
+"""The GNN: graph features, message passing, batched rollouts, training, checkpoints."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from tensegrity_mpc.courses import load_course
+from tensegrity_mpc.data.collect import collect
+from tensegrity_mpc.data.manifest import CollectionSettings
+from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.model import train as train_module
+from tensegrity_mpc.model.checkpoint import load_model, read_checkpoint, save_checkpoint
+from tensegrity_mpc.model.config import VARIANTS, ModelConfig, TrainConfig, load_train_config
+from tensegrity_mpc.model.dynamics import GNNModel, rigid_rods, state_from_history
+from tensegrity_mpc.model.environment import environment_tensors
+from tensegrity_mpc.model.evaluate import evaluate_models, write_evaluation
+from tensegrity_mpc.model.graph import build_graph
+from tensegrity_mpc.model.oracle import MujocoOracle
+from tensegrity_mpc.model.train import train
+from tensegrity_mpc.robot import RobotParameters
+from tensegrity_mpc.sim import TensegritySim
+
+TINY_MODEL = {"latent": 8, "message_passing_steps": 2, "horizon": 5, "command_history": 3}
+
+
+def tiny_config(**changes) -> TrainConfig:
+    values = dict(
+        model=TINY_MODEL,
+        steps=4,
+        batch_size=4,
+        validate_every=2,
+        normalizer_batches=2,
+        validation_windows=4,
+        selection_horizon=0.2,
+        validation_fraction=0.5,
+        curriculum=[{"until_step": 2, "calls": 1}, {"until_step": 100, "calls": 2}],
+    )
+    values.update(changes)
+    return TrainConfig.model_validate(values)
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("gnn") / "data"
+    collect(
+        CollectionSettings(
+            controller="primitives",
+            courses=["flat_obstacles", "incline"],
+            episodes=2,
+            seed=3,
+            episode_duration=2.0,
+            end_cap_noise=0.0,
+            rest_length_noise=0.0,
+        ),
+        out,
+    )
+    return out
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_dataset, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("gnn") / "run"
+    train([tiny_dataset], tiny_config(), out)
+    return out
+
+
+def _state_and_environment(course_name: str = "flat_obstacles", batch: int = 3):
+    course = load_course(course_name)
+    sim = TensegritySim(course, seed=0)
+    first = sim.reset()
+    rng = np.random.default_rng(0)
+    second = sim.step(rng.uniform(-1, 1, 6))
+    caps = np.stack([first.end_caps, second.end_caps])[None].repeat(batch, 0)
+    caps = caps + rng.normal(0, 0.002, caps.shape)  # the samples differ a little
+    state = state_from_history(
+        caps,
+        np.repeat(second.rest_lengths[None], batch, 0),
+        rng.uniform(-1, 1, (batch, 3, 6)),
+        3,
+        0.01,
+        dtype=torch.float64,
+    )
+    environment = environment_tensors(course).to("cpu", torch.float64).expand(batch)
+    return state, environment
+
+
+def test_variants_set_the_contact_flags():
+    for name, flags in VARIANTS.items():
+        config = TrainConfig(variant=name)
+        assert {key: getattr(config.model, key) for key in flags} == flags
+    assert TrainConfig(variant="flat_ground").model.flat_ground_only
+    with pytest.raises(ValueError, match="unknown variant"):
+        TrainConfig(variant="magic")
+
+
+def test_the_graph_has_fixed_shapes_and_masked_contacts():
+    state, environment = _state_and_environment()
+    settings = ModelConfig(**TINY_MODEL).graph_settings()
+    params = RobotParameters()
+    graph = build_graph(
+        state,
+        torch.zeros(3, 5, 6, dtype=torch.float64),
+        environment,
+        settings,
+        params.rod_radius,
+        params.end_cap_radius,
+        torch.from_numpy(params.passive_rest_lengths()),
+        torch.ones(9, dtype=torch.float64),
+    )
+    surfaces = environment.count
+    assert graph.robot_nodes.shape[:2] == (3, 9)
+    assert graph.body_edges.shape[:2] == (3, 18) and graph.cable_edges.shape[:2] == (3, 18)
+    assert graph.contact_edges.shape[:2] == (3, 9 * surfaces)
+    assert graph.self_edges.shape[:2] == (3, 6)
+    # The robot rests on the floor: three end caps touch the plane (surface 0).
+    ground = graph.contact_mask[:, :9]
+    assert ground.sum(dim=1).min() >= 3
+    # Far from the walls: no wall contacts.
+    assert not graph.contact_mask[:, 9:].any()
+
+
+def test_message_passing_updates_node_and_edge_latents():
+    torch.manual_seed(0)
+    model = GNNModel(ModelConfig(**TINY_MODEL), RobotParameters()).double()
+    state, environment = _state_and_environment()
+    graph = model.graph(state, torch.zeros(3, 5, 6, dtype=torch.float64), environment)
+    n = model.normalizers
+    trace: list = []
+    model.network(
+        n["robot_nodes"](graph.robot_nodes),
+        graph.environment_nodes,
+        {
+            "body": graph.body_edges,
+            "cable": graph.cable_edges,
+            "contact": graph.contact_edges,
+            "self": graph.self_edges,
+        },
+        {"contact": graph.contact_mask, "self": graph.self_mask},
+        trace=trace,
+    )
+    assert len(trace) == 1 + model.config.message_passing_steps
+    for before, after in itertools.pairwise(trace):
+        for key in ("nodes", "body", "cable", "contact", "self"):
+            assert not torch.allclose(before[key], after[key]), key
+
+
+def test_contact_features_reach_the_prediction():
+    """The same robot lifted 0.3 m off the floor loses its contacts: the output changes."""
+    torch.manual_seed(0)
+    model = GNNModel(ModelConfig(**TINY_MODEL), RobotParameters()).double()
+    state, environment = _state_and_environment()
+    commands = torch.zeros(3, 5, 6, dtype=torch.float64)
+    base = model.step(state, commands, environment).velocity_change
+    lift = torch.tensor([0, 0, 0.3], dtype=torch.float64)
+    high = type(state)(
+        end_caps=state.end_caps + lift,
+        velocities=state.velocities,
+        rest_lengths=state.rest_lengths,
+        command_history=state.command_history,
+    )
+    assert not torch.allclose(model.step(high, commands, environment).velocity_change, base)
+    # Translating robot and environment together in the plane changes nothing.
+    shift = torch.tensor([0.2, -0.1, 0.0], dtype=torch.float64)
+    moved_state = type(state)(
+        end_caps=state.end_caps + shift,
+        velocities=state.velocities,
+        rest_lengths=state.rest_lengths,
+        command_history=state.command_history,
+    )
+    moved_environment = type(environment)(
+        kinds=environment.kinds,
+        centers=environment.centers + shift,
+        rotations=environment.rotations,
+        half_sizes=environment.half_sizes,
+        mask=environment.mask,
+    )
+    torch.testing.assert_close(
+        model.step(moved_state, commands, moved_environment).velocity_change, base
+    )
+
+
+def test_batched_rollout_equals_rolling_each_sample_alone():
+    torch.manual_seed(1)
+    model = GNNModel(ModelConfig(**TINY_MODEL), RobotParameters()).double()
+    state, environment = _state_and_environment()
+    controls = torch.rand(3, 17, 6, dtype=torch.float64) * 2 - 1
+    with torch.no_grad():
+        batched = model.rollout(state, controls, environment)
+        assert batched.end_caps.shape == (3, 17, 6, 3) and batched.rest_lengths.shape == (3, 17, 6)
+        for i in range(3):
+            single_state = type(state)(
+                end_caps=state.end_caps[i : i + 1],
+                velocities=state.velocities[i : i + 1],
+                rest_lengths=state.rest_lengths[i : i + 1],
+                command_history=state.command_history[i : i + 1],
+            )
+            single_environment = (
+                environment_tensors(load_course("flat_obstacles"))
+                .to("cpu", torch.float64)
+                .expand(1)
+            )
+            alone = model.rollout(single_state, controls[i : i + 1], single_environment)
+            torch.testing.assert_close(alone.end_caps[0], batched.end_caps[i], atol=1e-10, rtol=0)
+
+
+def test_rollouts_keep_rods_rigid():
+    torch.manual_seed(2)
+    model = GNNModel(ModelConfig(**TINY_MODEL), RobotParameters()).double()
+    state, environment = _state_and_environment()
+    with torch.no_grad():
+        caps = model.rollout(
+            state, torch.zeros(3, 10, 6, dtype=torch.float64), environment
+        ).end_caps
+    lengths = (caps[..., 1::2, :] - caps[..., 0::2, :]).norm(dim=-1)
+    torch.testing.assert_close(lengths, torch.full_like(lengths, 0.33))
+    caps = torch.randn(4, 6, 3, dtype=torch.float64)
+    fixed = rigid_rods(caps, 0.33)
+    torch.testing.assert_close(fixed[:, 0::2] + fixed[:, 1::2], caps[:, 0::2] + caps[:, 1::2])
+
+
+def test_the_mujoco_oracle_reproduces_the_simulator():
+    course = load_course("flat")
+    sim = TensegritySim(course, seed=0)
+    sim.reset()
+    start = sim.physics_state()
+    controls = np.random.default_rng(0).uniform(-1, 1, (2, 30, 6))
+    truth = []
+    for sample in controls:
+        sim.set_physics_state(start)
+        truth.append([sim.step(u).end_caps for u in sample])
+    prediction = MujocoOracle(course).rollout(start, controls)
+    assert prediction.end_caps.shape == (2, 30, 6, 3)
+    np.testing.assert_allclose(prediction.end_caps.numpy(), np.array(truth), atol=1e-9)
+
+
+def test_training_writes_checkpoints_with_provenance(trained: Path, tiny_dataset: Path):
+    payload = read_checkpoint(trained / "best.pt")
+    assert payload["step"] >= 2 and np.isfinite(payload["best"]["e_pos"])
+    assert payload["dataset_manifests"][0]["settings"]["controller"] == "primitives"
+    assert payload["robot_parameters"]["rod_length"] == 0.33
+    assert "optimizer" in payload and payload["train_config"]["model"]["latent"] == 8
+    model, _ = load_model(trained / "best.pt")
+    counts = model.normalizers["velocity_change"].count
+    assert counts > 0, "normaliser statistics are saved in the checkpoint"
+    history = json.loads((trained / "history.json").read_text())
+    assert history[-1]["step"] == 4
+
+
+def test_resume_continues_exactly(tiny_dataset: Path, tmp_path: Path):
+    straight = tmp_path / "straight"
+    train([tiny_dataset], tiny_config(), straight)
+    split = tmp_path / "split"
+
+    def stop_after_two(step, total, loss, record):
+        if step == 2:
+            raise KeyboardInterrupt  # killed right after the step-2 checkpoint
+
+    with pytest.raises(KeyboardInterrupt):
+        train([tiny_dataset], tiny_config(), split, progress=stop_after_two)
+    assert read_checkpoint(split / "latest.pt")["step"] == 2
+    train([tiny_dataset], tiny_config(), split, resume=True)
+    first = read_checkpoint(straight / "latest.pt")["state_dict"]
+    second = read_checkpoint(split / "latest.pt")["state_dict"]
+    for key in first:
+        torch.testing.assert_close(first[key], second[key], atol=1e-6, rtol=1e-5)
+
+
+def test_a_nan_loss_stops_training_and_keeps_the_last_good_checkpoint(
+    tiny_dataset: Path, tmp_path: Path, monkeypatch
+):
+    out = tmp_path / "nan"
+    original = train_module.rollout_loss
+    calls = {"count": 0}
+
+    def poisoned(*args, **kwargs):
+        calls["count"] += 1
+        loss = original(*args, **kwargs)
+        return loss * float("nan") if calls["count"] == 3 else loss
+
+    monkeypatch.setattr(train_module, "rollout_loss", poisoned)
+    with pytest.raises(UserError, match=r"loss is nan at step 2 \(episodes data/episode-"):
+        train([tiny_dataset], tiny_config(), out)
+    assert read_checkpoint(out / "latest.pt")["step"] == 2
+
+
+def test_bad_checkpoints_are_refused(trained: Path, tmp_path: Path):
+    with pytest.raises(UserError, match="no such file"):
+        load_model(tmp_path / "missing.pt")
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(UserError, match="unreadable"):
+        load_model(garbage)
+    payload = read_checkpoint(trained / "best.pt")
+    other = dict(payload, robot_parameters=dict(payload["robot_parameters"], rod_length=0.3))
+    save_checkpoint(tmp_path / "other.pt", other)
+    with pytest.raises(UserError, match=r"trained for other robot parameters \(rod_length\)"):
+        load_model(tmp_path / "other.pt")
+    broken = dict(payload, train_config=dict(payload["train_config"], model={"latent": 16}))
+    save_checkpoint(tmp_path / "broken.pt", broken)
+    with pytest.raises(UserError, match="its model cannot be built"):
+        load_model(tmp_path / "broken.pt")
+
+
+def test_bad_training_input_is_refused(tmp_path: Path):
+    config = tmp_path / "train.toml"
+    config.write_text("steps = 10\nlearning_rat = 0.1\n")
+    with pytest.raises(UserError, match="field 'learning_rat': unknown key"):
+        load_train_config(config)
+    with pytest.raises(UserError, match=r"no manifest\.json"):
+        train([tmp_path], tiny_config(), tmp_path / "out")
+
+
+def test_train_and_evaluate_on_the_cli(tiny_dataset: Path, trained: Path, tmp_path: Path):
+    config = tmp_path / "tiny.toml"
+    config.write_text(
+        "steps = 2\nbatch_size = 4\nvalidate_every = 1\nnormalizer_batches = 1\n"
+        "validation_windows = 2\nselection_horizon = 0.2\nvalidation_fraction = 0.5\n"
+        "[model]\nlatent = 8\nmessage_passing_steps = 1\nhorizon = 5\ncommand_history = 3\n"
+    )
+    run = tmp_path / "run"
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tensegrity_mpc",
+            "train",
+            str(tiny_dataset),
+            "--config",
+            str(config),
+            "--variant",
+            "edges_only",
+            "--out",
+            str(run),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    assert (run / "best.pt").exists() and "best validation 2 s rollout" in result.stdout
+    again = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tensegrity_mpc",
+            "train",
+            str(tiny_dataset),
+            "--config",
+            str(config),
+            "--out",
+            str(run),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert again.returncode == 2 and "holds a training run" in again.stderr
+    evaluation = tmp_path / "evaluation"
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tensegrity_mpc",
+            "evaluate-model",
+            "--model",
+            f"full={trained / 'best.pt'}",
+            "--model",
+            f"edges={run / 'best.pt'}",
+            "--data",
+            str(tiny_dataset),
+            "--starts",
+            "2",
+            "--horizon",
+            "0.3",
+            "--out",
+            str(evaluation),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    results = json.loads((evaluation / "evaluation.json").read_text())
+    assert set(results["models"]) == {"full", "edges", "stationary"}
+    assert set(results["courses"]) == {"flat_obstacles", "incline"}
+    assert len(results["models"]["full"]["courses"]["all"]["e_pos_curve"]) == 30
+    assert (evaluation / "error_vs_horizon.png").stat().st_size > 0
+    assert "| incline |" in (evaluation / "ablation.md").read_text()
+
+
+def test_evaluate_in_python(trained: Path, tiny_dataset: Path, tmp_path: Path):
+    results = evaluate_models({"tiny": trained / "best.pt"}, [tiny_dataset], starts=1, horizon=0.1)
+    paths = write_evaluation(results, tmp_path)
+    assert paths["csv"].read_text().startswith("model,course,windows,e_pos_m,e_rot_deg")
