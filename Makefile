@@ -25,8 +25,11 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
+# The main job: hybrid MPPI with the bundled GNN on the paper's incline course, with a
+# video; 300 s of simulated time (the course allows 600) keeps it within 10 minutes.
 demo: $(STAMP)
-	MUJOCO_GL=egl $(BIN)/tensegrity-mpc demo --out $(DEMO_OUT)
+	MUJOCO_GL=egl $(BIN)/tensegrity-mpc navigate --course incline --controller hybrid \
+		--seed 0 --time-limit 300 --video --out $(DEMO_OUT)
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
@@ -39,6 +42,7 @@ format: $(STAMP)
 
 benchmark: $(STAMP)
 	$(BIN)/python benchmarks/simulator_speed.py
+	$(BIN)/python benchmarks/rollout_speed.py
 
 clean:
 	rm -rf $(VENV) outputs .pytest_cache

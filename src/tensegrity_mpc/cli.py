@@ -400,6 +400,83 @@ def evaluate_model(
 
 @app.command()
 @user_errors_as_one_line
+def navigate(
+    course: Annotated[str, typer.Option(help="Course name or TOML path.")],
+    controller: Annotated[
+        str, typer.Option(help="hybrid, mppi, astar-wavefront, astar-reverse or oracle-mppi.")
+    ],
+    out: Annotated[Path, typer.Option(help="Folder for result.json, path.png, episode.mp4.")],
+    model: Annotated[Path | None, typer.Option(help="GNN checkpoint; default: bundled.")] = None,
+    seed: Annotated[int, typer.Option(help="Episode seed.")] = 0,
+    video: Annotated[bool, typer.Option(help="Also write episode.mp4.")] = False,
+    time_limit: Annotated[
+        float | None, typer.Option(help="Stop earlier than the course's limit (s).", min=0.01)
+    ] = None,
+    samples: Annotated[int, typer.Option(help="MPPI samples.", min=1)] = 128,
+) -> None:
+    """Run one navigation episode in MuJoCo."""
+    from tensegrity_mpc.control.navigation import MPPISettings
+    from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
+
+    if controller not in CONTROLLERS:
+        raise UserError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")
+    _check_output_folder(out)
+    line = {"text": ""}
+
+    def report(status: dict) -> None:
+        solve = f"{status['solve_ms']:.0f} ms/solve" if status["solve_ms"] else "-"
+        text = (
+            f"t {status['time']:7.1f} s  distance to goal {status['distance']:5.2f} m  "
+            f"{solve}  mode {status['mode']}"
+        )
+        if sys.stderr.isatty():
+            sys.stderr.write("\r" + text.ljust(len(line["text"])))
+            sys.stderr.flush()
+        line["text"] = text
+
+    result = run_episode(
+        course,
+        controller,
+        out,
+        model_path=model,
+        seed=seed,
+        video=video,
+        time_limit=time_limit,
+        settings=MPPISettings(samples=samples),
+        progress=report,
+    )
+    if sys.stderr.isatty():
+        sys.stderr.write("\n")
+    solve = result["median_solve_ms"]
+    typer.echo(
+        f"{'success' if result['success'] else 'failure'} ({result['end_reason']}) after "
+        f"{result['time']:.1f} s; path {result['path_length']:.2f} m; "
+        f"{result['final_distance_to_goal']:.2f} m from the goal; "
+        f"median solve {solve:.0f} ms"
+        if solve
+        else "no solves"
+    )
+    typer.echo(f"results in {out}")
+
+
+@app.command("export-model")
+@user_errors_as_one_line
+def export_model(
+    checkpoint: Annotated[Path, typer.Argument(help="A training checkpoint (best.pt).")],
+    out: Annotated[Path, typer.Option(help="Where to write the slim checkpoint.")],
+) -> None:
+    """Write a checkpoint without its optimiser state (for shipping a model)."""
+    from tensegrity_mpc.model.checkpoint import read_checkpoint, save_checkpoint
+
+    payload = read_checkpoint(checkpoint)
+    payload.pop("optimizer", None)
+    _check_writable_file(out)
+    save_checkpoint(out, payload)
+    typer.echo(f"{out}: {out.stat().st_size / 1e6:.2f} MB (step {payload['step']})")
+
+
+@app.command()
+@user_errors_as_one_line
 def robot() -> None:
     """Print every robot parameter with its unit and source, and the resting size."""
     from tensegrity_mpc.robot import RobotParameters

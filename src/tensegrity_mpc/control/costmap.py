@@ -1,0 +1,183 @@
+"""The obstacle-aware wavefront cost map (the paper's Algorithm 2).
+
+A grid over the course bounds; cells whose centre lies within the robot's footprint
+radius of a wall (or of a ceiling, for planners that cannot deform) are blocked; Dijkstra
+from the goal's cell over the 8-connected grid of free cells (any two free neighbours are
+joined, diagonals included, no corner-cutting rule), each step costing the distance
+between cell centres. ``values[iy, ix]`` is then metres to the goal (``inf`` where
+blocked or unreachable).
+
+With ``clearance_penalty`` > 0 each step costs ``length * (1 + clearance_penalty *
+exp(-d / CLEARANCE_SCALE))``, ``d`` the distance from the step's end to the nearest
+blocked cell: paths keep away from walls and the values are no longer pure metres.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from tensegrity_mpc.courses import Course
+from tensegrity_mpc.errors import UserError
+
+#: Footprint radius (m) by which obstacles are inflated: half the robot's resting width
+#: along its axis (0.325 m, see ``sim.rest_poses.resting_dimensions``), so that a robot
+#: whose CoM is on a free cell does not overlap a wall when its axis is across it.
+FOOTPRINT_RADIUS = 0.16
+CLEARANCE_SCALE = 0.1  # m
+NEIGHBOURS = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dy, dx) != (0, 0)]
+
+
+@dataclass
+class CostMap:
+    values: np.ndarray  # [ny, nx] m to the goal, inf where blocked or unreachable
+    origin: tuple[float, float]  # (x, y) of the centre of cell [0, 0] (m)
+    resolution: float  # m per cell
+    blocked: np.ndarray  # [ny, nx] bool
+
+    @classmethod
+    def from_course(
+        cls,
+        course: Course,
+        resolution: float,
+        clearance_penalty: float = 0.0,
+        block_ceilings: bool = False,
+        footprint_radius: float = FOOTPRINT_RADIUS,
+    ) -> CostMap:
+        """The wavefront of ``course``. Ceilings block only when ``block_ceilings``."""
+        if resolution <= 0:
+            raise ValueError("resolution must be > 0")
+        xmin, xmax, ymin, ymax = course.bounds
+        nx = math.floor((xmax - xmin) / resolution) + 1
+        ny = math.floor((ymax - ymin) / resolution) + 1
+        xs = xmin + resolution * np.arange(nx)
+        ys = ymin + resolution * np.arange(ny)
+        blocked = np.zeros((ny, nx), dtype=bool)
+        grid_x, grid_y = np.meshgrid(xs, ys)
+        points = np.stack([grid_x.ravel(), grid_y.ravel()], axis=1)
+        for box in course.boxes:
+            if box.kind == "wall" or (box.kind == "ceiling" and block_ceilings):
+                blocked |= _inside_inflated_footprint(points, box, footprint_radius).reshape(ny, nx)
+        cost_map = cls(np.full((ny, nx), np.inf), (float(xmin), float(ymin)), resolution, blocked)
+        goal = cost_map.cell_of(course.goal.x, course.goal.y)
+        if blocked[goal]:
+            raise UserError(f"course {course.name}: the goal is blocked on the cost map")
+        step_weight = np.ones((ny, nx))
+        if clearance_penalty > 0:
+            from scipy.ndimage import distance_transform_edt
+
+            clearance = distance_transform_edt(~blocked) * resolution
+            step_weight = 1.0 + clearance_penalty * np.exp(-clearance / CLEARANCE_SCALE)
+        cost_map.values = wavefront(blocked, goal, resolution, step_weight)
+        return cost_map
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.values.shape
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int]:
+        """``(iy, ix)`` of the cell whose centre is nearest to (x, y), clipped to the grid."""
+        ny, nx = self.values.shape
+        ix = int(np.clip(round((x - self.origin[0]) / self.resolution), 0, nx - 1))
+        iy = int(np.clip(round((y - self.origin[1]) / self.resolution), 0, ny - 1))
+        return iy, ix
+
+    def value_at(self, x: float, y: float) -> float:
+        return float(self.values[self.cell_of(x, y)])
+
+    def lookup(self, xy: torch.Tensor, blocked_value: float | None = None) -> torch.Tensor:
+        """Bilinear interpolation of the values at points ``[..., 2]`` (m) -> ``[...]``.
+
+        Outside the grid the nearest edge cell is used. A blocked or unreachable corner
+        makes the result ``inf``, unless ``blocked_value`` replaces those cells (useful as
+        a large, finite cost for sampling controllers).
+        """
+        values = self.values
+        if blocked_value is not None:
+            values = np.where(np.isfinite(values), values, blocked_value)
+        table = torch.as_tensor(values, dtype=xy.dtype, device=xy.device)
+        ny, nx = values.shape
+        fx = ((xy[..., 0] - self.origin[0]) / self.resolution).clamp(0, nx - 1)
+        fy = ((xy[..., 1] - self.origin[1]) / self.resolution).clamp(0, ny - 1)
+        x0 = fx.floor().long().clamp(max=nx - 2) if nx > 1 else fx.floor().long()
+        y0 = fy.floor().long().clamp(max=ny - 2) if ny > 1 else fy.floor().long()
+        x1, y1 = (x0 + 1).clamp(max=nx - 1), (y0 + 1).clamp(max=ny - 1)
+        wx, wy = fx - x0, fy - y0
+        v00, v01 = table[y0, x0], table[y0, x1]
+        v10, v11 = table[y1, x0], table[y1, x1]
+        top = v00 * (1 - wx) + v01 * wx
+        bottom = v10 * (1 - wx) + v11 * wx
+        result = top * (1 - wy) + bottom * wy
+        corners_finite = (
+            torch.isfinite(v00) & torch.isfinite(v01) & torch.isfinite(v10) & torch.isfinite(v11)
+        )
+        return torch.where(corners_finite, result, torch.full_like(result, math.inf))
+
+    def descent_direction(self, xy: np.ndarray, radius: float) -> np.ndarray:
+        """Unit vector from ``xy`` to the cheapest cell within the square of half-side
+        ``radius`` around it (Algorithm 1, lines 4-8); zero if that cell is ``xy``'s own."""
+        ny, nx = self.values.shape
+        iy, ix = self.cell_of(float(xy[0]), float(xy[1]))
+        span = max(1, round(radius / self.resolution))
+        y0, y1 = max(0, iy - span), min(ny, iy + span + 1)
+        x0, x1 = max(0, ix - span), min(nx, ix + span + 1)
+        window = self.values[y0:y1, x0:x1]
+        if not np.isfinite(window).any():
+            return np.zeros(2)
+        flat = int(np.argmin(np.where(np.isfinite(window), window, np.inf)))
+        wy, wx = divmod(flat, window.shape[1])
+        target = np.array(
+            [
+                self.origin[0] + (x0 + wx) * self.resolution,
+                self.origin[1] + (y0 + wy) * self.resolution,
+            ]
+        )
+        offset = target - np.asarray(xy, dtype=float)[:2]
+        length = float(np.linalg.norm(offset))
+        return offset / length if length > 1e-12 else np.zeros(2)
+
+
+def _inside_inflated_footprint(points: np.ndarray, box, radius: float) -> np.ndarray:
+    """Whether each ground point ``[N, 2]`` lies within ``radius`` of the box's footprint."""
+    from scipy.spatial import ConvexHull
+
+    corners = box.footprint_corners()
+    hull = corners[ConvexHull(corners).vertices]
+    inside = np.ones(len(points), dtype=bool)
+    distance = np.full(len(points), np.inf)
+    for index in range(len(hull)):
+        a, b = hull[index], hull[(index + 1) % len(hull)]
+        edge = b - a
+        # Counter-clockwise hull: a point is inside when left of every edge.
+        cross = edge[0] * (points[:, 1] - a[1]) - edge[1] * (points[:, 0] - a[0])
+        inside &= cross >= 0
+        t = np.clip(((points - a) @ edge) / (edge @ edge), 0.0, 1.0)
+        distance = np.minimum(distance, np.linalg.norm(points - (a + t[:, None] * edge), axis=1))
+    return inside | (distance <= radius)
+
+
+def wavefront(
+    blocked: np.ndarray, goal: tuple[int, int], resolution: float, step_weight: np.ndarray
+) -> np.ndarray:
+    """Dijkstra from ``goal`` over free cells, 8-connected; ``[ny, nx]`` costs."""
+    ny, nx = blocked.shape
+    values = np.full((ny, nx), np.inf)
+    values[goal] = 0.0
+    queue = [(0.0, goal[0], goal[1])]
+    lengths = {(dy, dx): resolution * math.hypot(dy, dx) for dy, dx in NEIGHBOURS}
+    while queue:
+        cost, iy, ix = heapq.heappop(queue)
+        if cost > values[iy, ix]:
+            continue
+        for dy, dx in NEIGHBOURS:
+            jy, jx = iy + dy, ix + dx
+            if 0 <= jy < ny and 0 <= jx < nx and not blocked[jy, jx]:
+                candidate = cost + lengths[dy, dx] * step_weight[jy, jx]
+                if candidate < values[jy, jx]:
+                    values[jy, jx] = candidate
+                    heapq.heappush(queue, (candidate, jy, jx))
+    return values

@@ -1,0 +1,180 @@
+"""Model predictive path integral control, generic: any batched dynamics and cost.
+
+``MPPI`` knows nothing of tensegrities. Shapes: ``nu`` controls; a plan of ``horizon``
+steps held on ``knots = horizon / knot_steps`` knots (piecewise constant); ``M =
+num_samples`` samples per solve.
+
+Each ``command(state)``:
+
+1. samples Gaussian noise ``[M, K, nu]`` (std ``noise_sigma``) around the warm-started
+   nominal knots; sample 0 is the nominal itself (noise-free);
+2. clamps the noisy knots to ``[u_min, u_max]`` and recomputes the noise from the
+   clamped values;
+3. rolls every sample out: ``dynamics(state, controls [M, T, nu]) -> states [M, T, ...]``;
+4. costs ``cost(states, controls) -> [M]`` plus the control cost
+   ``temperature * control_cost_weight * sum_k nominal_k^T Sigma^-1 noise_k``; a sample
+   whose cost is NaN or inf gets infinite cost and zero weight;
+5. weights ``w = exp(-(S - min S) / temperature)`` normalised (the paper's importance
+   weights with the minimum as baseline; ``temperature`` is the paper's beta), and moves
+   the nominal by the weighted noise;
+6. returns the plan ``[T, nu]``; the next call starts from it shifted by ``execute_steps``
+   (the tail repeats the last knot).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import torch
+
+Dynamics = Callable[[object, torch.Tensor], torch.Tensor]
+Cost = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+@dataclass
+class SolveInfo:
+    """What the last solve did (times in s)."""
+
+    costs: torch.Tensor  # [M]
+    weights: torch.Tensor  # [M]
+    best_cost: float
+    nominal_cost: float
+    diverged: int  # samples with NaN or inf cost
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def _as_vector(value: float | torch.Tensor, nu: int, device, dtype) -> torch.Tensor:
+    tensor = torch.as_tensor(value, dtype=dtype, device=device)
+    if tensor.ndim == 0:
+        tensor = tensor.expand(nu)
+    if tensor.shape != (nu,):
+        raise ValueError(f"expected a float or a [{nu}] tensor, got shape {tuple(tensor.shape)}")
+    return tensor.clone()
+
+
+class MPPI:
+    """Generic MPPI over batched dynamics (see the module docstring)."""
+
+    def __init__(
+        self,
+        dynamics: Dynamics,
+        cost: Cost,
+        nu: int,
+        horizon: int,
+        num_samples: int,
+        temperature: float,
+        noise_sigma: float | torch.Tensor,
+        u_min: float | torch.Tensor,
+        u_max: float | torch.Tensor,
+        execute_steps: int = 1,
+        knot_steps: int = 1,
+        control_cost_weight: float = 1.0,
+        seed: int = 0,
+        device: torch.device | str = "cpu",
+        dtype: torch.dtype = torch.float32,
+        initial_plan: torch.Tensor | None = None,
+    ) -> None:
+        if horizon < 1 or num_samples < 1 or nu < 1:
+            raise ValueError("horizon, num_samples and nu must be >= 1")
+        if horizon % knot_steps != 0:
+            raise ValueError("horizon must be a whole number of knots (knot_steps)")
+        if execute_steps % knot_steps != 0:
+            raise ValueError("execute_steps must be a whole number of knots")
+        if temperature <= 0:
+            raise ValueError("temperature must be > 0")
+        self.dynamics, self.cost = dynamics, cost
+        self.nu, self.horizon, self.num_samples = nu, horizon, num_samples
+        self.temperature, self.control_cost_weight = temperature, control_cost_weight
+        self.execute_steps, self.knot_steps = execute_steps, knot_steps
+        self.knots = horizon // knot_steps
+        self.device, self.dtype = torch.device(device), dtype
+        self.noise_sigma = _as_vector(noise_sigma, nu, self.device, dtype)
+        if torch.any(self.noise_sigma <= 0):
+            raise ValueError("noise_sigma must be > 0")
+        self.u_min = _as_vector(u_min, nu, self.device, dtype)
+        self.u_max = _as_vector(u_max, nu, self.device, dtype)
+        if torch.any(self.u_min > self.u_max):
+            raise ValueError("u_min must be <= u_max")
+        self.generator = torch.Generator(device=self.device).manual_seed(seed)
+        self.nominal = torch.zeros(self.knots, nu, device=self.device, dtype=dtype)
+        if initial_plan is not None:
+            self.nominal = self._to_knots(
+                torch.as_tensor(initial_plan, device=self.device, dtype=dtype)
+            )
+        self.nominal = self._clamp(self.nominal)
+        self.last: SolveInfo | None = None
+
+    def _clamp(self, controls: torch.Tensor) -> torch.Tensor:
+        return torch.maximum(torch.minimum(controls, self.u_max), self.u_min)
+
+    def _to_knots(self, plan: torch.Tensor) -> torch.Tensor:
+        if plan.shape != (self.horizon, self.nu):
+            raise ValueError(f"a plan is [{self.horizon}, {self.nu}], got {tuple(plan.shape)}")
+        return plan[:: self.knot_steps].clone()
+
+    def knots_to_steps(self, knots: torch.Tensor) -> torch.Tensor:
+        """``[..., K, nu]`` -> ``[..., T, nu]`` (piecewise constant)."""
+        return knots.repeat_interleave(self.knot_steps, dim=-2)
+
+    def reset(self, plan: torch.Tensor | None = None) -> None:
+        """Forget the warm start (zeros, or ``plan`` ``[T, nu]``)."""
+        self.nominal = (
+            torch.zeros_like(self.nominal) if plan is None else self._clamp(self._to_knots(plan))
+        )
+
+    def command(self, state: object) -> torch.Tensor:
+        """The optimised plan ``[T, nu]`` from ``state``; warm-starts the next call."""
+        timings: dict[str, float] = {}
+        begin = time.perf_counter()
+        noise = (
+            torch.randn(
+                self.num_samples,
+                self.knots,
+                self.nu,
+                generator=self.generator,
+                device=self.device,
+                dtype=self.dtype,
+            )
+            * self.noise_sigma
+        )
+        noise[0] = 0.0  # keep the nominal among the candidates
+        samples = self._clamp(self.nominal.unsqueeze(0) + noise)
+        noise = samples - self.nominal.unsqueeze(0)
+        controls = self.knots_to_steps(samples)
+        timings["sample"] = time.perf_counter() - begin
+        begin = time.perf_counter()
+        states = self.dynamics(state, controls)
+        timings["rollout"] = time.perf_counter() - begin
+        begin = time.perf_counter()
+        costs = torch.as_tensor(self.cost(states, controls), device=self.device).to(self.dtype)
+        inverse_variance = 1.0 / (self.noise_sigma * self.noise_sigma)
+        control_cost = (self.nominal.unsqueeze(0) * inverse_variance * noise).sum(dim=(1, 2))
+        costs = costs + self.temperature * self.control_cost_weight * control_cost
+        finite = torch.isfinite(costs)
+        costs = torch.where(finite, costs, torch.full_like(costs, float("inf")))
+        if finite.any():
+            baseline = costs[finite].min()
+            weights = torch.where(
+                finite, torch.exp(-(costs - baseline) / self.temperature), torch.zeros_like(costs)
+            )
+            weights = weights / weights.sum()
+            self.nominal = self._clamp(self.nominal + (weights[:, None, None] * noise).sum(0))
+        else:
+            weights = torch.zeros_like(costs)
+        timings["update"] = time.perf_counter() - begin
+        self.last = SolveInfo(
+            costs=costs,
+            weights=weights,
+            best_cost=float(costs.min()),
+            nominal_cost=float(costs[0]),
+            diverged=int((~finite).sum()),
+            timings=timings,
+        )
+        plan = self.knots_to_steps(self.nominal)
+        shift = self.execute_steps // self.knot_steps
+        if shift:
+            tail = self.nominal[-1:].expand(min(shift, self.knots), self.nu)
+            self.nominal = torch.cat([self.nominal[shift:], tail], dim=0)[: self.knots]
+        return plan

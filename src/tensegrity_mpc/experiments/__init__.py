@@ -1,0 +1,1 @@
+"""Experiments: one navigation episode, grids of episodes, the iteration loop."""

@@ -1,0 +1,195 @@
+"""One navigation episode in MuJoCo: ``tensegrity-mpc navigate``.
+
+Success: the CoM (in the plane) comes within the goal radius inside the course's time
+limit. Leaving the bounds ends the episode as a failure. Writes ``result.json``,
+``path.png`` (the path over the cost map) and, if asked, ``episode.mp4``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from tensegrity_mpc import geometry
+from tensegrity_mpc.control.costmap import CostMap
+from tensegrity_mpc.control.navigation import (
+    Controller,
+    GNNMPPIController,
+    HybridController,
+    MPPISettings,
+    OracleMPPIController,
+)
+from tensegrity_mpc.courses import Course, load_course
+from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.io import atomic_output_path, write_json_atomic
+from tensegrity_mpc.sim import TensegritySim
+
+CONTROLLERS = ("hybrid", "mppi", "astar-wavefront", "astar-reverse", "oracle-mppi")
+IMPLEMENTED = ("hybrid", "mppi", "oracle-mppi")
+VIDEO_FRAME_PERIOD = 0.1  # s between video frames
+
+
+def build_controller(
+    name: str,
+    course: Course,
+    sim: TensegritySim,
+    model_path: Path | None,
+    seed: int,
+    settings: MPPISettings,
+) -> Controller:
+    if name not in CONTROLLERS:
+        raise UserError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+    if name not in IMPLEMENTED:
+        raise UserError(
+            f"controller {name} is not implemented yet; available: {', '.join(IMPLEMENTED)}"
+        )
+    if name == "oracle-mppi":
+        return OracleMPPIController(sim, settings, seed=seed)
+    from tensegrity_mpc.model.bundled import bundled_model_path
+    from tensegrity_mpc.model.checkpoint import load_model
+
+    model, _ = load_model(model_path or bundled_model_path())
+    mppi = GNNMPPIController(course, model, settings, seed=seed)
+    if name == "mppi":
+        return mppi
+    return HybridController(mppi, mppi.cost_map, course)
+
+
+def run_episode(
+    course_name: str,
+    controller_name: str,
+    out: Path,
+    model_path: Path | None = None,
+    seed: int = 0,
+    video: bool = False,
+    time_limit: float | None = None,
+    settings: MPPISettings | None = None,
+    progress: Callable[[dict], None] | None = None,
+) -> dict:
+    """Run one episode; write its results into ``out``; return ``result.json``'s contents."""
+    torch.set_num_threads(max(1, torch.get_num_threads()))
+    course = load_course(course_name)
+    settings = settings or MPPISettings()
+    cost_map = CostMap.from_course(course, settings.cost_map_resolution)
+    if not math.isfinite(cost_map.value_at(course.start.x, course.start.y)):
+        raise UserError(
+            f"course {course.name}: the goal is unreachable from the start on the cost map"
+        )
+    sim = TensegritySim(course, seed=seed)
+    observation = sim.reset()
+    controller = build_controller(controller_name, course, sim, model_path, seed, settings)
+    controller.reset(observation)
+    limit = course.time_limit if time_limit is None else min(time_limit, course.time_limit)
+    goal = np.array([course.goal.x, course.goal.y])
+    path = [geometry.robot_center_of_mass(observation.end_caps)[:2]]
+    modes: list[str] = []
+    solve_times: list[float] = []
+    success, reason = False, "time limit"
+    renderer = writer = None
+    if video:
+        from tensegrity_mpc.sim.render import SimRenderer, VideoWriter
+
+        renderer = SimRenderer(sim)
+        writer = VideoWriter(out / "episode.mp4", fps=1.0 / VIDEO_FRAME_PERIOD)
+        writer.append(renderer.frame("follow"))
+    frame_every = max(1, round(VIDEO_FRAME_PERIOD / sim.params.control_period))
+    begin = time.perf_counter()
+    try:
+        while sim.time < limit - 1e-9 and not success:
+            decision = controller.next_commands(observation)
+            if decision.solve_time is not None:
+                solve_times.append(decision.solve_time)
+            for command in decision.commands:
+                observation = sim.step(command)
+                controller.observe(observation, command)
+                modes.append(decision.mode)
+                com = geometry.robot_center_of_mass(observation.end_caps)[:2]
+                path.append(com)
+                if writer is not None and len(modes) % frame_every == 0:
+                    writer.append(renderer.frame("follow"))
+                if np.linalg.norm(com - goal) <= course.goal.radius:
+                    success, reason = True, "goal reached"
+                    break
+                if not course.inside_bounds(*com):
+                    reason = "left the bounds"
+                    break
+                if sim.time >= limit - 1e-9:
+                    break
+            if reason == "left the bounds":
+                break
+            if progress is not None:
+                progress(
+                    {
+                        "time": sim.time,
+                        "distance": float(np.linalg.norm(path[-1] - goal)),
+                        "solve_ms": 1000 * solve_times[-1] if solve_times else None,
+                        "mode": decision.mode,
+                    }
+                )
+    finally:
+        if writer is not None:
+            writer.close()
+            renderer.close()
+    path_array = np.array(path)
+    result = {
+        "course": course.name,
+        "controller": controller_name,
+        "model": str(model_path)
+        if model_path
+        else ("bundled" if controller_name != "oracle-mppi" else None),
+        "seed": seed,
+        "success": success,
+        "end_reason": reason,
+        "time": sim.time,
+        "time_limit": limit,
+        "path_length": float(np.linalg.norm(np.diff(path_array, axis=0), axis=1).sum()),
+        "final_distance_to_goal": float(np.linalg.norm(path_array[-1] - goal)),
+        "start_cost_to_go": cost_map.value_at(course.start.x, course.start.y),
+        "modes": modes,
+        "mode_counts": {mode: modes.count(mode) for mode in sorted(set(modes))},
+        "solve_times": solve_times,
+        "median_solve_ms": 1000 * float(np.median(solve_times)) if solve_times else None,
+        "wall_time": time.perf_counter() - begin,
+        "mppi_settings": settings.__dict__,
+        "path": path_array[:: max(1, len(path_array) // 2000)].tolist(),
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "result.json", result)
+    plot_path(course, cost_map, path_array, out / "path.png", success)
+    return result
+
+
+def plot_path(
+    course: Course, cost_map: CostMap, path: np.ndarray, out: Path, success: bool
+) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from tensegrity_mpc.courses.picture import draw_course
+
+    figure, axes = plt.subplots(figsize=(8.5, 6), dpi=110)
+    ny, nx = cost_map.shape
+    extent = (
+        cost_map.origin[0] - cost_map.resolution / 2,
+        cost_map.origin[0] + (nx - 0.5) * cost_map.resolution,
+        cost_map.origin[1] - cost_map.resolution / 2,
+        cost_map.origin[1] + (ny - 0.5) * cost_map.resolution,
+    )
+    shown = np.ma.masked_invalid(cost_map.values)
+    image = axes.imshow(shown, origin="lower", extent=extent, cmap="viridis", alpha=0.6)
+    figure.colorbar(image, ax=axes, label="wavefront cost to go (m)")
+    draw_course(course, axes)
+    axes.plot(path[:, 0], path[:, 1], color="tab:red", lw=1.5, label="CoM path")
+    axes.set_title(f"{course.name}: {'success' if success else 'failure'}")
+    axes.legend(loc="upper left", bbox_to_anchor=(1.25, 1.0), fontsize="small")
+    figure.tight_layout()
+    with atomic_output_path(out) as temporary:
+        figure.savefig(temporary, format="png")
+    plt.close(figure)

@@ -1,0 +1,135 @@
+"""Hybrid switching (Algorithm 1), the navigation cost, and navigate end to end."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from conftest import course_text
+
+from tensegrity_mpc.control.costmap import CostMap
+from tensegrity_mpc.control.navigation import MPPISettings, NavigationCost, turn_choice
+from tensegrity_mpc.courses import load_course
+from tensegrity_mpc.model.dynamics import Prediction
+
+ALPHA = math.radians(45)
+
+
+def direction(degrees: float) -> np.ndarray:
+    return np.array([math.cos(math.radians(degrees)), math.sin(math.radians(degrees))])
+
+
+@pytest.mark.parametrize(
+    ("descent_degrees", "expected"),
+    [
+        (0, "mppi"),  # aligned with the heading
+        (40, "mppi"),
+        (180, "mppi"),  # aligned with the opposite: roll backward
+        (-140, "mppi"),
+        (60, "ccw"),  # counter-clockwise of the heading, beyond alpha
+        (89, "ccw"),
+        (-60, "cw"),
+        (-89, "cw"),
+        (120, "cw"),  # nearer the opposite direction, clockwise of it
+        (-120, "ccw"),
+    ],
+)
+def test_hybrid_switching_follows_algorithm_1(descent_degrees, expected):
+    heading = direction(0)
+    assert turn_choice(heading, direction(descent_degrees), ALPHA) == expected
+
+
+def test_switching_is_relative_to_the_heading():
+    heading = direction(90)
+    assert turn_choice(heading, direction(150), ALPHA) == "ccw"
+    assert turn_choice(heading, direction(30), ALPHA) == "cw"
+    assert turn_choice(heading, direction(-90), ALPHA) == "mppi"
+    assert turn_choice(heading, np.zeros(2), ALPHA) == "mppi"
+
+
+def test_navigation_cost_prefers_progress_and_rewards_the_goal():
+    course = load_course("flat")
+    cost_map = CostMap.from_course(course, 0.05)
+    cost = NavigationCost(course, cost_map, MPPISettings())
+    caps = torch.zeros(3, 4, 6, 3)
+    caps[0, :, :, 0] = 0.0  # stays at the start
+    caps[1, :, :, 0] = torch.linspace(0.1, 0.5, 4)[:, None]  # moves towards the goal
+    caps[2, :, :, 0] = torch.linspace(0.5, 2.0, 4)[:, None]  # reaches it
+    values = cost(Prediction(caps, torch.zeros(3, 4, 6)), torch.zeros(3, 4, 6))
+    assert values[0] > values[1] > values[2]
+
+
+def test_navigate_refuses_bad_input(tmp_path: Path):
+    def run(*arguments):
+        return subprocess.run(
+            [sys.executable, "-m", "tensegrity_mpc", "navigate", *arguments],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+
+    unknown = run("--course", "flat", "--controller", "teleport", "--out", str(tmp_path / "a"))
+    assert unknown.returncode == 2 and "unknown controller 'teleport'" in unknown.stderr
+    walled = tmp_path / "walled.toml"
+    # A wall across the whole arena between start and goal.
+    walled.write_text(
+        course_text(
+            boxes='[[boxes]]\nname = "across"\nkind = "wall"\ncenter = [1.0, 0.0, 0.2]\n'
+            "half_size = [0.05, 1.3, 0.2]\n"
+        )
+    )
+    blocked = run(
+        "--course", str(walled), "--controller", "oracle-mppi", "--out", str(tmp_path / "b")
+    )
+    assert blocked.returncode == 2
+    assert "the goal is unreachable from the start" in blocked.stderr
+    assert len(blocked.stderr.strip().splitlines()) == 1
+    missing = run(
+        "--course",
+        "flat",
+        "--controller",
+        "mppi",
+        "--model",
+        str(tmp_path / "none.pt"),
+        "--out",
+        str(tmp_path / "c"),
+    )
+    assert missing.returncode == 2 and "no such file" in missing.stderr
+
+
+def test_oracle_mppi_episode_writes_results(tmp_path: Path):
+    out = tmp_path / "episode"
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tensegrity_mpc",
+            "navigate",
+            "--course",
+            "flat",
+            "--controller",
+            "oracle-mppi",
+            "--time-limit",
+            "1.0",
+            "--samples",
+            "4",
+            "--out",
+            str(out),
+            "--video",
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    saved = json.loads((out / "result.json").read_text())
+    assert saved["success"] is False and saved["time"] == pytest.approx(1.0)
+    assert saved["mode_counts"] == {"oracle-mppi": 100}
+    assert len(saved["solve_times"]) == 2
+    assert (out / "path.png").stat().st_size > 0 and (out / "episode.mp4").stat().st_size > 0
