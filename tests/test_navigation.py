@@ -15,7 +15,7 @@ from conftest import course_text
 
 from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.control.navigation import MPPISettings, NavigationCost, turn_choice
-from tensegrity_mpc.courses import load_course
+from tensegrity_mpc.courses import load_course, parse_course
 from tensegrity_mpc.model.dynamics import Prediction
 
 ALPHA = math.radians(45)
@@ -133,3 +133,56 @@ def test_oracle_mppi_episode_writes_results(tmp_path: Path):
     assert saved["mode_counts"] == {"oracle-mppi": 100}
     assert len(saved["solve_times"]) == 2
     assert (out / "path.png").stat().st_size > 0 and (out / "episode.mp4").stat().st_size > 0
+
+
+def _deltas():
+    from tensegrity_mpc.control.astar import deltas_from_effects
+    from tensegrity_mpc.primitives.effects import load_effects_table
+
+    return deltas_from_effects(load_effects_table())
+
+
+@pytest.mark.parametrize("heuristic", ["wavefront", "reverse"])
+def test_astar_finds_a_plan_on_an_open_course(heuristic):
+    from tensegrity_mpc.control.astar import AStarPlanner
+
+    course = parse_course(
+        course_text(boxes="").replace(
+            "bounds = [-1.0, 3.0, -1.0, 1.0]", "bounds = [-0.5, 2.5, -0.8, 0.8]"
+        ),
+        "open",
+    )
+    planner = AStarPlanner(course, _deltas(), heuristic=heuristic, timeout=5.0)
+    plan, reached = planner.plan((0.0, 0.0, 0.0))
+    assert reached and plan and set(plan) <= {"roll_forward", "roll_backward", "cw", "ccw"}
+    # Replaying the plan with the planner's deltas ends at the goal.
+    pose = (0.0, 0.0, 0.0)
+    deltas = {delta.name: delta for delta in _deltas()}
+    for name in plan:
+        pose = deltas[name].apply(pose)
+    assert math.hypot(pose[0] - 2.0, pose[1]) <= 0.3
+
+
+@pytest.mark.parametrize("heuristic", ["wavefront", "reverse"])
+def test_astar_refuses_a_blocked_course(heuristic):
+    from tensegrity_mpc.control.astar import AStarPlanner
+
+    course = parse_course(
+        course_text(
+            boxes='[[boxes]]\nname = "across"\nkind = "wall"\ncenter = [1.0, 0.0, 0.2]\n'
+            "half_size = [0.05, 1.3, 0.2]\n"
+        ),
+        "blocked",
+    )
+    plan, reached = AStarPlanner(course, _deltas(), heuristic=heuristic, timeout=2.0).plan(
+        (0.0, 0.0, 0.0)
+    )
+    assert not reached and plan == []
+
+
+def test_astar_footprint_respects_ceilings():
+    from tensegrity_mpc.control.astar import FootprintChecker
+
+    checker = FootprintChecker(load_course("low_clearance"))
+    assert checker.free((0.0, 0.0, 0.0))
+    assert not checker.free((1.25, 0.0, 0.0))  # under the hanging block

@@ -413,6 +413,13 @@ def navigate(
         float | None, typer.Option(help="Stop earlier than the course's limit (s).", min=0.01)
     ] = None,
     samples: Annotated[int, typer.Option(help="MPPI samples.", min=1)] = 128,
+    primitive_effects: Annotated[
+        str,
+        typer.Option(
+            help="A*: primitive deltas measured with the model (as the paper) or taken "
+            "from the stored simulator table: model | table."
+        ),
+    ] = "model",
 ) -> None:
     """Run one navigation episode in MuJoCo."""
     from tensegrity_mpc.control.navigation import MPPISettings

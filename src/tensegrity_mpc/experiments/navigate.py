@@ -30,7 +30,7 @@ from tensegrity_mpc.io import atomic_output_path, write_json_atomic
 from tensegrity_mpc.sim import TensegritySim
 
 CONTROLLERS = ("hybrid", "mppi", "astar-wavefront", "astar-reverse", "oracle-mppi")
-IMPLEMENTED = ("hybrid", "mppi", "oracle-mppi")
+IMPLEMENTED = CONTROLLERS
 VIDEO_FRAME_PERIOD = 0.1  # s between video frames
 
 
@@ -41,6 +41,7 @@ def build_controller(
     model_path: Path | None,
     seed: int,
     settings: MPPISettings,
+    primitive_effects: str = "model",
 ) -> Controller:
     if name not in CONTROLLERS:
         raise UserError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
@@ -50,14 +51,37 @@ def build_controller(
         )
     if name == "oracle-mppi":
         return OracleMPPIController(sim, settings, seed=seed)
+    if name.startswith("astar") and primitive_effects == "table":
+        return astar_controller(name, course, None, seed)
     from tensegrity_mpc.model.bundled import bundled_model_path
     from tensegrity_mpc.model.checkpoint import load_model
 
     model, _ = load_model(model_path or bundled_model_path())
+    if name.startswith("astar"):
+        return astar_controller(name, course, model, seed)
     mppi = GNNMPPIController(course, model, settings, seed=seed)
     if name == "mppi":
         return mppi
     return HybridController(mppi, mppi.cost_map, course)
+
+
+def astar_controller(name: str, course: Course, model, seed: int) -> Controller:
+    """A* with primitive deltas measured with ``model`` (flat ground, every face once), as
+    the paper does, or, without a model, from the stored simulator-measured table."""
+    from tensegrity_mpc.control.astar import AStarController, AStarPlanner, deltas_from_effects
+    from tensegrity_mpc.primitives.effects import CONDITIONS, load_effects_table, measure_effects
+
+    if model is None:
+        table = load_effects_table()
+    else:
+        from tensegrity_mpc.model.stepper import gnn_factory
+
+        table = measure_effects(factory=gnn_factory(model), conditions=CONDITIONS[:1], seed=seed)
+    heuristic = "wavefront" if name == "astar-wavefront" else "reverse"
+    planner = AStarPlanner(course, deltas_from_effects(table), heuristic=heuristic)
+    controller = AStarController(planner, name)
+    controller.deltas = deltas_from_effects(table)
+    return controller
 
 
 def run_episode(
@@ -70,6 +94,7 @@ def run_episode(
     time_limit: float | None = None,
     settings: MPPISettings | None = None,
     progress: Callable[[dict], None] | None = None,
+    primitive_effects: str = "model",
 ) -> dict:
     """Run one episode; write its results into ``out``; return ``result.json``'s contents."""
     torch.set_num_threads(max(1, torch.get_num_threads()))
@@ -82,7 +107,11 @@ def run_episode(
         )
     sim = TensegritySim(course, seed=seed)
     observation = sim.reset()
-    controller = build_controller(controller_name, course, sim, model_path, seed, settings)
+    if primitive_effects not in ("model", "table"):
+        raise UserError(f"--primitive-effects must be model or table, got {primitive_effects!r}")
+    controller = build_controller(
+        controller_name, course, sim, model_path, seed, settings, primitive_effects
+    )
     controller.reset(observation)
     limit = course.time_limit if time_limit is None else min(time_limit, course.time_limit)
     goal = np.array([course.goal.x, course.goal.y])
@@ -156,6 +185,7 @@ def run_episode(
         "median_solve_ms": 1000 * float(np.median(solve_times)) if solve_times else None,
         "wall_time": time.perf_counter() - begin,
         "mppi_settings": settings.__dict__,
+        "primitive_effects": primitive_effects if controller_name.startswith("astar") else None,
         "path": path_array[:: max(1, len(path_array) // 2000)].tolist(),
     }
     out.mkdir(parents=True, exist_ok=True)

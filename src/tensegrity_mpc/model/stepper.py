@@ -1,0 +1,71 @@
+"""The GNN as a step-by-step dynamics (the ``StepDynamics`` interface of primitives).
+
+Each ``step(u)`` asks the model for its next ``h`` steps under ``u`` held, and keeps the
+first: one model call per control period. Used to measure the primitives' SE(2) effect
+with the learned model, as the paper's A* baseline does; not a hot path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from tensegrity_mpc.courses import Course
+from tensegrity_mpc.model.dynamics import GNNModel, state_from_history
+from tensegrity_mpc.model.environment import environment_tensors
+from tensegrity_mpc.model.graph import RobotState
+from tensegrity_mpc.sim import TensegritySim
+from tensegrity_mpc.sim.simulator import Observation
+
+
+class GNNStepDynamics:
+    """Starts from the simulator's observations at rest on a face, then predicts alone."""
+
+    def __init__(self, model: GNNModel, course: Course, seed: int, face: int) -> None:
+        self.model, self.params = model, model.params
+        sim = TensegritySim(course, seed=seed, face=face)
+        first = sim.reset()
+        second = sim.step(np.zeros(6))
+        self.state = state_from_history(
+            np.stack([first.end_caps, second.end_caps])[None],
+            second.rest_lengths[None],
+            np.zeros((1, 1, 6)),
+            model.config.command_history,
+            model.dt,
+        )
+        self.environment = (
+            environment_tensors(course, model.config.flat_ground_only)
+            .to("cpu", torch.float32)
+            .expand(1)
+        )
+        self.time = 0.0
+        self._observation = second
+
+    def observation(self) -> Observation:
+        return self._observation
+
+    @torch.no_grad()
+    def step(self, u: np.ndarray) -> Observation:
+        command = torch.as_tensor(np.clip(u, -1, 1), dtype=torch.float32).reshape(1, 1, 6)
+        output = self.model.step(
+            self.state, command.expand(1, self.model.horizon, 6), self.environment
+        )
+        history = torch.cat([self.state.command_history, command], dim=1)[:, 1:]
+        self.state = RobotState(
+            end_caps=output.end_caps[:, 0],
+            velocities=output.velocities[:, 0],
+            rest_lengths=output.rest_lengths[:, 0],
+            command_history=history,
+        )
+        self.time += self.params.control_period
+        self._observation = Observation(
+            time=self.time,
+            end_caps=self.state.end_caps[0].numpy().astype(float),
+            rest_lengths=self.state.rest_lengths[0].numpy().astype(float),
+        )
+        return self._observation
+
+
+def gnn_factory(model: GNNModel):
+    """A ``primitives.effects`` dynamics factory over the GNN."""
+    return lambda course, seed, face: GNNStepDynamics(model, course, seed, face)
