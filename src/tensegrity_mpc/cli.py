@@ -466,6 +466,70 @@ def navigate(
     typer.echo(f"results in {out}")
 
 
+@app.command()
+@user_errors_as_one_line
+def experiment(
+    config: Annotated[Path, typer.Option(help="Experiment config TOML.")],
+    out: Annotated[Path, typer.Option(help="Run folder; a restart runs only missing trials.")],
+    workers: Annotated[int, typer.Option(help="Parallel workers (only 1 so far).", min=1)] = 1,
+) -> None:
+    """Run the grid of navigation trials (course x controller x trial)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    from tensegrity_mpc.experiments.grid import load_experiment_config, run_experiment
+
+    load_experiment_config(config)  # refuse a bad config before anything starts
+    with Progress(
+        TextColumn("trials"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[last]}"),
+        TimeRemainingColumn(),
+    ) as progress:
+        task = progress.add_task("experiment", total=None, last="")
+
+        def report(done: int, total: int, result: dict | None) -> None:
+            last = ""
+            if result is not None:
+                last = (
+                    f"{result['course']} {result['controller']}: "
+                    f"{'success' if result['success'] else 'failure'}"
+                )
+            progress.update(task, completed=done, total=total, last=last)
+
+        results = run_experiment(config, out, workers=workers, progress=report)
+    typer.echo(f"{len(results)} trials in {out}; tables: tensegrity-mpc report {out}")
+
+
+@app.command()
+@user_errors_as_one_line
+def report(
+    run: Annotated[Path, typer.Argument(help="An experiment run folder.")],
+) -> None:
+    """Write Table I (Markdown and CSV, 95 % confidence intervals) for an experiment run."""
+    import csv
+    import io
+
+    from tensegrity_mpc.io import write_text_atomic
+    from tensegrity_mpc.report.table import collect_results, markdown_table, table_rows
+
+    if not run.is_dir():
+        raise UserError(f"run folder {run}: no such folder")
+    results = collect_results(run)
+    if not results:
+        raise UserError(f"run folder {run}: no trial results")
+    rows = table_rows(results)
+    text = markdown_table(rows)
+    write_text_atomic(run / "table1.md", text)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text_atomic(run / "table1.csv", buffer.getvalue())
+    typer.echo(text)
+    typer.echo(f"written: {run / 'table1.md'}, {run / 'table1.csv'}")
+
+
 @app.command("export-model")
 @user_errors_as_one_line
 def export_model(

@@ -1,0 +1,1 @@
+"""Reports: Table I with confidence intervals."""
