@@ -56,16 +56,24 @@ def build_controller(
     from tensegrity_mpc.model.bundled import bundled_model_path
     from tensegrity_mpc.model.checkpoint import load_model
 
-    model, _ = load_model(model_path or bundled_model_path())
+    checkpoint = model_path or bundled_model_path()
+    model, _ = load_model(checkpoint)
     if name.startswith("astar"):
-        return astar_controller(name, course, model, seed)
+        return astar_controller(
+            name, course, model, seed, cache_key=str(Path(checkpoint).resolve())
+        )
     mppi = GNNMPPIController(course, model, settings, seed=seed)
     if name == "mppi":
         return mppi
     return HybridController(mppi, mppi.cost_map, course)
 
 
-def astar_controller(name: str, course: Course, model, seed: int) -> Controller:
+_MODEL_EFFECTS: dict[str, list] = {}  # checkpoint path -> its measured effects table
+
+
+def astar_controller(
+    name: str, course: Course, model, seed: int, cache_key: str = ""
+) -> Controller:
     """A* with primitive deltas measured with ``model`` (flat ground, every face once), as
     the paper does, or, without a model, from the stored simulator-measured table."""
     from tensegrity_mpc.control.astar import AStarController, AStarPlanner, deltas_from_effects
@@ -76,7 +84,14 @@ def astar_controller(name: str, course: Course, model, seed: int) -> Controller:
     else:
         from tensegrity_mpc.model.stepper import gnn_factory
 
-        table = measure_effects(factory=gnn_factory(model), conditions=CONDITIONS[:1], seed=seed)
+        # Measured once per model and process: the deltas do not depend on the trial.
+        key = cache_key
+        if key not in _MODEL_EFFECTS:
+            _MODEL_EFFECTS.clear()
+            _MODEL_EFFECTS[key] = measure_effects(
+                factory=gnn_factory(model), conditions=CONDITIONS[:1], seed=0
+            )
+        table = _MODEL_EFFECTS[key]
     heuristic = "wavefront" if name == "astar-wavefront" else "reverse"
     planner = AStarPlanner(course, deltas_from_effects(table), heuristic=heuristic)
     controller = AStarController(planner, name)
