@@ -32,3 +32,16 @@ def course_text(**overrides: str) -> str:
     }
     sections.update(overrides)
     return "\n".join(sections.values())
+
+
+def run_cli(*arguments: str):
+    """Run ``python -m tensegrity_mpc ARGUMENTS`` and return the completed process."""
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-m", "tensegrity_mpc", *arguments],
+        capture_output=True,
+        text=True,
+        check=False,
+    )

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_cli
 
 from tensegrity_mpc.data.collect import collect, replay_episode
 from tensegrity_mpc.data.episode import CorruptEpisodeError, load_episode
@@ -39,15 +40,6 @@ def dataset(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("data") / "iteration0"
     collect(settings(), out)
     return out
-
-
-def run_cli(*arguments: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "tensegrity_mpc", *arguments],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
 
 
 def test_manifest_says_what_produced_the_data(dataset: Path):

@@ -3,26 +3,16 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import imageio.v3 as iio
 import numpy as np
 import pytest
+from conftest import run_cli
 
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.sim import TensegritySim
 from tensegrity_mpc.sim.render import SimRenderer, VideoWriter, write_png
-
-
-def run_cli(*arguments: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "tensegrity_mpc", *arguments],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
 
 
 @pytest.fixture

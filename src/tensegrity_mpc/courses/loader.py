@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import tomllib
 from importlib import resources
 from pathlib import Path
-
-from pydantic import ValidationError
 
 from tensegrity_mpc.courses.schema import Course
 from tensegrity_mpc.courses.variants import RANDOMIZED_BASES, VARIANT_SUFFIX, randomize_course
 from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.validation import describe_validation_error, parse_toml_model
+
+__all__ = ["describe_validation_error", "known_course_names", "load_course", "parse_course"]
 
 _DATA_PACKAGE = "tensegrity_mpc.courses.data"
 
@@ -21,29 +21,9 @@ def bundled_course_names() -> list[str]:
     return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
-def describe_validation_error(error: ValidationError) -> str:
-    """The first problem pydantic found, as ``field 'a.b': message``."""
-    first = error.errors()[0]
-    location = ".".join(str(part) for part in first["loc"]) or "(top level)"
-    message = first["msg"]
-    if first["type"] == "extra_forbidden":
-        message = "unknown key"
-    elif first["type"] == "missing":
-        message = "missing key"
-    message = message.removeprefix("Value error, ")
-    return f"field '{location}': {message}"
-
-
 def parse_course(text: str, source: str) -> Course:
     """Parse and validate course TOML text; ``source`` names it in error messages."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise UserError(f"course file {source}: TOML syntax error: {error}") from None
-    try:
-        return Course.model_validate(data)
-    except ValidationError as error:
-        raise UserError(f"course file {source}: {describe_validation_error(error)}") from None
+    return parse_toml_model(Course, text, f"course file {source}")
 
 
 def known_course_names() -> list[str]:

@@ -15,9 +15,9 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from tensegrity_mpc.courses.loader import describe_validation_error
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.io import write_json_atomic
+from tensegrity_mpc.validation import describe_validation_error
 
 MANIFEST_NAME = "manifest.json"
 DATASET_FORMAT = "tensegrity-mpc/trajectories"

@@ -11,18 +11,17 @@ Runs serially here (``--workers 1``); distribution on Ray is not implemented yet
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from tensegrity_mpc.control.navigation import MPPISettings
 from tensegrity_mpc.courses import load_course
-from tensegrity_mpc.courses.loader import describe_validation_error
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
 from tensegrity_mpc.io import write_text_atomic
+from tensegrity_mpc.validation import parse_toml_model
 
 ASTAR = ("astar-wavefront", "astar-reverse")
 ASTAR_COURSES = ("flat_obstacles", "incline")  # as in the paper
@@ -72,12 +71,7 @@ def load_experiment_config(path: Path) -> tuple[ExperimentConfig, str]:
     if not path.is_file():
         raise UserError(f"experiment config {path}: no such file")
     text = path.read_text(encoding="utf-8")
-    try:
-        config = ExperimentConfig.model_validate(tomllib.loads(text))
-    except tomllib.TOMLDecodeError as error:
-        raise UserError(f"experiment config {path}: TOML syntax error: {error}") from None
-    except ValidationError as error:
-        raise UserError(f"experiment config {path}: {describe_validation_error(error)}") from None
+    config = parse_toml_model(ExperimentConfig, text, f"experiment config {path}")
     for course in config.courses:
         load_course(course)  # an unknown course is refused here, with the known ones
     return config, text

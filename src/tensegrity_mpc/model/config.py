@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from tensegrity_mpc.courses.loader import describe_validation_error
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.model.graph import GraphSettings
+from tensegrity_mpc.validation import parse_toml, validate
 
 
 class _Strict(BaseModel):
@@ -106,18 +105,11 @@ class TrainConfig(_Strict):
 def load_train_config(path: Path | str | None, **overrides) -> TrainConfig:
     """A training config from TOML (or the defaults), with ``overrides`` applied."""
     data: dict = {}
+    label = f"training config {path or '(defaults)'}"
     if path is not None:
         path = Path(path)
         if not path.is_file():
             raise UserError(f"training config {path}: no such file")
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except tomllib.TOMLDecodeError as error:
-            raise UserError(f"training config {path}: TOML syntax error: {error}") from None
+        data = parse_toml(path.read_text(encoding="utf-8"), label)
     data.update({key: value for key, value in overrides.items() if value is not None})
-    try:
-        return TrainConfig.model_validate(data)
-    except ValidationError as error:
-        raise UserError(
-            f"training config {path or '(defaults)'}: {describe_validation_error(error)}"
-        ) from None
+    return validate(TrainConfig, data, label)

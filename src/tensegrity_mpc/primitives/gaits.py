@@ -12,14 +12,13 @@ stored in ``data/gaits.toml``, which this module loads.
 
 from __future__ import annotations
 
-import tomllib
 from importlib import resources
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
-from tensegrity_mpc.courses.loader import describe_validation_error
 from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.validation import parse_toml_model
 
 #: Names of the primitives, in a fixed order.
 NAMES: tuple[str, ...] = ("roll_forward", "roll_backward", "cw", "ccw")
@@ -72,14 +71,7 @@ class GaitLibrary(_Strict):
 
 
 def parse_gait_library(text: str, source: str) -> GaitLibrary:
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise UserError(f"gait file {source}: TOML syntax error: {error}") from None
-    try:
-        library = GaitLibrary.model_validate(data)
-    except ValidationError as error:
-        raise UserError(f"gait file {source}: {describe_validation_error(error)}") from None
+    library = parse_toml_model(GaitLibrary, text, f"gait file {source}")
     missing = [name for name in NAMES if name not in library.gaits]
     if missing:
         raise UserError(f"gait file {source}: missing gaits: {', '.join(missing)}")

@@ -1,0 +1,48 @@
+"""Reading user files: TOML parsing and pydantic validation with one-line errors.
+
+Every error names what was read (``label``, e.g. ``course file mine.toml``), the field
+and the problem, and is raised as ``UserError`` without the pydantic traceback.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from typing import Any, TypeVar
+
+from pydantic import BaseModel, ValidationError
+
+from tensegrity_mpc.errors import UserError
+
+ModelType = TypeVar("ModelType", bound=BaseModel)
+
+
+def describe_validation_error(error: ValidationError) -> str:
+    """The first problem pydantic found, as ``field 'a.b': message``."""
+    first = error.errors()[0]
+    location = ".".join(str(part) for part in first["loc"]) or "(top level)"
+    message = first["msg"]
+    if first["type"] == "extra_forbidden":
+        message = "unknown key"
+    elif first["type"] == "missing":
+        message = "missing key"
+    message = message.removeprefix("Value error, ")
+    return f"field '{location}': {message}"
+
+
+def parse_toml(text: str, label: str) -> dict[str, Any]:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise UserError(f"{label}: TOML syntax error: {error}") from None
+
+
+def validate(model: type[ModelType], data: Any, label: str) -> ModelType:
+    try:
+        return model.model_validate(data)
+    except ValidationError as error:
+        raise UserError(f"{label}: {describe_validation_error(error)}") from None
+
+
+def parse_toml_model(model: type[ModelType], text: str, label: str) -> ModelType:
+    """Parse TOML ``text`` and validate it as ``model``."""
+    return validate(model, parse_toml(text, label), label)
