@@ -57,6 +57,9 @@ def table_rows(results: list[dict]) -> list[dict]:
                 "success_rate": successes / len(trials),
                 "success_low": low,
                 "success_high": high,
+                "mean_final_distance": float(
+                    np.mean([t.get("final_distance_to_goal", math.nan) for t in trials])
+                ),
                 "mean_time": float(np.mean(times)),
                 "time_low": time_low,
                 "time_high": time_high,
@@ -72,15 +75,16 @@ def table_rows(results: list[dict]) -> list[dict]:
 
 def markdown_table(rows: list[dict]) -> str:
     lines = [
-        "| course | controller | trials | success (95 % CI) | mean time, s (95 % CI) |",
-        "|---|---|---|---|---|",
+        "| course | controller | trials | success (95 % CI) | mean time, s (95 % CI) "
+        "| mean final distance to goal, m |",
+        "|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
             f"| {row['course']} | {row['controller']} | {row['trials']} | "
             f"{100 * row['success_rate']:.0f} % ({100 * row['success_low']:.0f}-"
             f"{100 * row['success_high']:.0f}) | {row['mean_time']:.0f} "
-            f"({row['time_low']:.0f}-{row['time_high']:.0f}) |"
+            f"({row['time_low']:.0f}-{row['time_high']:.0f}) | {row['mean_final_distance']:.2f} |"
         )
     return "\n".join(lines) + "\n"
 
