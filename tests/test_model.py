@@ -400,3 +400,19 @@ def test_evaluate_in_python(trained: Path, tiny_dataset: Path, tmp_path: Path):
     results = evaluate_models({"tiny": trained / "best.pt"}, [tiny_dataset], starts=1, horizon=0.1)
     paths = write_evaluation(results, tmp_path)
     assert paths["csv"].read_text().startswith("model,course,windows,e_pos_m,e_rot_deg")
+
+
+def test_normalizer_statistics_follow_updates_and_loads():
+    from tensegrity_mpc.model.network import Normalizer
+
+    normalizer = Normalizer(2)
+    values = torch.tensor([[1.0, 2.0], [3.0, 6.0]])
+    normalizer.accumulate(values)
+    first = normalizer(values).clone()
+    torch.testing.assert_close(first, torch.tensor([[-1.0, -1.0], [1.0, 1.0]]))
+    normalizer.accumulate(torch.tensor([[5.0, 10.0]]))  # new statistics, not the cached ones
+    assert not torch.allclose(normalizer(values), first)
+    other = Normalizer(2)
+    other(values)  # fills its cache with empty statistics
+    other.load_state_dict(normalizer.state_dict())
+    torch.testing.assert_close(other(values), normalizer(values))

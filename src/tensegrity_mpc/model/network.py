@@ -44,6 +44,7 @@ class Normalizer(nn.Module):
         self.register_buffer("count", torch.zeros((), dtype=torch.float64))
         self.register_buffer("total", torch.zeros(size, dtype=torch.float64))
         self.register_buffer("total_squares", torch.zeros(size, dtype=torch.float64))
+        self._cache: tuple | None = None  # (key, mean, std) in the last dtype asked for
 
     @torch.no_grad()
     def accumulate(self, values: torch.Tensor, mask: torch.Tensor | None = None) -> None:
@@ -61,13 +62,29 @@ class Normalizer(nn.Module):
         std = torch.sqrt(variance).clamp_min(self.std_floor)
         return mean, std
 
+    def _statistics(self, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        # Cached until the buffers change (in-place updates bump their versions), so that
+        # rollouts do not recompute the statistics at every call.
+        key = (
+            self.count._version,
+            self.total._version,
+            self.total_squares._version,
+            self.count.data_ptr(),
+            like.dtype,
+            like.device,
+        )
+        if self._cache is None or self._cache[0] != key:
+            mean, std = self.mean_std()
+            self._cache = (key, mean.to(like.dtype), std.to(like.dtype))
+        return self._cache[1], self._cache[2]
+
     def forward(self, values: torch.Tensor) -> torch.Tensor:
-        mean, std = self.mean_std()
-        return (values - mean.to(values.dtype)) / std.to(values.dtype)
+        mean, std = self._statistics(values)
+        return (values - mean) / std
 
     def inverse(self, values: torch.Tensor) -> torch.Tensor:
-        mean, std = self.mean_std()
-        return values * std.to(values.dtype) + mean.to(values.dtype)
+        mean, std = self._statistics(values)
+        return values * std + mean
 
 
 class EncodeProcessDecode(nn.Module):
