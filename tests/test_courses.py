@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
-from conftest import course_text
+from conftest import course_text, run_cli
 
 from tensegrity_mpc.courses import (
     RANDOMIZED_BASES,
@@ -160,12 +158,7 @@ def test_bad_course_files_are_refused_naming_file_and_field(case, tmp_path: Path
 def test_the_cli_refuses_a_bad_course_with_one_line_and_no_traceback(tmp_path: Path):
     path = tmp_path / "bad.toml"
     path.write_text(BAD_FILES["goal radius zero"][0])
-    result = subprocess.run(
-        [sys.executable, "-m", "tensegrity_mpc", "courses", "show", str(path)],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    result = run_cli("courses", "show", str(path))
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "goal.radius" in lines[0] and str(path) in lines[0]

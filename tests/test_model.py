@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import itertools
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from conftest import run_cli
 
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.data.collect import collect
@@ -326,66 +325,35 @@ def test_train_and_evaluate_on_the_cli(tiny_dataset: Path, trained: Path, tmp_pa
         "[model]\nlatent = 8\nmessage_passing_steps = 1\nhorizon = 5\ncommand_history = 3\n"
     )
     run = tmp_path / "run"
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tensegrity_mpc",
-            "train",
-            str(tiny_dataset),
-            "--config",
-            str(config),
-            "--variant",
-            "edges_only",
-            "--out",
-            str(run),
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
+    result = run_cli(
+        "train",
+        str(tiny_dataset),
+        "--config",
+        str(config),
+        "--variant",
+        "edges_only",
+        "--out",
+        str(run),
     )
     assert result.returncode == 0, result.stderr
     assert (run / "best.pt").exists() and "best validation 2 s rollout" in result.stdout
-    again = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tensegrity_mpc",
-            "train",
-            str(tiny_dataset),
-            "--config",
-            str(config),
-            "--out",
-            str(run),
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    again = run_cli("train", str(tiny_dataset), "--config", str(config), "--out", str(run))
     assert again.returncode == 2 and "holds a training run" in again.stderr
     evaluation = tmp_path / "evaluation"
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tensegrity_mpc",
-            "evaluate-model",
-            "--model",
-            f"full={trained / 'best.pt'}",
-            "--model",
-            f"edges={run / 'best.pt'}",
-            "--data",
-            str(tiny_dataset),
-            "--starts",
-            "2",
-            "--horizon",
-            "0.3",
-            "--out",
-            str(evaluation),
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
+    result = run_cli(
+        "evaluate-model",
+        "--model",
+        f"full={trained / 'best.pt'}",
+        "--model",
+        f"edges={run / 'best.pt'}",
+        "--data",
+        str(tiny_dataset),
+        "--starts",
+        "2",
+        "--horizon",
+        "0.3",
+        "--out",
+        str(evaluation),
     )
     assert result.returncode == 0, result.stderr
     results = json.loads((evaluation / "evaluation.json").read_text())

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from conftest import course_text
+from conftest import course_text, run_cli
 
 from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.control.navigation import MPPISettings, NavigationCost, turn_choice
@@ -67,12 +65,7 @@ def test_navigation_cost_prefers_progress_and_rewards_the_goal():
 
 def test_navigate_refuses_bad_input(tmp_path: Path):
     def run(*arguments):
-        return subprocess.run(
-            [sys.executable, "-m", "tensegrity_mpc", "navigate", *arguments],
-            capture_output=True,
-            text=True,
-            check=False,
-        )
+        return run_cli("navigate", *arguments)
 
     unknown = run("--course", "flat", "--controller", "teleport", "--out", str(tmp_path / "a"))
     assert unknown.returncode == 2 and "unknown controller 'teleport'" in unknown.stderr
@@ -105,27 +98,19 @@ def test_navigate_refuses_bad_input(tmp_path: Path):
 
 def test_oracle_mppi_episode_writes_results(tmp_path: Path):
     out = tmp_path / "episode"
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tensegrity_mpc",
-            "navigate",
-            "--course",
-            "flat",
-            "--controller",
-            "oracle-mppi",
-            "--time-limit",
-            "1.0",
-            "--samples",
-            "4",
-            "--out",
-            str(out),
-            "--video",
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
+    result = run_cli(
+        "navigate",
+        "--course",
+        "flat",
+        "--controller",
+        "oracle-mppi",
+        "--time-limit",
+        "1.0",
+        "--samples",
+        "4",
+        "--out",
+        str(out),
+        "--video",
     )
     assert result.returncode == 0, result.stderr
     saved = json.loads((out / "result.json").read_text())

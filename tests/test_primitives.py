@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_cli
 
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.courses.schema import Course
@@ -196,38 +195,12 @@ def test_the_stored_effects_table_covers_every_condition_and_primitive():
 
 
 def test_primitives_show_and_video_on_the_cli(tmp_path: Path):
-    shown = subprocess.run(
-        [sys.executable, "-m", "tensegrity_mpc", "primitives", "show"],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    shown = run_cli("primitives", "show")
     assert shown.returncode == 0 and "incline up" in shown.stdout
     video = tmp_path / "ccw.mp4"
-    made = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tensegrity_mpc",
-            "primitives",
-            "video",
-            "ccw",
-            "--repeat",
-            "1",
-            "--out",
-            str(video),
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    made = run_cli("primitives", "video", "ccw", "--repeat", "1", "--out", str(video))
     assert made.returncode == 0, made.stderr
     assert video.stat().st_size > 0 and "ccw: dx" in made.stdout
-    bad = subprocess.run(
-        [sys.executable, "-m", "tensegrity_mpc", "primitives", "video", "hop"],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    bad = run_cli("primitives", "video", "hop")
     assert bad.returncode == 2
     assert bad.stderr.strip().startswith("error: unknown primitive 'hop'")
