@@ -254,7 +254,13 @@ def collect(
         list[str],
         typer.Option(help="Training courses: names or TOML paths (--courses a b c)."),
     ],
-    controller: Annotated[str, typer.Option(help="What chooses the commands.")] = "primitives",
+    controller: Annotated[
+        str, typer.Option(help="What chooses the commands: primitives, hybrid or mppi.")
+    ] = "primitives",
+    model: Annotated[
+        Path | None, typer.Option(help="GNN checkpoint for hybrid/mppi; default: bundled.")
+    ] = None,
+    samples: Annotated[int, typer.Option(help="MPPI samples for hybrid/mppi.", min=1)] = 128,
     episodes: Annotated[int, typer.Option(help="Number of episodes.")] = 10,
     seed: Annotated[int, typer.Option(help="Dataset seed.")] = 0,
     duration: Annotated[float, typer.Option(help="Seconds simulated per episode.")] = 60.0,
@@ -280,6 +286,8 @@ def collect(
         raise UserError("noise standard deviations must be >= 0")
     settings = CollectionSettings(
         controller=controller,
+        model=str(model) if model else None,
+        mppi_samples=samples,
         courses=courses,
         episodes=episodes,
         seed=seed,
@@ -290,8 +298,10 @@ def collect(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
     from tensegrity_mpc.data.collect import validate_settings
+    from tensegrity_mpc.experiments.loop import navigation_runners
 
-    validate_settings(settings, out)
+    runners = navigation_runners()
+    validate_settings(settings, out, runners)
     with Progress(
         TextColumn("collecting episodes"),
         BarColumn(),
@@ -304,7 +314,9 @@ def collect(
         def report(done: int, total: int, rate: float) -> None:
             progress.update(task, completed=done, rate=f"{rate:.0f} sim-s/s")
 
-        manifest = run_collection(settings, out, rerecord_corrupt=skip_corrupt, progress=report)
+        manifest = run_collection(
+            settings, out, rerecord_corrupt=skip_corrupt, progress=report, runners=runners
+        )
     hours = sum(entry.sim_time for entry in manifest.episodes) / 3600.0
     size = sum(entry.bytes for entry in manifest.episodes)
     typer.echo(
@@ -528,6 +540,25 @@ def report(
     write_text_atomic(run / "table1.csv", buffer.getvalue())
     typer.echo(text)
     typer.echo(f"written: {run / 'table1.md'}, {run / 'table1.csv'}")
+
+
+@app.command()
+@user_errors_as_one_line
+def loop(
+    config: Annotated[Path, typer.Option(help="Loop config TOML.")],
+    out: Annotated[Path, typer.Option(help="Run folder; a restart resumes where it stopped.")],
+) -> None:
+    """The GNN-MPPI data-collection loop: collect, retrain, evaluate, iteration by iteration."""
+    from tensegrity_mpc.experiments.loop import load_loop_config, run_loop
+
+    load_loop_config(config)
+    status = run_loop(config, out, progress=lambda message: typer.echo(message, err=True))
+    for iteration, record in sorted(status["iterations"].items(), key=lambda kv: int(kv[0])):
+        typer.echo(
+            f"iteration {iteration}: held-out e_pos {record['e_pos']:.5f} m, "
+            f"e_rot {np.degrees(record['e_rot']):.2f} deg"
+        )
+    typer.echo(f"artefacts in {out}")
 
 
 @app.command("export-model")

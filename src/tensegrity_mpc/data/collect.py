@@ -41,6 +41,9 @@ from tensegrity_mpc.robot import RobotParameters
 from tensegrity_mpc.sim import ObservationNoise, TensegritySim
 
 CONTROLLERS = ("primitives",)
+#: An episode runner: (sim at rest, recorder, settings, rng) -> None; it must record every
+#: command and state (``EpisodeRecorder``) until the episode's duration or an early end.
+EpisodeRunner = Callable[..., None]
 PRIMITIVE_PROBABILITY = 0.75  # chance that the next stretch is a primitive, not random
 RANDOM_STRETCH = (0.5, 2.0)  # s, length of a stretch of random commands
 RANDOM_HOLD = (0.1, 0.5)  # s, each random command is held this long
@@ -117,7 +120,9 @@ def _run_primitives_controller(
                 elapsed += hold
 
 
-def record_episode(settings: CollectionSettings, index: int) -> tuple:
+def record_episode(
+    settings: CollectionSettings, index: int, runners: dict[str, EpisodeRunner] | None = None
+) -> tuple:
     """Simulate episode ``index``; returns ``(episode, entry fields)``."""
     seed = episode_seed(settings.seed, index)
     course, variant_seed = episode_course(settings, index, seed)
@@ -142,7 +147,9 @@ def record_episode(settings: CollectionSettings, index: int) -> tuple:
     rng = np.random.default_rng([seed, 2])
     if settings.controller == "primitives":
         _run_primitives_controller(sim, recorder, settings.episode_duration, rng)
-    else:  # guarded by collect(); other controllers come with the MPPI loop
+    elif runners and settings.controller in runners:
+        runners[settings.controller](sim, recorder, settings, rng)
+    else:  # guarded by validate_settings()
         raise UserError(f"unknown controller {settings.controller!r}")
     episode = recorder.episode()
     fields = {
@@ -156,12 +163,13 @@ def record_episode(settings: CollectionSettings, index: int) -> tuple:
     return episode, fields
 
 
-def validate_settings(settings: CollectionSettings, out: Path) -> None:
+def validate_settings(
+    settings: CollectionSettings, out: Path, runners: dict[str, EpisodeRunner] | None = None
+) -> None:
     """Refuse bad settings or an unusable output folder before any work starts."""
-    if settings.controller not in CONTROLLERS:
-        raise UserError(
-            f"unknown controller {settings.controller!r}; known: {', '.join(CONTROLLERS)}"
-        )
+    known = (*CONTROLLERS, *(runners or {}))
+    if settings.controller not in known:
+        raise UserError(f"unknown controller {settings.controller!r}; known: {', '.join(known)}")
     check_training_courses(settings.courses)
     if out.exists() and not out.is_dir():
         raise UserError(f"output {out} is a file, not a dataset folder")
@@ -192,12 +200,15 @@ def collect(
     out: Path,
     rerecord_corrupt: bool = False,
     progress: Callable[[int, int, float], None] | None = None,
+    runners: dict[str, EpisodeRunner] | None = None,
 ) -> DatasetManifest:
     """Collect (or resume) the dataset in ``out``.
 
     ``progress(done, total, sim_seconds_per_second)`` is called after each episode.
+    ``runners`` adds controllers beyond ``primitives`` (the navigation controllers, from
+    ``experiments.loop``).
     """
-    validate_settings(settings, Path(out))
+    validate_settings(settings, Path(out), runners)
     manifest = _prepare_folder(Path(out), settings)
     done = {entry.index: entry for entry in manifest.episodes}
     for index, entry in sorted(done.items()):
@@ -212,7 +223,7 @@ def collect(
     for index in range(settings.episodes):
         if index in done:
             continue
-        episode, fields = record_episode(settings, index)
+        episode, fields = record_episode(settings, index, runners)
         path = Path(out) / episode_file(index)
         save_episode(path, episode)
         done[index] = EpisodeEntry(

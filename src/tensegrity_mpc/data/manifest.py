@@ -51,6 +51,7 @@ class CollectionSettings(BaseModel):
     episode_duration: float = Field(gt=0.0, description="s")
     end_cap_noise: float = Field(ge=0.0, description="m")
     rest_length_noise: float = Field(ge=0.0, description="m")
+    mppi_samples: int = Field(128, ge=1, description="for MPPI-driven collection")
 
 
 class DatasetManifest(BaseModel):

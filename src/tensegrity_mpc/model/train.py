@@ -227,8 +227,13 @@ def train(
     resume: bool = False,
     skip_corrupt: bool = False,
     progress: Callable[[int, int, float, dict], None] | None = None,
+    initial_checkpoint: Path | None = None,
 ) -> dict:
-    """Train (or resume) into ``out``; returns the final summary."""
+    """Train (or resume) into ``out``; returns the final summary.
+
+    ``initial_checkpoint`` starts from another model's weights and normalisers (fine-tuning)
+    instead of a fresh model.
+    """
     out = Path(out)
     latest_path, best_path = out / "latest.pt", out / "best.pt"
     if out.exists() and not out.is_dir():
@@ -274,7 +279,10 @@ def train(
         step, best, history = payload["step"], payload["best"], payload["history"]
     else:
         out.mkdir(parents=True, exist_ok=True)
-        accumulate_normalizers(model, train_sampler, config)
+        if initial_checkpoint is not None:
+            model.load_state_dict(read_checkpoint(initial_checkpoint)["state_dict"])
+        else:
+            accumulate_normalizers(model, train_sampler, config)
     manifests = [manifest.model_dump(mode="json") for manifest in dataset.manifests]
     base_payload = {
         "train_config": config.model_dump(mode="json"),

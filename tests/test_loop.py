@@ -1,0 +1,133 @@
+"""The GNN-MPPI data-collection loop on a tiny config, killed midway and resumed."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tensegrity_mpc.data.collect import collect
+from tensegrity_mpc.data.manifest import CollectionSettings, read_manifest
+from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.experiments import loop as loop_module
+from tensegrity_mpc.experiments.loop import navigation_runners, run_loop
+
+TRAINING = """
+steps = 2
+batch_size = 2
+validate_every = 1
+normalizer_batches = 1
+validation_windows = 2
+selection_horizon = 0.2
+validation_fraction = 0.5
+[model]
+latent = 8
+message_passing_steps = 1
+horizon = 5
+command_history = 3
+"""
+
+
+@pytest.fixture(scope="module")
+def heldout(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("loop") / "heldout"
+    collect(
+        CollectionSettings(
+            controller="primitives",
+            courses=["flat"],
+            episodes=1,
+            seed=9,
+            episode_duration=2.5,
+            end_cap_noise=0.0,
+            rest_length_noise=0.0,
+        ),
+        out,
+    )
+    return out
+
+
+def write_config(folder: Path, heldout: Path, **changes) -> Path:
+    training = folder / "train.toml"
+    training.write_text(TRAINING)
+    values = {
+        "iterations": 2,
+        "courses": '["flat"]',
+        "primitive_episodes": 2,
+        "controller_episodes": 1,
+        "controllers": '["mppi"]',
+        "duration": 1.0,
+        "training_config": f'"{training}"',
+        "heldout": f'"{heldout}"',
+        "evaluation_starts": 1,
+        "mppi_samples": 4,
+    }
+    values.update(changes)
+    config = folder / "loop.toml"
+    config.write_text("".join(f"{key} = {value}\n" for key, value in values.items()))
+    return config
+
+
+def test_collecting_with_an_mppi_controller_records_its_modes(tmp_path: Path, heldout: Path):
+    from tensegrity_mpc.data.episode import load_episode
+
+    out = tmp_path / "mppi-data"
+    collect(
+        CollectionSettings(
+            controller="mppi",
+            courses=["flat"],
+            episodes=1,
+            seed=0,
+            episode_duration=0.6,
+            end_cap_noise=0.0,
+            rest_length_noise=0.0,
+            mppi_samples=4,
+        ),
+        out,
+        runners=navigation_runners(),
+    )
+    episode = load_episode(out / "episode-000000.npz")
+    assert episode.mode_names == ["mppi"] and episode.steps == 60
+    assert read_manifest(out).settings.controller == "mppi"
+
+
+def test_the_loop_runs_resumes_and_refuses_another_config(
+    tmp_path: Path, heldout: Path, monkeypatch
+):
+    config = write_config(tmp_path, heldout)
+    out = tmp_path / "run"
+    original = loop_module.collect
+    calls = {"count": 0}
+
+    def killed_in_iteration_one(settings, folder, **kwargs):
+        calls["count"] += 1
+        if settings.controller == "mppi" and calls["count"] == 2:
+            raise KeyboardInterrupt  # killed at the start of iteration 1
+        return original(settings, folder, **kwargs)
+
+    monkeypatch.setattr(loop_module, "collect", killed_in_iteration_one)
+    with pytest.raises(KeyboardInterrupt):
+        run_loop(config, out)
+    partial = json.loads((out / "loop.json").read_text())
+    assert partial["iterations"]["0"]["evaluated"] and "1" not in partial["iterations"]
+    monkeypatch.setattr(loop_module, "collect", original)
+    status = run_loop(config, out)
+    assert set(status["iterations"]) == {"0", "1"}
+    for iteration in ("0", "1"):
+        assert status["iterations"][iteration]["evaluated"]
+    assert len(status["iterations"]["1"]["datasets"]) == 2
+    assert (out / "iteration-1" / "data-mppi" / "manifest.json").exists()
+    assert (out / "iteration-1" / "evaluation" / "evaluation.json").exists()
+    other = write_config(tmp_path, heldout, iterations=3)
+    with pytest.raises(UserError, match="made by another loop config"):
+        run_loop(other, out)
+
+
+def test_bad_loop_configs_are_refused(tmp_path: Path, heldout: Path):
+    config = write_config(tmp_path, heldout, controllers='["teleport"]')
+    with pytest.raises(UserError, match="unknown controllers teleport"):
+        run_loop(config, tmp_path / "out")
+    config = write_config(tmp_path, heldout, courses='["obstacle_course_3d"]')
+    with pytest.raises(UserError, match="kept out of training"):
+        run_loop(config, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
