@@ -138,11 +138,6 @@ def test_reset_places_the_robot_at_the_start_pose():
 
 def test_seed_chooses_the_face_and_face_option_fixes_it():
     course = load_course("flat")
-    faces = {
-        TensegritySim(course, seed=seed).reset() and TensegritySim(course, seed=seed)
-        for seed in range(1)
-    }
-    assert faces
     chosen = set()
     for seed in range(12):
         sim = TensegritySim(course, seed=seed)

@@ -471,9 +471,7 @@ def navigate(
         f"{'success' if result['success'] else 'failure'} ({result['end_reason']}) after "
         f"{result['time']:.1f} s; path {result['path_length']:.2f} m; "
         f"{result['final_distance_to_goal']:.2f} m from the goal; "
-        f"median solve {solve:.0f} ms"
-        if solve
-        else "no solves"
+        + (f"median solve {solve:.0f} ms" if solve else "no solves")
     )
     typer.echo(f"results in {out}")
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -38,6 +38,7 @@ class CostMap:
     origin: tuple[float, float]  # (x, y) of the centre of cell [0, 0] (m)
     resolution: float  # m per cell
     blocked: np.ndarray  # [ny, nx] bool
+    _tables: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     def from_course(
@@ -96,11 +97,16 @@ class CostMap:
         makes the result ``inf``, unless ``blocked_value`` replaces those cells (useful as
         a large, finite cost for sampling controllers).
         """
-        values = self.values
-        if blocked_value is not None:
-            values = np.where(np.isfinite(values), values, blocked_value)
-        table = torch.as_tensor(values, dtype=xy.dtype, device=xy.device)
-        ny, nx = values.shape
+        # Built once per (blocked value, dtype, device): lookup runs in every MPPI cost.
+        # (So ``values`` must not be changed after the first lookup.)
+        key = (blocked_value, xy.dtype, xy.device)
+        if key not in self._tables:
+            values = self.values
+            if blocked_value is not None:
+                values = np.where(np.isfinite(values), values, blocked_value)
+            self._tables[key] = torch.as_tensor(values, dtype=xy.dtype, device=xy.device)
+        table = self._tables[key]
+        ny, nx = self.values.shape
         fx = ((xy[..., 0] - self.origin[0]) / self.resolution).clamp(0, nx - 1)
         fy = ((xy[..., 1] - self.origin[1]) / self.resolution).clamp(0, ny - 1)
         x0 = fx.floor().long().clamp(max=nx - 2) if nx > 1 else fx.floor().long()

@@ -30,7 +30,6 @@ from tensegrity_mpc.io import atomic_output_path, write_json_atomic
 from tensegrity_mpc.sim import TensegritySim
 
 CONTROLLERS = ("hybrid", "mppi", "astar-wavefront", "astar-reverse", "oracle-mppi")
-IMPLEMENTED = CONTROLLERS
 VIDEO_FRAME_PERIOD = 0.1  # s between video frames
 
 
@@ -45,10 +44,6 @@ def build_controller(
 ) -> Controller:
     if name not in CONTROLLERS:
         raise UserError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
-    if name not in IMPLEMENTED:
-        raise UserError(
-            f"controller {name} is not implemented yet; available: {', '.join(IMPLEMENTED)}"
-        )
     if name == "oracle-mppi":
         return OracleMPPIController(sim, settings, seed=seed)
     if name.startswith("astar") and primitive_effects == "table":
@@ -94,9 +89,7 @@ def astar_controller(
         table = _MODEL_EFFECTS[key]
     heuristic = "wavefront" if name == "astar-wavefront" else "reverse"
     planner = AStarPlanner(course, deltas_from_effects(table), heuristic=heuristic)
-    controller = AStarController(planner, name)
-    controller.deltas = deltas_from_effects(table)
-    return controller
+    return AStarController(planner, name)
 
 
 def run_episode(

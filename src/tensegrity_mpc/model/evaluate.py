@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 from collections.abc import Callable
 from pathlib import Path
 
@@ -199,7 +198,3 @@ def _plot(results: dict, path: Path) -> None:
     with atomic_output_path(path) as temporary:
         figure.savefig(temporary, format="png")
     plt.close(figure)
-
-
-def results_to_json(results: dict) -> str:
-    return json.dumps(results, indent=1)

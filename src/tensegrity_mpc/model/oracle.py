@@ -16,7 +16,7 @@ from mujoco import rollout as mujoco_rollout
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.model.dynamics import Prediction
 from tensegrity_mpc.robot import NUM_RODS, RobotParameters
-from tensegrity_mpc.sim.simulator import PHYSICS_STATE, TensegritySim
+from tensegrity_mpc.sim.simulator import PHYSICS_STATE, TensegritySim, end_caps_from_qpos
 
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -69,13 +69,3 @@ class MujocoOracle:
         end_caps = end_caps_from_qpos(qpos, self.params.rod_length)
         rest = sampled[..., self._act]
         return Prediction(end_caps=torch.from_numpy(end_caps), rest_lengths=torch.from_numpy(rest))
-
-
-def end_caps_from_qpos(qpos: np.ndarray, rod_length: float) -> np.ndarray:
-    """End caps ``[..., 6, 3]`` from free-joint poses ``[..., 3, 7]`` (position, quaternion)."""
-    w, x, y, z = (qpos[..., 3 + i] for i in range(4))
-    axis = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
-    half = 0.5 * rod_length * axis
-    centre = qpos[..., :3]
-    caps = np.stack([centre - half, centre + half], axis=-2)  # [..., 3, 2, 3]
-    return caps.reshape(*qpos.shape[:-2], 6, 3)

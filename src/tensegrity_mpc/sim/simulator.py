@@ -40,6 +40,22 @@ PHYSICS_STATE = (
 PLACEMENT_CLEARANCE = 0.002  # m, gap left under the lowest end cap when placing the robot
 
 
+def end_caps_from_qpos(qpos: np.ndarray, rod_length: float) -> np.ndarray:
+    """End caps ``[..., 6, 3]`` (m) from free-joint poses ``[..., 3, 7]`` (centre, quaternion).
+
+    Only each rod's local z axis is needed; MuJoCo keeps free-joint quaternions normalised
+    when it integrates. Hot path (every control period), hence no full rotation matrices.
+    """
+    w, x, y, z = qpos[..., 3], qpos[..., 4], qpos[..., 5], qpos[..., 6]
+    half_axis = np.stack((x * z + w * y, y * z - w * x, 0.5 - (x * x + y * y)), axis=-1)
+    half_axis *= rod_length  # 2 * (rod_length / 2) for the z-axis formula
+    centres = qpos[..., :3]
+    end_caps = np.empty((*qpos.shape[:-2], 2 * NUM_RODS, 3))
+    end_caps[..., 0::2, :] = centres - half_axis
+    end_caps[..., 1::2, :] = centres + half_axis
+    return end_caps
+
+
 @dataclass(frozen=True)
 class ObservationNoise:
     """Standard deviations of the zero-mean Gaussian noise added to observations."""
@@ -225,16 +241,7 @@ class TensegritySim:
 
     def true_end_caps(self) -> np.ndarray:
         """Noise-free end-cap positions ``[6, 3]`` (m), of the current state."""
-        # Hot path (every control period): only each rod's local z axis is needed.
-        # MuJoCo keeps free-joint quaternions normalised when it integrates.
-        qpos = self.data.qpos.reshape(NUM_RODS, 7)
-        w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
-        half_axis = np.column_stack((x * z + w * y, y * z - w * x, 0.5 - (x * x + y * y)))
-        half_axis *= self.params.rod_length  # 2 * (rod_length / 2) for the z-axis formula
-        end_caps = np.empty((2 * NUM_RODS, 3))
-        end_caps[0::2] = qpos[:, :3] - half_axis
-        end_caps[1::2] = qpos[:, :3] + half_axis
-        return end_caps
+        return end_caps_from_qpos(self.data.qpos.reshape(NUM_RODS, 7), self.params.rod_length)
 
     def true_rest_lengths(self) -> np.ndarray:
         """Noise-free actuated cable rest lengths ``[6]`` (m): the motors' state."""
