@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import json
+import os
+import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
+from conftest import run_cli
 
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments.grid import ExperimentConfig, run_experiment, trial_folder
@@ -69,19 +75,78 @@ def test_experiment_writes_each_trial_and_restarts_only_missing_ones(tmp_path: P
     again = run_experiment(config, out)
     assert len(again) == 2 and removed.exists()
     assert kept.stat().st_mtime_ns == before, "a finished trial is not run again"
+    assert json.loads(kept.read_text())["model_iteration"] == "bundled"
     other = tmp_path / "other.toml"
     other.write_text(CONFIG.replace("trials = 2", "trials = 3"))
     with pytest.raises(UserError, match="made by another experiment config"):
         run_experiment(other, out)
-    report = subprocess.run(
-        [sys.executable, "-m", "tensegrity_mpc", "report", str(out)],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    report = run_cli("report", str(out))
     assert report.returncode == 0, report.stderr
-    assert "| flat_obstacles | astar-reverse | 2 |" in (out / "table1.md").read_text()
-    assert (out / "table1.csv").read_text().startswith("course,controller,trials")
+    table = (out / "report" / "table1.md").read_text()
+    assert "| A* + reverse motion primitive heuristic | 0 (0-66), n=2 |" in table
+    assert "| flat_obstacles | astar-reverse | bundled | 2 | 0 |" in table
+    csv = (out / "report" / "table1.csv").read_text()
+    assert csv.startswith("course,controller,model_iteration,trials")
+    summary = (out / "report" / "summary.md").read_text()
+    assert "run_experiment(" in summary and "mujoco 4.0.1" in summary
+    for figure in ("success_per_iteration.png", "paths-flat_obstacles.png"):
+        assert (out / "report" / "figures" / figure).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_experiment_over_loop_iterations_names_each_model(tmp_path: Path):
+    from tensegrity_mpc.model.bundled import bundled_model_path
+
+    loop = tmp_path / "loop"
+    for k in (0, 1):
+        (loop / f"iteration-{k}" / "model").mkdir(parents=True)
+        shutil.copy(bundled_model_path(), loop / f"iteration-{k}" / "model" / "best.pt")
+    status = {"iterations": {"0": {"trained": True}, "1": {"trained": True}}}
+    (loop / "loop.json").write_text(json.dumps(status))
+    config = tmp_path / "experiment.toml"
+    config.write_text(
+        'courses = ["flat_obstacles"]\ncontrollers = ["mppi", "oracle-mppi"]\ntrials = 1\n'
+        f'time_limit = 0.5\nsamples = 4\nloop = "{loop}"\n'
+    )
+    results = run_experiment(config, tmp_path / "run")
+    labels = sorted((r["controller"], r["model_iteration"]) for r in results)
+    assert labels == [("mppi", "iteration-0"), ("mppi", "iteration-1"), ("oracle-mppi", "oracle")]
+    config.write_text(config.read_text() + "iterations = [2]\n")
+    with pytest.raises(UserError, match="no trained model for iteration 2"):
+        run_experiment(config, tmp_path / "other")
+
+
+RAY_CONFIG = """
+courses = ["flat_obstacles", "incline"]
+controllers = ["astar-reverse"]
+trials = 3
+time_limit = 3.0
+primitive_effects = "table"
+"""
+
+
+def test_experiment_on_ray_killed_midway_restarts_to_every_trial_once(tmp_path: Path):
+    config = tmp_path / "experiment.toml"
+    config.write_text(RAY_CONFIG)
+    out = tmp_path / "run"
+    command = [sys.executable, "-m", "tensegrity_mpc", "experiment", "--config", str(config)]
+    command += ["--out", str(out), "--workers", "2"]
+    process = subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
+    deadline = time.monotonic() + 240
+    while not list(out.glob("trials/*/*/*/trial-*/result.json")):
+        assert process.poll() is None and time.monotonic() < deadline, "no trial finished"
+        time.sleep(0.2)
+    os.killpg(process.pid, signal.SIGKILL)  # the driver and the Ray processes it started
+    process.wait()
+    finished = len(list(out.glob("trials/*/*/*/trial-*/result.json")))
+    assert 1 <= finished < 6, "killed midway"
+    restart = subprocess.run(command, capture_output=True, text=True, check=False)
+    assert restart.returncode == 0, restart.stderr
+    results = [json.loads(p.read_text()) for p in out.glob("trials/*/*/*/trial-*/result.json")]
+    cells = sorted((r["course"], r["seed"]) for r in results)
+    assert cells == [(c, s) for c in ("flat_obstacles", "incline") for s in range(3)]
+    assert "6 trials" in restart.stdout
 
 
 def test_bad_experiment_configs_are_refused(tmp_path: Path):

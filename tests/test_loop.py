@@ -118,9 +118,21 @@ def test_the_loop_runs_resumes_and_refuses_another_config(
     assert len(status["iterations"]["1"]["datasets"]) == 2
     assert (out / "iteration-1" / "data-mppi" / "manifest.json").exists()
     assert (out / "iteration-1" / "evaluation" / "evaluation.json").exists()
-    other = write_config(tmp_path, heldout, iterations=3)
-    with pytest.raises(UserError, match="made by another loop config"):
-        run_loop(other, out)
+    for change in ({"seed": 5}, {"iterations": 1}):
+        other = write_config(tmp_path, heldout, **change)
+        with pytest.raises(UserError, match="made by another loop config"):
+            run_loop(other, out)
+    assert json.loads((out / "loop.json").read_text()) == status
+
+
+def test_a_config_with_more_iterations_continues_a_finished_loop(tmp_path: Path, heldout: Path):
+    out = tmp_path / "run"
+    first = run_loop(write_config(tmp_path, heldout, iterations=1), out)
+    trained = (out / "iteration-0" / "model" / "best.pt").read_bytes()
+    status = run_loop(write_config(tmp_path, heldout, iterations=2), out)
+    assert set(first["iterations"]) == {"0"} and set(status["iterations"]) == {"0", "1"}
+    assert (out / "iteration-0" / "model" / "best.pt").read_bytes() == trained
+    assert "iterations = 2" in (out / "loop.toml").read_text()
 
 
 def test_bad_loop_configs_are_refused(tmp_path: Path, heldout: Path):
@@ -131,3 +143,26 @@ def test_bad_loop_configs_are_refused(tmp_path: Path, heldout: Path):
     with pytest.raises(UserError, match="kept out of training"):
         run_loop(config, tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_the_loop_on_ray_with_a_baseline_and_its_report(tmp_path: Path, heldout: Path):
+    from conftest import run_cli
+
+    from tensegrity_mpc.parallel import ParallelSettings
+
+    config = write_config(tmp_path, heldout, controller_episodes=2, baselines='["flat_ground"]')
+    out = tmp_path / "run"
+    status = run_loop(config, out, parallel=ParallelSettings(workers=2))
+    for iteration in ("0", "1"):
+        record = status["iterations"][iteration]
+        assert record["evaluated"] and record["baselines"]["flat_ground"]["evaluated"]
+    collected = json.loads((out / "iteration-1" / "data-mppi" / "manifest.json").read_text())
+    assert sorted(e["index"] for e in collected["episodes"]) == [0, 1]
+    baseline = out / "iteration-1" / "baseline-flat_ground" / "model" / "best.pt"
+    assert baseline.exists()
+    report = run_cli("report", str(out))
+    assert report.returncode == 0, report.stderr
+    summary = (out / "report" / "summary.md").read_text()
+    assert "| 1 | flat_ground |" in summary
+    figure = out / "report" / "figures" / "model_error_per_iteration.png"
+    assert figure.read_bytes()[:4] == b"\x89PNG"

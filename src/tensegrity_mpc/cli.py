@@ -35,6 +35,33 @@ app.add_typer(courses_app, name="courses")
 
 EXIT_USER_ERROR = 2
 
+WorkersOption = Annotated[
+    int | None,
+    typer.Option(
+        help="Parallel Ray workers (default: every core here; no cap on a cluster). "
+        "1 runs serially in this process, without Ray.",
+        min=1,
+    ),
+]
+RayAddressOption = Annotated[
+    str | None,
+    typer.Option(help="An existing Ray cluster (e.g. auto, ray://HEAD:10001)."),
+]
+RetriesOption = Annotated[int, typer.Option(help="Re-runs of a task whose Ray worker died.", min=0)]
+
+
+def invocation() -> str:
+    """This process's command line, as a user would type it again."""
+    import shlex
+
+    return " ".join(["tensegrity-mpc", *(shlex.quote(arg) for arg in sys.argv[1:])])
+
+
+def parallel_settings(workers: int | None, ray_address: str | None, retries: int):
+    from tensegrity_mpc.parallel import ParallelSettings
+
+    return ParallelSettings(workers=workers, ray_address=ray_address, retries=retries)
+
 
 def _fail(message: str) -> None:
     typer.echo(f"error: {message}", err=True)
@@ -269,6 +296,12 @@ def collect(
     skip_corrupt: Annotated[
         bool, typer.Option(help="Re-record corrupt episodes found when resuming.")
     ] = False,
+    workers: Annotated[
+        int,
+        typer.Option(help="Parallel Ray workers; 1 (default) runs serially, without Ray.", min=1),
+    ] = 1,
+    ray_address: RayAddressOption = None,
+    retries: RetriesOption = 2,
 ) -> None:
     """Collect a trajectory dataset; restarting the same command resumes it."""
     from tensegrity_mpc.data.collect import collect as run_collection
@@ -315,7 +348,12 @@ def collect(
             progress.update(task, completed=done, rate=f"{rate:.0f} sim-s/s")
 
         manifest = run_collection(
-            settings, out, rerecord_corrupt=skip_corrupt, progress=report, runners=runners
+            settings,
+            out,
+            rerecord_corrupt=skip_corrupt,
+            progress=report,
+            runners=runners,
+            parallel=parallel_settings(workers, ray_address, retries),
         )
     hours = sum(entry.sim_time for entry in manifest.episodes) / 3600.0
     size = sum(entry.bytes for entry in manifest.episodes)
@@ -481,9 +519,11 @@ def navigate(
 def experiment(
     config: Annotated[Path, typer.Option(help="Experiment config TOML.")],
     out: Annotated[Path, typer.Option(help="Run folder; a restart runs only missing trials.")],
-    workers: Annotated[int, typer.Option(help="Parallel workers (only 1 so far).", min=1)] = 1,
+    workers: WorkersOption = None,
+    ray_address: RayAddressOption = None,
+    retries: RetriesOption = 2,
 ) -> None:
-    """Run the grid of navigation trials (course x controller x trial)."""
+    """Run the grid of navigation trials (course x controller x model iteration x trial)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
     from tensegrity_mpc.experiments.grid import load_experiment_config, run_experiment
@@ -507,37 +547,33 @@ def experiment(
                 )
             progress.update(task, completed=done, total=total, last=last)
 
-        results = run_experiment(config, out, workers=workers, progress=report)
+        results = run_experiment(
+            config,
+            out,
+            parallel_settings(workers, ray_address, retries),
+            progress=report,
+            command=invocation(),
+        )
     typer.echo(f"{len(results)} trials in {out}; tables: tensegrity-mpc report {out}")
 
 
 @app.command()
 @user_errors_as_one_line
 def report(
-    run: Annotated[Path, typer.Argument(help="An experiment run folder.")],
+    run: Annotated[Path, typer.Argument(help="An experiment run folder, or a loop run folder.")],
+    ablation: Annotated[
+        Path | None,
+        typer.Option(help="evaluate-model output (evaluation.json) with the model variants."),
+    ] = None,
 ) -> None:
-    """Write Table I (Markdown and CSV, 95 % confidence intervals) for an experiment run."""
-    import csv
-    import io
+    """Write Table I (Markdown, CSV; 95 % intervals), the figures and a summary page."""
+    from tensegrity_mpc.report.build import write_report
 
-    from tensegrity_mpc.io import write_text_atomic
-    from tensegrity_mpc.report.table import collect_results, markdown_table, table_rows
-
-    if not run.is_dir():
-        raise UserError(f"run folder {run}: no such folder")
-    results = collect_results(run)
-    if not results:
-        raise UserError(f"run folder {run}: no trial results")
-    rows = table_rows(results)
-    text = markdown_table(rows)
-    write_text_atomic(run / "table1.md", text)
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]))
-    writer.writeheader()
-    writer.writerows(rows)
-    write_text_atomic(run / "table1.csv", buffer.getvalue())
-    typer.echo(text)
-    typer.echo(f"written: {run / 'table1.md'}, {run / 'table1.csv'}")
+    written = write_report(run, ablation)
+    table = run / "report" / "table1.md"
+    if table.exists():
+        typer.echo(table.read_text(encoding="utf-8").split("\n\n")[0])
+    typer.echo(f"written under {run / 'report'}: " + ", ".join(p.name for p in written))
 
 
 @app.command()
@@ -545,12 +581,21 @@ def report(
 def loop(
     config: Annotated[Path, typer.Option(help="Loop config TOML.")],
     out: Annotated[Path, typer.Option(help="Run folder; a restart resumes where it stopped.")],
+    workers: WorkersOption = None,
+    ray_address: RayAddressOption = None,
+    retries: RetriesOption = 2,
 ) -> None:
-    """The GNN-MPPI data-collection loop: collect, retrain, evaluate, iteration by iteration."""
+    """The GNN-MPPI data-collection loop: collect, retrain, evaluate, iteration by iteration.
+    Collection episodes run in parallel on Ray; training runs in this process."""
     from tensegrity_mpc.experiments.loop import load_loop_config, run_loop
 
     load_loop_config(config)
-    status = run_loop(config, out, progress=lambda message: typer.echo(message, err=True))
+    status = run_loop(
+        config,
+        out,
+        progress=lambda message: typer.echo(message, err=True),
+        parallel=parallel_settings(workers, ray_address, retries),
+    )
     for iteration, record in sorted(status["iterations"].items(), key=lambda kv: int(kv[0])):
         typer.echo(
             f"iteration {iteration}: held-out e_pos {record['e_pos']:.5f} m, "

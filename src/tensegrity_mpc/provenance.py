@@ -42,3 +42,19 @@ def provenance(params: RobotParameters) -> dict:
         "git_commit": git_commit(),
         "robot_parameters": robot_parameters_dict(params),
     }
+
+
+def software_versions() -> dict[str, str]:
+    """Versions of Python and the libraries results depend on, and the machine's CPU count."""
+    import importlib.metadata
+    import os
+    import platform
+
+    versions = {"python": platform.python_version(), "platform": platform.platform()}
+    for package in ("tensegrity-mpc", "mujoco", "torch", "numpy", "ray"):
+        try:
+            versions[package] = importlib.metadata.version(package)
+        except importlib.metadata.PackageNotFoundError:
+            versions[package] = "not installed"
+    versions["cpu_count"] = str(os.cpu_count())
+    return versions

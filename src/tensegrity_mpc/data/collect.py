@@ -35,6 +35,7 @@ from tensegrity_mpc.data.manifest import (
     write_manifest,
 )
 from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.parallel import ParallelSettings, run_tasks
 from tensegrity_mpc.primitives import NAMES, PrimitiveRunner
 from tensegrity_mpc.provenance import provenance
 from tensegrity_mpc.robot import RobotParameters
@@ -201,8 +202,10 @@ def collect(
     rerecord_corrupt: bool = False,
     progress: Callable[[int, int, float], None] | None = None,
     runners: dict[str, EpisodeRunner] | None = None,
+    parallel: ParallelSettings | None = None,
 ) -> DatasetManifest:
-    """Collect (or resume) the dataset in ``out``.
+    """Collect (or resume) the dataset in ``out``; episodes run as ``parallel`` says
+    (default: serially in this process).
 
     ``progress(done, total, sim_seconds_per_second)`` is called after each episode.
     ``runners`` adds controllers beyond ``primitives`` (the navigation controllers, from
@@ -220,22 +223,40 @@ def collect(
             del done[index]
     begin = time.perf_counter()
     simulated = 0.0
-    for index in range(settings.episodes):
-        if index in done:
-            continue
-        episode, fields = record_episode(settings, index, runners)
-        path = Path(out) / episode_file(index)
-        save_episode(path, episode)
-        done[index] = EpisodeEntry(
-            index=index, file=episode_file(index), bytes=path.stat().st_size, **fields
-        )
+    folder = Path(out).resolve()
+    tasks = [
+        (settings, index, folder, runners)
+        for index in range(settings.episodes)
+        if index not in done
+    ]
+
+    def finished(_: int, fields: dict) -> None:
+        nonlocal manifest, simulated
+        index = fields.pop("index")
+        done[index] = EpisodeEntry(index=index, file=episode_file(index), **fields)
         manifest = manifest.model_copy(update={"episodes": [done[i] for i in sorted(done)]})
         write_manifest(out, manifest)
         simulated += fields["sim_time"]
         if progress is not None:
             rate = simulated / max(time.perf_counter() - begin, 1e-9)
             progress(len(done), settings.episodes, rate)
+
+    run_tasks(record_and_save_episode, tasks, parallel or ParallelSettings(workers=1), finished)
     return manifest
+
+
+def record_and_save_episode(
+    settings: CollectionSettings,
+    index: int,
+    out: Path,
+    runners: dict[str, EpisodeRunner] | None,
+) -> dict:
+    """Record episode ``index`` into ``out`` (a Ray task, or called here); its manifest
+    entry's fields. The manifest is written by the caller only, so it has one writer."""
+    episode, fields = record_episode(settings, index, runners)
+    path = out / episode_file(index)
+    save_episode(path, episode)
+    return {"index": index, "bytes": path.stat().st_size, **fields}
 
 
 def replay_episode(path: Path) -> float:

@@ -1,26 +1,31 @@
-"""The experiment grid: every (course, controller, trial) cell of Table I.
+"""The experiment grid: every (course, controller, model iteration, trial) cell of Table I.
 
 ``tensegrity-mpc experiment --config CONFIG.toml --out runs/NAME`` runs each trial (one
-``navigate`` episode, seed = the trial index) and writes its ``result.json`` the moment it
-finishes, under ``runs/NAME/trials/<course>/<controller>/trial-NNN/``; a restart runs only
-the trials that have no result yet. The config is copied to ``runs/NAME/experiment.toml``;
-a run folder made by another config is refused.
-
-Runs serially here (``--workers 1``); distribution on Ray is not implemented yet.
+``navigate`` episode, seed = ``seed`` + the trial index) and writes its ``result.json`` the
+moment it finishes, under ``runs/NAME/trials/<course>/<controller>/<model>/trial-NNN/``;
+a restart runs only the trials that have no result yet. The models are the iterations of a
+loop run (``loop = "runs/LOOP"``: ``iteration-K``), one checkpoint (``model``: ``model``),
+or the bundled model (``bundled``); the MuJoCo oracle uses no model (``oracle``), so its
+trials are run once. The config is copied to ``runs/NAME/experiment.toml``; a run folder
+made by another config is refused. Trials run in parallel on Ray (``parallel``), or
+serially with ``--workers 1``.
 """
 
 from __future__ import annotations
 
+import json
+import os
 from collections.abc import Callable
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from tensegrity_mpc.control.navigation import MPPISettings
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
 from tensegrity_mpc.io import write_text_atomic
+from tensegrity_mpc.parallel import ParallelSettings, run_tasks
 from tensegrity_mpc.validation import parse_toml_model
 
 ASTAR = ("astar-wavefront", "astar-reverse")
@@ -45,7 +50,15 @@ class ExperimentConfig(BaseModel):
         "oracle-mppi",
     )
     trials: int = Field(30, ge=1, description="trials per cell (the paper: 30)")
-    model: str | None = Field(None, description="GNN checkpoint; default: the bundled one")
+    model: str | None = Field(None, description="one GNN checkpoint; default: the bundled one")
+    loop: str | None = Field(None, description="a loop run folder: its iterations' models")
+    iterations: tuple[int, ...] | None = Field(
+        None, description="which loop iterations (default: every trained one)"
+    )
+    seed: int = Field(0, description="trial k runs with seed + k")
+    videos: bool = Field(
+        False, description="record trial 0 of each course and controller (last model) as MP4"
+    )
     time_limit: float | None = Field(None, gt=0.0, description="s; caps every course's limit")
     samples: int = Field(128, ge=1, description="MPPI samples")
     primitive_effects: str = Field("model", description="A* deltas: model | table")
@@ -57,6 +70,14 @@ class ExperimentConfig(BaseModel):
         if unknown:
             raise ValueError(f"unknown controllers {', '.join(unknown)}")
         return value
+
+    @model_validator(mode="after")
+    def _one_model_source(self) -> ExperimentConfig:
+        if self.model is not None and self.loop is not None:
+            raise ValueError("give either model or loop, not both")
+        if self.iterations is not None and self.loop is None:
+            raise ValueError("iterations needs a loop run folder (loop = ...)")
+        return self
 
     def cells(self) -> list[tuple[str, str]]:
         return [
@@ -74,25 +95,86 @@ def load_experiment_config(path: Path) -> tuple[ExperimentConfig, str]:
     config = parse_toml_model(ExperimentConfig, text, f"experiment config {path}")
     for course in config.courses:
         load_course(course)  # an unknown course is refused here, with the known ones
+    model_iterations(config, path)  # a missing model or loop iteration is refused here
     return config, text
 
 
-def trial_folder(out: Path, course: str, controller: str, trial: int) -> Path:
-    return out / "trials" / Path(course).stem / controller / f"trial-{trial:03d}"
+def model_iterations(config: ExperimentConfig, path: Path) -> dict[str, Path | None]:
+    """The models of the grid: label -> checkpoint (``None``: the bundled model)."""
+    if config.loop is None:
+        if config.model is None:
+            return {"bundled": None}
+        if not Path(config.model).is_file():
+            raise UserError(f"experiment config {path}: model {config.model}: no such file")
+        return {"model": Path(config.model).resolve()}
+    loop = Path(config.loop)
+    status_path = loop / "loop.json"
+    if not status_path.is_file():
+        raise UserError(f"experiment config {path}: {loop} is not a loop run (no loop.json)")
+    trained = sorted(
+        int(k)
+        for k, v in json.loads(status_path.read_text())["iterations"].items()
+        if v.get("trained")
+    )
+    wanted = list(config.iterations) if config.iterations is not None else trained
+    missing = [k for k in wanted if k not in trained]
+    if missing:
+        raise UserError(
+            f"experiment config {path}: loop {loop} has no trained model for iteration "
+            f"{', '.join(map(str, missing))} (trained: {', '.join(map(str, trained)) or 'none'})"
+        )
+    return {
+        f"iteration-{k}": (loop / f"iteration-{k}" / "model" / "best.pt").resolve() for k in wanted
+    }
+
+
+def trial_folder(
+    out: Path, course: str, controller: str, trial: int, model: str = "bundled"
+) -> Path:
+    return out / "trials" / Path(course).stem / controller / model / f"trial-{trial:03d}"
+
+
+def run_trial(
+    course: str,
+    controller: str,
+    folder: Path,
+    model_label: str,
+    model_path: Path | None,
+    seed: int,
+    time_limit: float | None,
+    samples: int,
+    primitive_effects: str,
+    video: bool = False,
+) -> dict:
+    """One trial (a Ray task, or called in this process): ``navigate`` into ``folder``."""
+    if video:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # headless workers
+    return run_episode(
+        course,
+        controller,
+        folder,
+        model_path=model_path,
+        seed=seed,
+        video=video,
+        time_limit=time_limit,
+        settings=MPPISettings(samples=samples),
+        primitive_effects=primitive_effects,
+        extra={"model_iteration": model_label},
+    )
 
 
 def run_experiment(
     config_path: Path,
     out: Path,
-    workers: int = 1,
+    parallel: ParallelSettings | None = None,
     progress: Callable[[int, int, dict | None], None] | None = None,
+    command: str | None = None,
 ) -> list[dict]:
-    """Run every missing trial; return all results."""
-    import json
-
-    if workers != 1:
-        raise UserError("only --workers 1 (serial) is implemented; Ray distribution is not yet")
+    """Run every missing trial; return all results (finished ones read back). Each call is
+    logged in ``out/invocations.jsonl`` (``command``, versions, commit) for the report."""
+    parallel = parallel or ParallelSettings(workers=1)
     config, text = load_experiment_config(config_path)
+    models = model_iterations(config, config_path)
     stored = out / "experiment.toml"
     if out.exists() and not out.is_dir():
         raise UserError(f"output {out} is a file")
@@ -100,29 +182,56 @@ def run_experiment(
         raise UserError(f"output {out} was made by another experiment config; use a new folder")
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(stored, text)
-    jobs = [
-        (course, controller, trial)
-        for course, controller in config.cells()
-        for trial in range(config.trials)
-    ]
-    results = []
-    for done, (course, controller, trial) in enumerate(jobs):
-        folder = trial_folder(out, course, controller, trial)
-        result_path = folder / "result.json"
+    log_invocation(out, command or f"run_experiment({str(config_path)!r}, {str(out)!r})", parallel)
+    last_label = list(models)[-1]
+    jobs = []
+    for course, controller in config.cells():
+        labelled = {"oracle": None} if controller == "oracle-mppi" else models
+        for label, model_path in labelled.items():
+            for trial in range(config.trials):
+                folder = trial_folder(out.resolve(), course, controller, trial, label)
+                video = config.videos and trial == 0 and label in (last_label, "oracle")
+                jobs.append(
+                    (course, controller, folder, label, model_path, config.seed + trial, video)
+                )
+    results: list[dict] = []
+    missing = []
+    for job in jobs:
+        result_path = job[2] / "result.json"
         if result_path.exists():
             results.append(json.loads(result_path.read_text()))
         else:
-            result = run_episode(
-                course,
-                controller,
-                folder,
-                model_path=Path(config.model) if config.model else None,
-                seed=trial,
-                time_limit=config.time_limit,
-                settings=MPPISettings(samples=config.samples),
-                primitive_effects=config.primitive_effects,
-            )
-            results.append(result)
+            missing.append(job)
+    if progress is not None and results:
+        progress(len(results), len(jobs), None)
+    tasks = [
+        (*job[:6], config.time_limit, config.samples, config.primitive_effects, job[6])
+        for job in missing
+    ]
+
+    def finished(index: int, result: dict) -> None:
+        results.append(result)
         if progress is not None:
-            progress(done + 1, len(jobs), results[-1])
+            progress(len(results), len(jobs), result)
+
+    run_tasks(run_trial, tasks, parallel, finished)
     return results
+
+
+def log_invocation(out: Path, command: str, parallel: ParallelSettings) -> None:
+    """Append what is being run, with which software, to ``out/invocations.jsonl``."""
+    import datetime
+
+    from tensegrity_mpc.provenance import git_commit, software_versions
+
+    log = out / "invocations.jsonl"
+    previous = log.read_text(encoding="utf-8") if log.exists() else ""
+    entry = {
+        "started": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "command": command,
+        "workers": parallel.workers,
+        "ray_address": parallel.ray_address,
+        "git_commit": git_commit(),
+        "versions": software_versions(),
+    }
+    write_text_atomic(log, previous + json.dumps(entry) + "\n")

@@ -7,7 +7,8 @@ dataset so far (from scratch, or fine-tuned from the previous model) and evaluat
 artefact stays under ``DIR/iteration-K/`` (``data-CONTROLLER/``, ``model/``,
 ``evaluation/``); ``DIR/loop.json`` says what is done. Each step resumes where it
 stopped: collection skips finished episodes, training continues from ``latest.pt``, a
-finished step is not redone. Serial; Ray distribution is not implemented yet.
+finished step is not redone. A config that differs only by a larger ``iterations``
+continues a finished run with more iterations.
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ from tensegrity_mpc.data.collect import EpisodeRunner, collect
 from tensegrity_mpc.data.manifest import CollectionSettings
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.io import write_json_atomic, write_text_atomic
-from tensegrity_mpc.model.config import load_train_config
+from tensegrity_mpc.model.config import TrainConfig, load_train_config
+from tensegrity_mpc.parallel import ParallelSettings, parallel_session
 from tensegrity_mpc.validation import parse_toml_model
 
 LOOP_CONTROLLERS = ("hybrid", "mppi")
@@ -57,6 +59,21 @@ class LoopConfig(BaseModel):
     heldout: str = Field(description="held-out dataset folder, the same for every iteration")
     evaluation_starts: int = Field(10, ge=1)
     mppi_samples: int = Field(128, ge=1)
+    baselines: tuple[str, ...] = Field(
+        (),
+        description="model variants also trained and evaluated on each iteration's data "
+        "(e.g. flat_ground, the paper's baseline); they never drive the controllers",
+    )
+
+    @field_validator("baselines")
+    @classmethod
+    def _known_variants(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        from tensegrity_mpc.model.config import VARIANTS
+
+        unknown = [name for name in value if name not in VARIANTS]
+        if unknown:
+            raise ValueError(f"unknown variants {', '.join(unknown)}; known: {', '.join(VARIANTS)}")
+        return value
 
     @field_validator("controllers")
     @classmethod
@@ -120,30 +137,63 @@ def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
     return config, text
 
 
-def run_loop(config_path: Path, out: Path, progress: Callable[[str], None] | None = None) -> dict:
-    """Run (or resume) the loop; returns the contents of ``loop.json``."""
-    from tensegrity_mpc.model.evaluate import evaluate_models, write_evaluation
-    from tensegrity_mpc.model.train import train
+def check_extension(config: LoopConfig, stored: Path, out: Path) -> None:
+    """Allow a config that only raises ``iterations`` or adds ``baselines`` to continue a
+    run; refuse any other."""
+    previous = parse_toml_model(LoopConfig, stored.read_text(encoding="utf-8"), str(stored))
+    grown = {"iterations": config.iterations, "baselines": config.baselines}
+    same_otherwise = previous.model_copy(update=grown) == config
+    if (
+        not same_otherwise
+        or config.iterations < previous.iterations
+        or not set(previous.baselines) <= set(config.baselines)
+    ):
+        raise UserError(f"output {out} was made by another loop config; use a new folder")
+
+
+def run_loop(
+    config_path: Path,
+    out: Path,
+    progress: Callable[[str], None] | None = None,
+    parallel: ParallelSettings | None = None,
+) -> dict:
+    """Run (or resume) the loop; returns the contents of ``loop.json``. Collection episodes
+    run as ``parallel`` says (default: serially in this process); training is one process."""
 
     config, text = load_loop_config(config_path)
     if out.exists() and not out.is_dir():
         raise UserError(f"output {out} is a file")
     stored = out / "loop.toml"
     if stored.exists() and stored.read_text(encoding="utf-8") != text:
-        raise UserError(f"output {out} was made by another loop config; use a new folder")
+        check_extension(config, stored, out)
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(stored, text)
     status_path = out / "loop.json"
     status = json.loads(status_path.read_text()) if status_path.exists() else {"iterations": {}}
     training = load_train_config(Path(config.training_config))
-    runners = navigation_runners()
-    datasets: list[Path] = []
-    previous_model: Path | None = None
 
     def say(message: str) -> None:
         if progress is not None:
             progress(message)
 
+    with parallel_session(parallel or ParallelSettings(workers=1)):
+        _run_iterations(config, out, training, status, status_path, say, parallel)
+    return status
+
+
+def _run_iterations(
+    config: LoopConfig,
+    out: Path,
+    training,
+    status: dict,
+    status_path: Path,
+    say: Callable[[str], None],
+    parallel: ParallelSettings | None,
+) -> None:
+    runners = navigation_runners()
+    datasets: list[Path] = []
+    previous_model: Path | None = None
+    previous_baselines: dict[str, Path] = {}
     for iteration in range(config.iterations):
         folder = out / f"iteration-{iteration}"
         record = status["iterations"].setdefault(str(iteration), {})
@@ -168,32 +218,80 @@ def run_loop(config_path: Path, out: Path, progress: Callable[[str], None] | Non
                 ),
                 data,
                 runners=runners,
+                parallel=parallel,
             )
             datasets.append(data)
-        model_folder = folder / "model"
-        if not record.get("trained"):
-            say(f"iteration {iteration}: training on {len(datasets)} datasets")
-            initial = previous_model if (config.fine_tune and previous_model) else None
-            train(
+        initial = previous_model if config.fine_tune else None
+        previous_model = _train_and_evaluate(
+            f"iteration {iteration}",
+            f"iteration-{iteration}",
+            folder,
+            training,
+            datasets,
+            initial,
+            record,
+            config,
+            status_path,
+            status,
+            say,
+        )
+        for variant in config.baselines:
+            baseline_record = record.setdefault("baselines", {}).setdefault(variant, {})
+            initial = previous_baselines.get(variant) if config.fine_tune else None
+            previous_baselines[variant] = _train_and_evaluate(
+                f"iteration {iteration} baseline {variant}",
+                f"iteration-{iteration}-{variant}",
+                folder / f"baseline-{variant}",
+                TrainConfig.model_validate({**training.model_dump(), "variant": variant}),
                 datasets,
-                training,
-                model_folder,
-                resume=(model_folder / "latest.pt").exists(),
-                initial_checkpoint=initial,
+                initial,
+                baseline_record,
+                config,
+                status_path,
+                status,
+                say,
             )
-            record["trained"] = True
-            record["datasets"] = [str(d) for d in datasets]
-            write_json_atomic(status_path, status)
-        previous_model = model_folder / "best.pt"
-        if not record.get("evaluated"):
-            say(f"iteration {iteration}: evaluating")
-            results = evaluate_models(
-                {f"iteration-{iteration}": previous_model},
-                [Path(config.heldout)],
-                starts=config.evaluation_starts,
-            )
-            write_evaluation(results, folder / "evaluation")
-            overall = results["models"][f"iteration-{iteration}"]["courses"]["all"]
-            record.update(evaluated=True, e_pos=overall["e_pos"], e_rot=overall["e_rot"])
-            write_json_atomic(status_path, status)
-    return status
+
+
+def _train_and_evaluate(
+    title: str,
+    label: str,
+    folder: Path,
+    training: TrainConfig,
+    datasets: list[Path],
+    initial: Path | None,
+    record: dict,
+    config: LoopConfig,
+    status_path: Path,
+    status: dict,
+    say: Callable[[str], None],
+) -> Path:
+    """Train ``folder/model`` on ``datasets`` (resumably), evaluate it on the held-out set
+    into ``folder/evaluation``, note both in ``record``; the model's ``best.pt``."""
+    from tensegrity_mpc.model.evaluate import evaluate_models, write_evaluation
+    from tensegrity_mpc.model.train import train
+
+    model_folder = folder / "model"
+    if not record.get("trained"):
+        say(f"{title}: training on {len(datasets)} datasets")
+        train(
+            datasets,
+            training,
+            model_folder,
+            resume=(model_folder / "latest.pt").exists(),
+            initial_checkpoint=initial,
+        )
+        record["trained"] = True
+        record["datasets"] = [str(d) for d in datasets]
+        write_json_atomic(status_path, status)
+    best = model_folder / "best.pt"
+    if not record.get("evaluated"):
+        say(f"{title}: evaluating")
+        results = evaluate_models(
+            {label: best}, [Path(config.heldout)], starts=config.evaluation_starts
+        )
+        write_evaluation(results, folder / "evaluation")
+        overall = results["models"][label]["courses"]["all"]
+        record.update(evaluated=True, e_pos=overall["e_pos"], e_rot=overall["e_rot"])
+        write_json_atomic(status_path, status)
+    return best

@@ -45,7 +45,8 @@ def build_controller(
     if name not in CONTROLLERS:
         raise UserError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
     if name == "oracle-mppi":
-        return OracleMPPIController(sim, settings, seed=seed)
+        # As many MuJoCo rollout threads as PyTorch has (one in a parallel worker).
+        return OracleMPPIController(sim, settings, seed=seed, threads=torch.get_num_threads())
     if name.startswith("astar") and primitive_effects == "table":
         return astar_controller(name, course, None, seed)
     from tensegrity_mpc.model.bundled import bundled_model_path
@@ -103,8 +104,10 @@ def run_episode(
     settings: MPPISettings | None = None,
     progress: Callable[[dict], None] | None = None,
     primitive_effects: str = "model",
+    extra: dict | None = None,
 ) -> dict:
-    """Run one episode; write its results into ``out``; return ``result.json``'s contents."""
+    """Run one episode; write its results into ``out``; return ``result.json``'s contents
+    (``extra`` is added to them). ``result.json`` is written last: it marks a finished run."""
     torch.set_num_threads(max(1, torch.get_num_threads()))
     course = load_course(course_name)
     settings = settings or MPPISettings()
@@ -195,10 +198,11 @@ def run_episode(
         "mppi_settings": settings.__dict__,
         "primitive_effects": primitive_effects if controller_name.startswith("astar") else None,
         "path": path_array[:: max(1, len(path_array) // 2000)].tolist(),
+        **(extra or {}),
     }
     out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out / "result.json", result)
     plot_path(course, cost_map, path_array, out / "path.png", success)
+    write_json_atomic(out / "result.json", result)
     return result
 
 
@@ -210,19 +214,11 @@ def plot_path(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from tensegrity_mpc.control.picture import draw_cost_map
     from tensegrity_mpc.courses.picture import draw_course
 
     figure, axes = plt.subplots(figsize=(8.5, 6), dpi=110)
-    ny, nx = cost_map.shape
-    extent = (
-        cost_map.origin[0] - cost_map.resolution / 2,
-        cost_map.origin[0] + (nx - 0.5) * cost_map.resolution,
-        cost_map.origin[1] - cost_map.resolution / 2,
-        cost_map.origin[1] + (ny - 0.5) * cost_map.resolution,
-    )
-    shown = np.ma.masked_invalid(cost_map.values)
-    image = axes.imshow(shown, origin="lower", extent=extent, cmap="viridis", alpha=0.6)
-    figure.colorbar(image, ax=axes, label="wavefront cost to go (m)")
+    draw_cost_map(cost_map, axes, figure)
     draw_course(course, axes)
     axes.plot(path[:, 0], path[:, 1], color="tab:red", lw=1.5, label="CoM path")
     axes.set_title(f"{course.name}: {'success' if success else 'failure'}")

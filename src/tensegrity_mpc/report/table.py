@@ -37,57 +37,135 @@ def bootstrap_mean_interval(values: list[float], seed: int = 0) -> tuple[float, 
     return (float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5)))
 
 
+ITERATION_ORDER_LAST = ("model", "bundled", "oracle")
+
+
+def iteration_key(label: str) -> tuple[int, int | str]:
+    """Order model labels: ``iteration-0`` .. ``iteration-K``, then the others."""
+    if label.startswith("iteration-") and label[len("iteration-") :].isdigit():
+        return (0, int(label[len("iteration-") :]))
+    return (1, ITERATION_ORDER_LAST.index(label) if label in ITERATION_ORDER_LAST else 99)
+
+
+def result_iteration(result: dict) -> str:
+    if result.get("model_iteration"):
+        return result["model_iteration"]
+    return "oracle" if result["controller"] == "oracle-mppi" else "bundled"
+
+
 def table_rows(results: list[dict]) -> list[dict]:
-    """One row per (course, controller) with counts, rates, times and intervals."""
-    cells: dict[tuple[str, str], list[dict]] = {}
+    """One row per (course, controller, model iteration) with counts, rates, times and
+    intervals."""
+    cells: dict[tuple[str, str, str], list[dict]] = {}
     for result in results:
-        cells.setdefault((result["course"], result["controller"]), []).append(result)
+        key = (result["course"], result["controller"], result_iteration(result))
+        cells.setdefault(key, []).append(result)
     rows = []
-    for (course, controller), trials in sorted(cells.items()):
+    for (course, controller, iteration), trials in sorted(
+        cells.items(), key=lambda kv: (kv[0][0], kv[0][1], iteration_key(kv[0][2]))
+    ):
         successes = sum(bool(t["success"]) for t in trials)
         times = [t["time"] if t["success"] else t["time_limit"] for t in trials]
         low, high = wilson_interval(successes, len(trials))
         time_low, time_high = bootstrap_mean_interval(times)
+        solves = [t["median_solve_ms"] for t in trials if t.get("median_solve_ms")]
         rows.append(
             {
                 "course": course,
                 "controller": controller,
+                "model_iteration": iteration,
                 "trials": len(trials),
                 "successes": successes,
                 "success_rate": successes / len(trials),
                 "success_low": low,
                 "success_high": high,
-                "mean_final_distance": float(
-                    np.mean([t.get("final_distance_to_goal", math.nan) for t in trials])
-                ),
                 "mean_time": float(np.mean(times)),
                 "time_low": time_low,
                 "time_high": time_high,
-                "median_solve_ms": float(
-                    np.median([t["median_solve_ms"] for t in trials if t.get("median_solve_ms")])
-                )
-                if any(t.get("median_solve_ms") for t in trials)
-                else None,
+                "time_limit": float(max(t["time_limit"] for t in trials)),
+                "mean_final_distance": float(
+                    np.mean([t.get("final_distance_to_goal", math.nan) for t in trials])
+                ),
+                "median_solve_ms": float(np.median(solves)) if solves else None,
+                "mean_wall_time": float(np.mean([t.get("wall_time", math.nan) for t in trials])),
             }
         )
     return rows
 
 
+# The paper's row order within a course.
+CONTROLLER_ORDER = ("astar-wavefront", "astar-reverse", "mppi", "hybrid", "oracle-mppi")
+CONTROLLER_NAMES = {
+    "astar-wavefront": "A* + grid wave-front heuristic",
+    "astar-reverse": "A* + reverse motion primitive heuristic",
+    "mppi": "MPPI only",
+    "hybrid": "Hybrid MPPI",
+    "oracle-mppi": "MuJoCo-oracle MPPI (not in the paper)",
+}
+
+
+def _controller_key(name: str) -> int:
+    return CONTROLLER_ORDER.index(name) if name in CONTROLLER_ORDER else len(CONTROLLER_ORDER)
+
+
 def markdown_table(rows: list[dict]) -> str:
+    """Table I in the paper's layout: a row per course and controller, a column pair
+    (success, mean time) per model iteration, each with its 95 % interval. The oracle uses
+    no model: its one set of trials is shown in every column, marked *."""
+    iterations = sorted(
+        {r["model_iteration"] for r in rows if r["model_iteration"] != "oracle"},
+        key=iteration_key,
+    ) or ["oracle"]
+    header = "| course / method | " + " | ".join(
+        f"{label}: success % (95 % CI) | {label}: time s (95 % CI)" for label in iterations
+    )
+    lines = [header + " |", "|---|" + "---|---|" * len(iterations)]
+    by_key = {(r["course"], r["controller"], r["model_iteration"]): r for r in rows}
+    for course in sorted({r["course"] for r in rows}):
+        lines.append(f"| **{course}** |" + " |" * (2 * len(iterations)))
+        controllers = sorted(
+            {r["controller"] for r in rows if r["course"] == course}, key=_controller_key
+        )
+        for controller in controllers:
+            cells = []
+            for label in iterations:
+                row = by_key.get((course, controller, label))
+                mark = ""
+                if row is None and controller == "oracle-mppi":
+                    row, mark = by_key.get((course, controller, "oracle")), "*"
+                if row is None:
+                    cells += ["-", "-"]
+                    continue
+                cells.append(
+                    f"{100 * row['success_rate']:.0f}{mark} ({100 * row['success_low']:.0f}-"
+                    f"{100 * row['success_high']:.0f}), n={row['trials']}"
+                )
+                cells.append(
+                    f"{row['mean_time']:.0f}{mark} ({row['time_low']:.0f}-{row['time_high']:.0f})"
+                )
+            name = CONTROLLER_NAMES.get(controller, controller)
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def details_table(rows: list[dict]) -> str:
+    """Every cell with what the paper's table leaves out: final distance, solve time, wall time."""
     lines = [
-        "| course | controller | trials | success (95 % CI) | mean time, s (95 % CI) "
-        "| mean final distance to goal, m |",
-        "|---|---|---|---|---|---|",
+        "| course | controller | model | trials | success | mean time, s | time limit, s "
+        "| mean final distance to goal, m | median ms per solve | wall time per trial, s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
+        solve = f"{row['median_solve_ms']:.0f}" if row["median_solve_ms"] else "-"
         lines.append(
-            f"| {row['course']} | {row['controller']} | {row['trials']} | "
-            f"{100 * row['success_rate']:.0f} % ({100 * row['success_low']:.0f}-"
-            f"{100 * row['success_high']:.0f}) | {row['mean_time']:.0f} "
-            f"({row['time_low']:.0f}-{row['time_high']:.0f}) | {row['mean_final_distance']:.2f} |"
+            f"| {row['course']} | {row['controller']} | {row['model_iteration']} | "
+            f"{row['trials']} | {row['successes']} | {row['mean_time']:.0f} | "
+            f"{row['time_limit']:.0f} | {row['mean_final_distance']:.2f} | {solve} | "
+            f"{row['mean_wall_time']:.0f} |"
         )
     return "\n".join(lines) + "\n"
 
 
 def collect_results(run: Path) -> list[dict]:
-    return [json.loads(p.read_text()) for p in sorted(run.glob("trials/*/*/trial-*/result.json"))]
+    """Every trial result of an experiment run folder."""
+    return [json.loads(p.read_text()) for p in sorted(run.glob("trials/*/*/*/trial-*/result.json"))]

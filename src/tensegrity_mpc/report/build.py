@@ -1,0 +1,205 @@
+"""``tensegrity-mpc report RUN``: Table I, the figures, the video gallery and a summary page.
+
+``RUN`` is an experiment run folder (``experiment.toml``, ``trials/``) or a loop run
+folder (``loop.json``). Everything is written under ``RUN/report/``:
+
+- ``table1.md`` / ``table1.csv``: success rate and mean completion time per course,
+  controller and model iteration, with 95 % intervals (Wilson; percentile bootstrap);
+- ``figures/paths-COURSE.png``, ``figures/success_per_iteration.png``;
+- ``figures/model_error_per_iteration.png`` (a loop run, or the experiment's ``loop``);
+- ``figures/ablation.png`` from ``--ablation EVALUATION.json`` (``evaluate-model`` output
+  holding the variants trained on iteration-0 data);
+- ``summary.md``: the exact commands and versions, the tables, the figures and links to
+  every recorded video.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+from pathlib import Path
+
+from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.io import write_text_atomic
+from tensegrity_mpc.report import figures
+from tensegrity_mpc.report.table import (
+    collect_results,
+    details_table,
+    markdown_table,
+    table_rows,
+)
+
+
+def _read_json(path: Path, what: str) -> dict:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as error:
+        raise UserError(f"{what} {path}: unreadable ({error.__class__.__name__})") from None
+
+
+def _loop_figures(loop: Path, report: Path) -> tuple[list[Path], dict]:
+    status = _read_json(loop / "loop.json", "loop status")
+    evaluations = {}
+    for k, record in status["iterations"].items():
+        folder = loop / f"iteration-{k}"
+        if (folder / "evaluation" / "evaluation.json").is_file():
+            evaluations[f"iteration-{k}"] = _read_json(
+                folder / "evaluation" / "evaluation.json", "evaluation"
+            )
+        for variant in record.get("baselines", {}):
+            path = folder / f"baseline-{variant}" / "evaluation" / "evaluation.json"
+            if path.is_file():
+                evaluations[f"iteration-{k}-{variant}"] = _read_json(path, "evaluation")
+    out = figures.model_error_per_iteration(
+        status, evaluations, report / "figures" / "model_error_per_iteration.png"
+    )
+    return [out], status
+
+
+def _loop_table(status: dict) -> str:
+    lines = [
+        "| iteration | model | held-out e_pos (m) | e_rot (deg) |",
+        "|---|---|---|---|",
+    ]
+    import math
+
+    for k in sorted(status["iterations"], key=int):
+        record = status["iterations"][k]
+        if record.get("evaluated"):
+            lines.append(
+                f"| {k} | full | {record['e_pos']:.5f} | {math.degrees(record['e_rot']):.2f} |"
+            )
+        for variant, baseline in sorted(record.get("baselines", {}).items()):
+            if baseline.get("evaluated"):
+                lines.append(
+                    f"| {k} | {variant} | {baseline['e_pos']:.5f} | "
+                    f"{math.degrees(baseline['e_rot']):.2f} |"
+                )
+    return "\n".join(lines) + "\n"
+
+
+def write_report(run: Path, ablation: Path | None = None) -> list[Path]:
+    """Write the report of ``run``; returns the files written."""
+    if not run.is_dir():
+        raise UserError(f"run folder {run}: no such folder")
+    is_experiment = (run / "experiment.toml").is_file()
+    is_loop = (run / "loop.json").is_file()
+    if not (is_experiment or is_loop):
+        raise UserError(f"run folder {run}: neither an experiment run nor a loop run")
+    if ablation is not None and not ablation.is_file():
+        raise UserError(f"ablation evaluation {ablation}: no such file")
+    report = run / "report"
+    written: list[Path] = []
+    sections: list[str] = [f"# Report: {run.name}\n"]
+    loop_folder: Path | None = run if is_loop else None
+
+    if is_experiment:
+        from tensegrity_mpc.experiments.grid import ExperimentConfig
+        from tensegrity_mpc.validation import parse_toml_model
+
+        config_text = (run / "experiment.toml").read_text(encoding="utf-8")
+        config = parse_toml_model(ExperimentConfig, config_text, f"{run}/experiment.toml")
+        if config.loop and (Path(config.loop) / "loop.json").is_file():
+            loop_folder = Path(config.loop)
+        results = collect_results(run)
+        if not results:
+            raise UserError(f"run folder {run}: no trial results yet")
+        rows = table_rows(results)
+        wide, details = markdown_table(rows), details_table(rows)
+        write_text_atomic(report / "table1.md", wide + "\n" + details)
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+        write_text_atomic(report / "table1.csv", buffer.getvalue())
+        written += [report / "table1.md", report / "table1.csv"]
+        sections += _commands_section(run, config_text)
+        sections += [
+            "## Table I\n",
+            "Success rate (%) and mean completion time (s; a failed trial counts with the "
+            "time limit, as in the paper), 95 % intervals in brackets.\n",
+            wide,
+            "\n### Every cell\n",
+            details,
+        ]
+        figure_lines = ["## Figures\n"]
+        success = figures.success_per_iteration(
+            rows, report / "figures" / "success_per_iteration.png"
+        )
+        written.append(success)
+        figure_lines.append(f"![success per iteration]({success.relative_to(report)})\n")
+        for course in sorted({r["course"] for r in results}):
+            mine = [r for r in results if r["course"] == course]
+            path = figures.paths_over_cost_map(
+                course, mine, report / "figures" / f"paths-{course}.png"
+            )
+            written.append(path)
+            figure_lines.append(f"![{course} paths]({path.relative_to(report)})\n")
+        sections += figure_lines
+        sections += _gallery(run, report)
+
+    if loop_folder is not None:
+        loop_figures, status = _loop_figures(loop_folder, report)
+        written += loop_figures
+        sections += [
+            f"## Model error per loop iteration ({loop_folder})\n",
+            _loop_table(status),
+            f"\n![model error per iteration]({loop_figures[0].relative_to(report)})\n",
+        ]
+    if ablation is not None:
+        bars = figures.ablation_bars(
+            _read_json(ablation, "ablation evaluation"), report / "figures" / "ablation.png"
+        )
+        written.append(bars)
+        sections += [f"## Ablation ({ablation})\n", f"![ablation]({bars.relative_to(report)})\n"]
+    summary = report / "summary.md"
+    write_text_atomic(summary, "\n".join(sections))
+    written.append(summary)
+    return written
+
+
+def _commands_section(run: Path, config_text: str) -> list[str]:
+    lines = ["## How this was produced\n"]
+    log = run / "invocations.jsonl"
+    entries = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
+    for entry in entries:
+        lines.append(
+            f"- {entry['started']}: `{entry['command']}` (commit {entry['git_commit']}, "
+            f"workers {entry['workers'] or 'all cores'}"
+            f"{', Ray at ' + entry['ray_address'] if entry.get('ray_address') else ''})"
+        )
+    if entries:
+        versions = entries[-1]["versions"]
+        lines.append(
+            "\nVersions: " + ", ".join(f"{key} {value}" for key, value in versions.items())
+        )
+    lines += [
+        f"\nReport: `tensegrity-mpc report {run}`\n",
+        "Experiment config:\n",
+        "```toml\n" + config_text.rstrip() + "\n```\n",
+    ]
+    return lines
+
+
+def _gallery(run: Path, report: Path) -> list[str]:
+    videos = sorted(run.glob("trials/*/*/*/trial-*/episode.mp4"))
+    if not videos:
+        return ["## Videos\n", "None recorded (set `videos = true` in the experiment config).\n"]
+    lines = ["## Videos\n", "| course | controller | model | trial | result | video |"]
+    lines.append("|---|---|---|---|---|---|")
+    for video in videos:
+        trial, model, controller, course = video.parent.name, *reversed(video.parts[-5:-2])
+        result_path = video.parent / "result.json"
+        outcome = "-"
+        if result_path.exists():
+            result = json.loads(result_path.read_text())
+            outcome = (
+                f"success in {result['time']:.0f} s"
+                if result["success"]
+                else f"{result['final_distance_to_goal']:.2f} m short"
+            )
+        link = os.path.relpath(video, report)
+        lines.append(f"| {course} | {controller} | {model} | {trial} | {outcome} | [mp4]({link}) |")
+    return [*lines, ""]
