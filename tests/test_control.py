@@ -78,6 +78,28 @@ def test_lookup_is_bilinear_and_descent_points_downhill():
     np.testing.assert_allclose(direction, [1.0, 0.0], atol=1e-9)
 
 
+def test_navigation_cost_slopes_out_of_an_inflated_wall():
+    """Regression: blocked cells used to cost one flat value, so a robot whose CoM was in
+    a wall's inflated footprint saw every plan cost the same and stalled there."""
+    from tensegrity_mpc.control.navigation import MPPISettings, NavigationCost
+    from tensegrity_mpc.model.dynamics import Prediction
+
+    course = load_course("flat_obstacles")
+    cost_map = CostMap.from_course(course, resolution=0.02)
+    wall = next(box for box in course.boxes if box.kind == "wall")
+    x = wall.center[0] - wall.half_size[0] - 0.08  # inside the 0.16 m inflation, left side
+    assert cost_map.blocked[cost_map.cell_of(x, 0.0)]
+    deeper, shallower, free = (x + 0.03, 0.0), (x - 0.04, 0.0), (x - 0.2, 0.0)
+    caps = torch.zeros(3, 1, 6, 3, dtype=torch.float64)
+    for sample, (px, py) in enumerate((deeper, shallower, free)):
+        caps[sample, 0, :, 0], caps[sample, 0, :, 1] = px, py
+    cost = NavigationCost(course, cost_map, MPPISettings())
+    prediction = Prediction(end_caps=caps, rest_lengths=torch.zeros(3, 1, 6))
+    values = cost(prediction, torch.zeros(3, 1, 6))
+    assert torch.isfinite(values).all()
+    assert values[0] > values[1] > values[2], "leaving the inflated zone must pay"
+
+
 def test_a_blocked_goal_is_refused(tmp_path):
     text = course_text(
         goal="[goal]\nx = 1.12\ny = 0.0\nradius = 0.1\n",  # just beside the wall

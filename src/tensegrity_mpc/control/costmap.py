@@ -90,20 +90,29 @@ class CostMap:
     def value_at(self, x: float, y: float) -> float:
         return float(self.values[self.cell_of(x, y)])
 
-    def lookup(self, xy: torch.Tensor, blocked_value: float | None = None) -> torch.Tensor:
+    def lookup(
+        self,
+        xy: torch.Tensor,
+        blocked_offset: float | None = None,
+        blocked_slope: float = 0.0,
+    ) -> torch.Tensor:
         """Bilinear interpolation of the values at points ``[..., 2]`` (m) -> ``[...]``.
 
         Outside the grid the nearest edge cell is used. A blocked or unreachable corner
-        makes the result ``inf``, unless ``blocked_value`` replaces those cells (useful as
-        a large, finite cost for sampling controllers).
+        makes the result ``inf``, unless ``blocked_offset`` is given: then such a cell
+        costs the value of the nearest finite cell, plus ``blocked_offset`` (m), plus
+        ``blocked_slope`` times the distance to that cell (m per m). A large, finite cost
+        for sampling controllers that still slopes down out of an obstacle's inflated
+        footprint: with one flat value there, a robot whose CoM is inside (it can be,
+        the footprint is a bound) sees every plan cost the same and stalls.
         """
-        # Built once per (blocked value, dtype, device): lookup runs in every MPPI cost.
+        # Built once per fill rule, dtype and device: lookup runs in every MPPI cost.
         # (So ``values`` must not be changed after the first lookup.)
-        key = (blocked_value, xy.dtype, xy.device)
+        key = (blocked_offset, blocked_slope, xy.dtype, xy.device)
         if key not in self._tables:
             values = self.values
-            if blocked_value is not None:
-                values = np.where(np.isfinite(values), values, blocked_value)
+            if blocked_offset is not None:
+                values = self.filled_values(blocked_offset, blocked_slope)
             self._tables[key] = torch.as_tensor(values, dtype=xy.dtype, device=xy.device)
         table = self._tables[key]
         ny, nx = self.values.shape
@@ -122,6 +131,18 @@ class CostMap:
             torch.isfinite(v00) & torch.isfinite(v01) & torch.isfinite(v10) & torch.isfinite(v11)
         )
         return torch.where(corners_finite, result, torch.full_like(result, math.inf))
+
+    def filled_values(self, offset: float, slope: float) -> np.ndarray:
+        """``values`` with every blocked or unreachable cell set to the value of its
+        nearest finite cell + ``offset`` + ``slope`` * the distance to that cell (m)."""
+        from scipy.ndimage import distance_transform_edt
+
+        finite = np.isfinite(self.values)
+        if not finite.any():
+            return np.full(self.values.shape, offset)
+        distance, (iy, ix) = distance_transform_edt(~finite, return_indices=True)
+        nearest = self.values[iy, ix]
+        return np.where(finite, self.values, nearest + offset + slope * distance * self.resolution)
 
     def descent_direction(self, xy: np.ndarray, radius: float) -> np.ndarray:
         """Unit vector from ``xy`` to the cheapest cell within the square of half-side

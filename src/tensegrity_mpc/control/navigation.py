@@ -7,8 +7,10 @@ for the MuJoCo-oracle MPPI, which reads the simulator's full state by design.
 
 Navigation cost of a predicted rollout (end caps ``[M, T, 6, 3]``), in metres:
 ``terminal_weight * V(CoM_T) + mean_t V(CoM_t) - goal_bonus * [CoM reaches the goal]``,
-``V`` the wavefront value (blocked cells cost ``BLOCKED_COST`` over the largest finite
-value), plus ``BOUNDS_COST`` if the CoM leaves the course bounds.
+``V`` the wavefront value, plus ``BOUNDS_COST`` if the CoM leaves the course bounds. In a
+blocked cell (an obstacle's footprint inflated by the robot's) ``V`` is the value of the
+nearest free cell plus ``BLOCKED_OFFSET`` plus ``BLOCKED_SLOPE`` per metre inside, so
+plans that leave the inflated zone are preferred even when the robot starts in it.
 """
 
 from __future__ import annotations
@@ -30,7 +32,8 @@ from tensegrity_mpc.model.environment import environment_tensors
 from tensegrity_mpc.primitives import PrimitiveRunner
 from tensegrity_mpc.sim.simulator import Observation
 
-BLOCKED_COST = 2.0  # m above the largest finite wavefront value
+BLOCKED_OFFSET = 0.5  # m added to the nearest free cell's value in a blocked cell
+BLOCKED_SLOPE = 20.0  # m of cost per m inside the blocked zone
 BOUNDS_COST = 100.0  # m
 
 
@@ -62,12 +65,12 @@ class NavigationCost:
 
     def __init__(self, course: Course, cost_map: CostMap, settings: MPPISettings) -> None:
         self.course, self.cost_map, self.settings = course, cost_map, settings
-        finite = cost_map.values[np.isfinite(cost_map.values)]
-        self.blocked_value = float(finite.max()) + BLOCKED_COST
 
     def __call__(self, prediction: Prediction, controls: torch.Tensor) -> torch.Tensor:
         com = prediction.end_caps.mean(dim=-2)[..., :2]  # [M, T, 2]
-        values = self.cost_map.lookup(com, blocked_value=self.blocked_value)
+        values = self.cost_map.lookup(
+            com, blocked_offset=BLOCKED_OFFSET, blocked_slope=BLOCKED_SLOPE
+        )
         goal = torch.tensor([self.course.goal.x, self.course.goal.y], dtype=com.dtype)
         reached = ((com - goal).norm(dim=-1) < self.course.goal.radius).any(dim=1)
         xmin, xmax, ymin, ymax = self.course.bounds
