@@ -117,6 +117,7 @@ def test_oracle_mppi_episode_writes_results(tmp_path: Path):
     assert saved["success"] is False and saved["time"] == pytest.approx(1.0)
     assert saved["mode_counts"] == {"oracle-mppi": 100}
     assert len(saved["solve_times"]) == 2
+    assert "t     0.5 s  distance to goal" in result.stderr, "a log gets progress lines"
     assert (out / "path.png").stat().st_size > 0 and (out / "episode.mp4").stat().st_size > 0
 
 

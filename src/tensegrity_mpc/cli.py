@@ -34,6 +34,7 @@ courses_app = typer.Typer(help="List and inspect navigation courses.", no_args_i
 app.add_typer(courses_app, name="courses")
 
 EXIT_USER_ERROR = 2
+NAVIGATION_LOG_PERIOD = 10.0  # s of simulated time between progress lines in a log file
 
 WorkersOption = Annotated[
     int | None,
@@ -478,7 +479,7 @@ def navigate(
     if controller not in CONTROLLERS:
         raise UserError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")
     _check_output_folder(out)
-    line = {"text": ""}
+    line: dict = {"text": ""}
 
     def report(status: dict) -> None:
         solve = f"{status['solve_ms']:.0f} ms/solve" if status["solve_ms"] else "-"
@@ -489,6 +490,11 @@ def navigate(
         if sys.stderr.isatty():
             sys.stderr.write("\r" + text.ljust(len(line["text"])))
             sys.stderr.flush()
+        elif status["time"] >= line.get("next_log", 0.0):
+            # not a terminal (a log file): one line every LOG_PERIOD s of simulated time
+            sys.stderr.write(text + "\n")
+            sys.stderr.flush()
+            line["next_log"] = status["time"] + NAVIGATION_LOG_PERIOD
         line["text"] = text
 
     result = run_episode(
