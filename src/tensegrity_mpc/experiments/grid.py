@@ -185,10 +185,11 @@ def run_experiment(
     log_invocation(out, command or f"run_experiment({str(config_path)!r}, {str(out)!r})", parallel)
     last_label = list(models)[-1]
     jobs = []
-    for course, controller in config.cells():
-        labelled = {"oracle": None} if controller == "oracle-mppi" else models
-        for label, model_path in labelled.items():
-            for trial in range(config.trials):
+    # Trial-major: a run stopped early holds every cell with fewer trials, not some cells.
+    for trial in range(config.trials):
+        for course, controller in config.cells():
+            labelled = {"oracle": None} if controller == "oracle-mppi" else models
+            for label, model_path in labelled.items():
                 folder = trial_folder(out.resolve(), course, controller, trial, label)
                 video = config.videos and trial == 0 and label in (last_label, "oracle")
                 jobs.append(

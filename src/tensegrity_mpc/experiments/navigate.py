@@ -65,6 +65,7 @@ def build_controller(
 
 
 _MODEL_EFFECTS: dict[str, list] = {}  # checkpoint path -> its measured effects table
+MODEL_EFFECTS_KEPT = 8  # tables kept per process (an experiment alternates loop models)
 
 
 def astar_controller(
@@ -83,7 +84,8 @@ def astar_controller(
         # Measured once per model and process: the deltas do not depend on the trial.
         key = cache_key
         if key not in _MODEL_EFFECTS:
-            _MODEL_EFFECTS.clear()
+            if len(_MODEL_EFFECTS) >= MODEL_EFFECTS_KEPT:
+                _MODEL_EFFECTS.pop(next(iter(_MODEL_EFFECTS)))
             _MODEL_EFFECTS[key] = measure_effects(
                 factory=gnn_factory(model), conditions=CONDITIONS[:1], seed=0
             )
