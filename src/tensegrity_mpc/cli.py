@@ -464,6 +464,10 @@ def navigate(
         float | None, typer.Option(help="Stop earlier than the course's limit (s).", min=0.01)
     ] = None,
     samples: Annotated[int, typer.Option(help="MPPI samples.", min=1)] = 128,
+    clearance_penalty: Annotated[
+        float,
+        typer.Option(help="Cost-map weight that keeps paths off walls (0: plain metres).", min=0.0),
+    ] = 0.0,
     primitive_effects: Annotated[
         str,
         typer.Option(
@@ -505,7 +509,7 @@ def navigate(
         seed=seed,
         video=video,
         time_limit=time_limit,
-        settings=MPPISettings(samples=samples),
+        settings=MPPISettings(samples=samples, clearance_penalty=clearance_penalty),
         progress=report,
     )
     if sys.stderr.isatty():

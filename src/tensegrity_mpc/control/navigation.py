@@ -51,6 +51,7 @@ class MPPISettings:
     terminal_weight: float = 1.0
     goal_bonus: float = 1.0  # m
     cost_map_resolution: float = 0.02  # m
+    clearance_penalty: float = 0.0  # wavefront step weight near walls (see control.costmap)
 
 
 @dataclass
@@ -133,7 +134,9 @@ class MPPIController(Controller):
         cost_map: CostMap | None = None,
     ) -> None:
         self.course, self.settings, self.belief = course, settings, belief
-        self.cost_map = cost_map or CostMap.from_course(course, settings.cost_map_resolution)
+        self.cost_map = cost_map or CostMap.from_course(
+            course, settings.cost_map_resolution, settings.clearance_penalty
+        )
         steps = round(settings.horizon / control_period)
         knot = round(settings.knot / control_period)
         self.execute_steps = round(settings.execute / control_period)

@@ -113,7 +113,7 @@ def run_episode(
     torch.set_num_threads(max(1, torch.get_num_threads()))
     course = load_course(course_name)
     settings = settings or MPPISettings()
-    cost_map = CostMap.from_course(course, settings.cost_map_resolution)
+    cost_map = CostMap.from_course(course, settings.cost_map_resolution, settings.clearance_penalty)
     if not math.isfinite(cost_map.value_at(course.start.x, course.start.y)):
         raise UserError(
             f"course {course.name}: the goal is unreachable from the start on the cost map"
