@@ -24,6 +24,7 @@ controllers = ["astar-reverse"]
 trials = 2
 time_limit = 1.0
 primitive_effects = "table"
+videos = true
 """
 
 
@@ -91,6 +92,17 @@ def test_experiment_writes_each_trial_and_restarts_only_missing_ones(tmp_path: P
     assert "run_experiment(" in summary and "mujoco 4.0.1" in summary
     for figure in ("success_per_iteration.png", "paths-flat_obstacles.png"):
         assert (out / "report" / "figures" / figure).read_bytes()[:4] == b"\x89PNG"
+    video = "trials/flat_obstacles/astar-reverse/bundled/trial-000/episode.mp4"
+    assert (out / video).exists() and not (
+        trial_folder(out, "flat_obstacles", "astar-reverse", 1) / "episode.mp4"
+    ).exists()
+    assert f"[mp4](../{video})" in summary
+    travelling = tmp_path / "travelling-report"
+    copied = run_cli("report", str(out), "--out", str(travelling), "--copy-videos")
+    assert copied.returncode == 0, copied.stderr
+    name = "videos/flat_obstacles-astar-reverse-bundled-trial-000.mp4"
+    assert (travelling / name).read_bytes() == (out / video).read_bytes()
+    assert f"[mp4]({name})" in (travelling / "summary.md").read_text()
 
 
 def test_experiment_over_loop_iterations_names_each_model(tmp_path: Path):

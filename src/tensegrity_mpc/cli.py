@@ -575,15 +575,20 @@ def report(
         Path | None,
         typer.Option(help="evaluate-model output (evaluation.json) with the model variants."),
     ] = None,
+    out: Annotated[Path | None, typer.Option(help="Report folder; default RUN/report.")] = None,
+    copy_videos: Annotated[
+        bool, typer.Option(help="Copy the videos into the report folder instead of linking.")
+    ] = False,
 ) -> None:
     """Write Table I (Markdown, CSV; 95 % intervals), the figures and a summary page."""
     from tensegrity_mpc.report.build import write_report
 
-    written = write_report(run, ablation)
-    table = run / "report" / "table1.md"
+    written = write_report(run, ablation, out, copy_videos)
+    folder = out if out is not None else run / "report"
+    table = folder / "table1.md"
     if table.exists():
         typer.echo(table.read_text(encoding="utf-8").split("\n\n")[0])
-    typer.echo(f"written under {run / 'report'}: " + ", ".join(p.name for p in written))
+    typer.echo(f"written under {folder}: " + ", ".join(p.name for p in written))
 
 
 @app.command()

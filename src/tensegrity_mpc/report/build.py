@@ -80,8 +80,12 @@ def _loop_table(status: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_report(run: Path, ablation: Path | None = None) -> list[Path]:
-    """Write the report of ``run``; returns the files written."""
+def write_report(
+    run: Path, ablation: Path | None = None, out: Path | None = None, copy_videos: bool = False
+) -> list[Path]:
+    """Write the report of ``run`` into ``out`` (default ``RUN/report``); returns the files
+    written. With ``copy_videos`` the recorded videos are copied into ``out/videos/`` (for a
+    report that travels without its run folder); otherwise the gallery links to them."""
     if not run.is_dir():
         raise UserError(f"run folder {run}: no such folder")
     is_experiment = (run / "experiment.toml").is_file()
@@ -90,7 +94,9 @@ def write_report(run: Path, ablation: Path | None = None) -> list[Path]:
         raise UserError(f"run folder {run}: neither an experiment run nor a loop run")
     if ablation is not None and not ablation.is_file():
         raise UserError(f"ablation evaluation {ablation}: no such file")
-    report = run / "report"
+    report = out if out is not None else run / "report"
+    if report.exists() and not report.is_dir():
+        raise UserError(f"report folder {report} is a file")
     written: list[Path] = []
     sections: list[str] = [f"# Report: {run.name}\n"]
     loop_folder: Path | None = run if is_loop else None
@@ -138,7 +144,9 @@ def write_report(run: Path, ablation: Path | None = None) -> list[Path]:
             written.append(path)
             figure_lines.append(f"![{course} paths]({path.relative_to(report)})\n")
         sections += figure_lines
-        sections += _gallery(run, report)
+        gallery, videos = _gallery(run, report, copy_videos)
+        sections += gallery
+        written += videos
 
     if loop_folder is not None:
         loop_figures, status = _loop_figures(loop_folder, report)
@@ -183,12 +191,16 @@ def _commands_section(run: Path, config_text: str) -> list[str]:
     return lines
 
 
-def _gallery(run: Path, report: Path) -> list[str]:
+def _gallery(run: Path, report: Path, copy_videos: bool) -> tuple[list[str], list[Path]]:
+    import shutil
+
     videos = sorted(run.glob("trials/*/*/*/trial-*/episode.mp4"))
     if not videos:
-        return ["## Videos\n", "None recorded (set `videos = true` in the experiment config).\n"]
+        text = "None recorded (set `videos = true` in the experiment config).\n"
+        return ["## Videos\n", text], []
     lines = ["## Videos\n", "| course | controller | model | trial | result | video |"]
     lines.append("|---|---|---|---|---|---|")
+    copied: list[Path] = []
     for video in videos:
         trial, model, controller, course = video.parent.name, *reversed(video.parts[-5:-2])
         result_path = video.parent / "result.json"
@@ -200,6 +212,12 @@ def _gallery(run: Path, report: Path) -> list[str]:
                 if result["success"]
                 else f"{result['final_distance_to_goal']:.2f} m short"
             )
-        link = os.path.relpath(video, report)
+        target = video
+        if copy_videos:
+            target = report / "videos" / f"{course}-{controller}-{model}-{trial}.mp4"
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(video, target)
+            copied.append(target)
+        link = os.path.relpath(target, report)
         lines.append(f"| {course} | {controller} | {model} | {trial} | {outcome} | [mp4]({link}) |")
-    return [*lines, ""]
+    return [*lines, ""], copied
