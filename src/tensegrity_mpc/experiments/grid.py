@@ -61,6 +61,9 @@ class ExperimentConfig(BaseModel):
     )
     time_limit: float | None = Field(None, gt=0.0, description="s; caps every course's limit")
     samples: int = Field(128, ge=1, description="MPPI samples")
+    clearance_penalty: float = Field(
+        0.0, ge=0.0, description="cost-map weight keeping MPPI paths off walls (0: the paper's)"
+    )
     primitive_effects: str = Field("model", description="A* deltas: model | table")
 
     @field_validator("controllers")
@@ -145,6 +148,7 @@ def run_trial(
     samples: int,
     primitive_effects: str,
     video: bool = False,
+    clearance_penalty: float = 0.0,
 ) -> dict:
     """One trial (a Ray task, or called in this process): ``navigate`` into ``folder``."""
     if video:
@@ -157,7 +161,7 @@ def run_trial(
         seed=seed,
         video=video,
         time_limit=time_limit,
-        settings=MPPISettings(samples=samples),
+        settings=MPPISettings(samples=samples, clearance_penalty=clearance_penalty),
         primitive_effects=primitive_effects,
         extra={"model_iteration": model_label},
     )
@@ -206,7 +210,14 @@ def run_experiment(
     if progress is not None and results:
         progress(len(results), len(jobs), None)
     tasks = [
-        (*job[:6], config.time_limit, config.samples, config.primitive_effects, job[6])
+        (
+            *job[:6],
+            config.time_limit,
+            config.samples,
+            config.primitive_effects,
+            job[6],
+            config.clearance_penalty,
+        )
         for job in missing
     ]
 
