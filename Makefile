@@ -25,11 +25,13 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
-# The main job: hybrid MPPI with the bundled GNN on the paper's incline course, with a
-# video; 300 s of simulated time (the course allows 600) keeps it within 10 minutes.
+# The main job: hybrid MPPI with the bundled GNN on the paper's flat obstacle course,
+# with the clearance penalty that got it to the goal here, and a video at 5x real time;
+# 600 s of simulated time (the course allows 1200) keeps it within 10 minutes.
 demo: $(STAMP)
-	MUJOCO_GL=egl $(BIN)/tensegrity-mpc navigate --course incline --controller hybrid \
-		--seed 0 --time-limit 300 --video --out $(DEMO_OUT)
+	MUJOCO_GL=egl $(BIN)/tensegrity-mpc navigate --course flat_obstacles --controller hybrid \
+		--clearance-penalty 2 --seed 0 --time-limit 600 --video --video-period 0.5 \
+		--out $(DEMO_OUT)
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

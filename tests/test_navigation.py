@@ -94,6 +94,19 @@ def test_navigate_refuses_bad_input(tmp_path: Path):
         str(tmp_path / "c"),
     )
     assert missing.returncode == 2 and "no such file" in missing.stderr
+    period = run(
+        "--course",
+        "flat",
+        "--controller",
+        "oracle-mppi",
+        "--video",
+        "--video-period",
+        "0",
+        "--out",
+        str(tmp_path / "d"),
+    )
+    assert period.returncode == 2 and "--video-period must be > 0" in period.stderr
+    assert not (tmp_path / "d").exists()
 
 
 def test_oracle_mppi_episode_writes_results(tmp_path: Path):
@@ -111,6 +124,8 @@ def test_oracle_mppi_episode_writes_results(tmp_path: Path):
         "--out",
         str(out),
         "--video",
+        "--video-period",
+        "0.5",
     )
     assert result.returncode == 0, result.stderr
     saved = json.loads((out / "result.json").read_text())
@@ -119,6 +134,10 @@ def test_oracle_mppi_episode_writes_results(tmp_path: Path):
     assert len(saved["solve_times"]) == 2
     assert "t     0.5 s  distance to goal" in result.stderr, "a log gets progress lines"
     assert (out / "path.png").stat().st_size > 0 and (out / "episode.mp4").stat().st_size > 0
+    import imageio
+
+    with imageio.get_reader(out / "episode.mp4") as reader:
+        assert reader.count_frames() == 3  # the start, then one per 0.5 s of the 1 s episode
 
 
 def _deltas():

@@ -460,6 +460,10 @@ def navigate(
     model: Annotated[Path | None, typer.Option(help="GNN checkpoint; default: bundled.")] = None,
     seed: Annotated[int, typer.Option(help="Episode seed.")] = 0,
     video: Annotated[bool, typer.Option(help="Also write episode.mp4.")] = False,
+    video_period: Annotated[
+        float,
+        typer.Option(help="Simulated s between video frames (played at 10 fps: 0.5 = 5x)."),
+    ] = 0.1,
     time_limit: Annotated[
         float | None, typer.Option(help="Stop earlier than the course's limit (s).", min=0.01)
     ] = None,
@@ -508,6 +512,7 @@ def navigate(
         model_path=model,
         seed=seed,
         video=video,
+        video_period=video_period,
         time_limit=time_limit,
         settings=MPPISettings(samples=samples, clearance_penalty=clearance_penalty),
         progress=report,

@@ -30,7 +30,8 @@ from tensegrity_mpc.io import atomic_output_path, write_json_atomic
 from tensegrity_mpc.sim import TensegritySim
 
 CONTROLLERS = ("hybrid", "mppi", "astar-wavefront", "astar-reverse", "oracle-mppi")
-VIDEO_FRAME_PERIOD = 0.1  # s between video frames
+VIDEO_FRAME_PERIOD = 0.1  # s of simulated time between video frames by default
+VIDEO_FPS = 10.0  # frames per second of playback: real time at the default period
 
 
 def build_controller(
@@ -102,6 +103,7 @@ def run_episode(
     model_path: Path | None = None,
     seed: int = 0,
     video: bool = False,
+    video_period: float = VIDEO_FRAME_PERIOD,
     time_limit: float | None = None,
     settings: MPPISettings | None = None,
     progress: Callable[[dict], None] | None = None,
@@ -111,6 +113,8 @@ def run_episode(
     """Run one episode; write its results into ``out``; return ``result.json``'s contents
     (``extra`` is added to them). ``result.json`` is written last: it marks a finished run."""
     torch.set_num_threads(max(1, torch.get_num_threads()))
+    if video_period <= 0:
+        raise UserError(f"--video-period must be > 0, got {video_period}")
     course = load_course(course_name)
     settings = settings or MPPISettings()
     cost_map = CostMap.from_course(course, settings.cost_map_resolution, settings.clearance_penalty)
@@ -137,9 +141,10 @@ def run_episode(
         from tensegrity_mpc.sim.render import SimRenderer, VideoWriter
 
         renderer = SimRenderer(sim)
-        writer = VideoWriter(out / "episode.mp4", fps=1.0 / VIDEO_FRAME_PERIOD)
+        writer = VideoWriter(out / "episode.mp4", fps=VIDEO_FPS)
         writer.append(renderer.frame("follow"))
-    frame_every = max(1, round(VIDEO_FRAME_PERIOD / sim.params.control_period))
+    # A longer period plays faster than real time (0.5 s: 5x) and renders fewer frames.
+    frame_every = max(1, round(video_period / sim.params.control_period))
     begin = time.perf_counter()
     try:
         while sim.time < limit - 1e-9 and not success:
