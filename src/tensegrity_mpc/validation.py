@@ -46,3 +46,12 @@ def validate(model: type[ModelType], data: Any, label: str) -> ModelType:
 def parse_toml_model(model: type[ModelType], text: str, label: str) -> ModelType:
     """Parse TOML ``text`` and validate it as ``model``."""
     return validate(model, parse_toml(text, label), label)
+
+
+def known_names(values: tuple[str, ...], known, what: str) -> tuple[str, ...]:
+    """``values`` unchanged if each is in ``known``; else a ValueError naming the unknown
+    ones and the known ones (for pydantic field validators)."""
+    unknown = [name for name in values if name not in known]
+    if unknown:
+        raise ValueError(f"unknown {what} {', '.join(unknown)}; known: {', '.join(known)}")
+    return values

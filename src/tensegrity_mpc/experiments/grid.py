@@ -26,7 +26,7 @@ from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
 from tensegrity_mpc.io import write_text_atomic
 from tensegrity_mpc.parallel import ParallelSettings, run_tasks
-from tensegrity_mpc.validation import parse_toml_model
+from tensegrity_mpc.validation import known_names, parse_toml_model
 
 ASTAR = ("astar-wavefront", "astar-reverse")
 ASTAR_COURSES = ("flat_obstacles", "incline")  # as in the paper
@@ -69,10 +69,7 @@ class ExperimentConfig(BaseModel):
     @field_validator("controllers")
     @classmethod
     def _known_controllers(cls, value: tuple[str, ...]) -> tuple[str, ...]:
-        unknown = [name for name in value if name not in CONTROLLERS]
-        if unknown:
-            raise ValueError(f"unknown controllers {', '.join(unknown)}")
-        return value
+        return known_names(value, CONTROLLERS, "controllers")
 
     @model_validator(mode="after")
     def _one_model_source(self) -> ExperimentConfig:
@@ -188,7 +185,7 @@ def run_experiment(
     write_text_atomic(stored, text)
     log_invocation(out, command or f"run_experiment({str(config_path)!r}, {str(out)!r})", parallel)
     last_label = list(models)[-1]
-    jobs = []
+    tasks = []  # run_trial's arguments, one tuple per trial
     # Trial-major: a run stopped early holds every cell with fewer trials, not some cells.
     for trial in range(config.trials):
         for course, controller in config.cells():
@@ -196,37 +193,34 @@ def run_experiment(
             for label, model_path in labelled.items():
                 folder = trial_folder(out.resolve(), course, controller, trial, label)
                 video = config.videos and trial == 0 and label in (last_label, "oracle")
-                jobs.append(
-                    (course, controller, folder, label, model_path, config.seed + trial, video)
+                tasks.append(
+                    (
+                        course,
+                        controller,
+                        folder,
+                        label,
+                        model_path,
+                        config.seed + trial,
+                        config.time_limit,
+                        config.samples,
+                        config.primitive_effects,
+                        video,
+                        config.clearance_penalty,
+                    )
                 )
-    results: list[dict] = []
-    missing = []
-    for job in jobs:
-        result_path = job[2] / "result.json"
-        if result_path.exists():
-            results.append(json.loads(result_path.read_text()))
-        else:
-            missing.append(job)
+    total = len(tasks)
+    finished_paths = [task[2] / "result.json" for task in tasks]
+    results = [json.loads(path.read_text()) for path in finished_paths if path.exists()]
+    missing = [task for task, path in zip(tasks, finished_paths, strict=True) if not path.exists()]
     if progress is not None and results:
-        progress(len(results), len(jobs), None)
-    tasks = [
-        (
-            *job[:6],
-            config.time_limit,
-            config.samples,
-            config.primitive_effects,
-            job[6],
-            config.clearance_penalty,
-        )
-        for job in missing
-    ]
+        progress(len(results), total, None)
 
     def finished(index: int, result: dict) -> None:
         results.append(result)
         if progress is not None:
-            progress(len(results), len(jobs), result)
+            progress(len(results), total, result)
 
-    run_tasks(run_trial, tasks, parallel, finished)
+    run_tasks(run_trial, missing, parallel, finished)
     return results
 
 

@@ -29,7 +29,7 @@ from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.io import write_json_atomic, write_text_atomic
 from tensegrity_mpc.model.config import TrainConfig, load_train_config
 from tensegrity_mpc.parallel import ParallelSettings, parallel_session
-from tensegrity_mpc.validation import parse_toml_model
+from tensegrity_mpc.validation import known_names, parse_toml_model
 
 LOOP_CONTROLLERS = ("hybrid", "mppi")
 
@@ -70,18 +70,12 @@ class LoopConfig(BaseModel):
     def _known_variants(cls, value: tuple[str, ...]) -> tuple[str, ...]:
         from tensegrity_mpc.model.config import VARIANTS
 
-        unknown = [name for name in value if name not in VARIANTS]
-        if unknown:
-            raise ValueError(f"unknown variants {', '.join(unknown)}; known: {', '.join(VARIANTS)}")
-        return value
+        return known_names(value, VARIANTS, "variants")
 
     @field_validator("controllers")
     @classmethod
     def _known(cls, value: tuple[str, ...]) -> tuple[str, ...]:
-        unknown = [name for name in value if name not in LOOP_CONTROLLERS]
-        if unknown:
-            raise ValueError(f"unknown controllers {', '.join(unknown)}; known: hybrid, mppi")
-        return value
+        return known_names(value, LOOP_CONTROLLERS, "controllers")
 
 
 def navigation_runners() -> dict[str, EpisodeRunner]:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 from pathlib import Path
 
@@ -63,8 +64,6 @@ def _loop_table(status: dict) -> str:
         "| iteration | model | held-out e_pos (m) | e_rot (deg) |",
         "|---|---|---|---|",
     ]
-    import math
-
     for k in sorted(status["iterations"], key=int):
         record = status["iterations"][k]
         if record.get("evaluated"):

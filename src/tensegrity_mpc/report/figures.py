@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from tensegrity_mpc.io import atomic_output_path
-from tensegrity_mpc.report.table import CONTROLLER_NAMES, _controller_key, iteration_key
+from tensegrity_mpc.report.table import CONTROLLER_NAMES, controller_order_key, iteration_key
 
 CONTROLLER_COLOURS = {
     "hybrid": "tab:red",
@@ -60,7 +60,7 @@ def paths_over_cost_map(course_name: str, results: list[dict], out: Path) -> Pat
     draw_cost_map(cost_map, axes, figure, alpha=0.45)
     draw_course(course, axes)
     labelled: set[str] = set()
-    for result in sorted(results, key=lambda r: _controller_key(r["controller"])):
+    for result in sorted(results, key=lambda r: controller_order_key(r["controller"])):
         path = np.asarray(result.get("path", []), dtype=float)
         if path.ndim != 2 or len(path) < 2:
             continue
@@ -94,7 +94,7 @@ def success_per_iteration(rows: list[dict], out: Path) -> Path:
     for index, course in enumerate(courses):
         ax = axes[index // columns][index % columns]
         course_rows = [r for r in rows if r["course"] == course]
-        for controller in sorted({r["controller"] for r in course_rows}, key=_controller_key):
+        for controller in sorted({r["controller"] for r in course_rows}, key=controller_order_key):
             mine = sorted(
                 (r for r in course_rows if r["controller"] == controller),
                 key=lambda r: iteration_key(r["model_iteration"]),

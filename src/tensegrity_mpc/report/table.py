@@ -104,7 +104,7 @@ CONTROLLER_NAMES = {
 }
 
 
-def _controller_key(name: str) -> int:
+def controller_order_key(name: str) -> int:
     return CONTROLLER_ORDER.index(name) if name in CONTROLLER_ORDER else len(CONTROLLER_ORDER)
 
 
@@ -124,7 +124,7 @@ def markdown_table(rows: list[dict]) -> str:
     for course in sorted({r["course"] for r in rows}):
         lines.append(f"| **{course}** |" + " |" * (2 * len(iterations)))
         controllers = sorted(
-            {r["controller"] for r in rows if r["course"] == course}, key=_controller_key
+            {r["controller"] for r in rows if r["course"] == course}, key=controller_order_key
         )
         for controller in controllers:
             cells = []
