@@ -187,3 +187,21 @@ def test_randomised_variants_are_valid_reproducible_and_different(base):
 def test_parse_course_names_its_source():
     with pytest.raises(UserError, match="course file <memory>: "):
         parse_course("name = 3", "<memory>")
+
+
+def test_a_course_over_a_cost_map_outlines_floors_and_ramps_only():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from tensegrity_mpc.courses.picture import draw_course
+
+    figure, axes = plt.subplots()
+    # The ramp and platform would hide the cost map drawn under them if they were filled.
+    draw_course(load_course("incline"), axes, over_cost_map=True)
+    filled = {patch.get_label(): patch.get_fill() for patch in axes.patches if patch.get_label()}
+    assert filled["ramp"] is False and filled["floor"] is False
+    draw_course(load_course("flat_obstacles"), axes, over_cost_map=True)
+    assert [p.get_fill() for p in axes.patches if p.get_label() == "wall"] == [True]
+    plt.close(figure)

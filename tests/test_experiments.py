@@ -117,11 +117,12 @@ def test_experiment_over_loop_iterations_names_each_model(tmp_path: Path):
     config = tmp_path / "experiment.toml"
     config.write_text(
         'courses = ["flat_obstacles"]\ncontrollers = ["mppi", "oracle-mppi"]\ntrials = 1\n'
-        f'time_limit = 0.5\nsamples = 4\nloop = "{loop}"\n'
+        f'time_limit = 0.5\nsamples = 4\nhorizon = 1.0\nloop = "{loop}"\n'
     )
     results = run_experiment(config, tmp_path / "run")
     labels = sorted((r["controller"], r["model_iteration"]) for r in results)
     assert labels == [("mppi", "iteration-0"), ("mppi", "iteration-1"), ("oracle-mppi", "oracle")]
+    assert {r["mppi_settings"]["horizon"] for r in results} == {1.0}, "the config's horizon"
     config.write_text(config.read_text() + "iterations = [2]\n")
     with pytest.raises(UserError, match="no trained model for iteration 2"):
         run_experiment(config, tmp_path / "other")
@@ -168,5 +169,8 @@ def test_bad_experiment_configs_are_refused(tmp_path: Path):
         run_experiment(config, tmp_path / "out")
     config.write_text("trails = 3\n")
     with pytest.raises(UserError, match="field 'trails': unknown key"):
+        run_experiment(config, tmp_path / "out")
+    config.write_text("horizon = 0.7\n")
+    with pytest.raises(UserError, match="horizon 0.7 s is not a whole number of 0.5 s knots"):
         run_experiment(config, tmp_path / "out")
     assert not (tmp_path / "out").exists()

@@ -107,6 +107,12 @@ def test_navigate_refuses_bad_input(tmp_path: Path):
     )
     assert period.returncode == 2 and "--video-period must be > 0" in period.stderr
     assert not (tmp_path / "d").exists()
+    horizon = run(
+        "--course", "flat", "--controller", "mppi", "--horizon", "0.7", "--out", str(tmp_path / "e")
+    )
+    assert horizon.returncode == 2
+    assert "--horizon: horizon 0.7 s is not a whole number of 0.5 s knots" in horizon.stderr
+    assert not (tmp_path / "e").exists()
 
 
 def test_oracle_mppi_episode_writes_results(tmp_path: Path):
@@ -121,6 +127,8 @@ def test_oracle_mppi_episode_writes_results(tmp_path: Path):
         "1.0",
         "--samples",
         "4",
+        "--horizon",
+        "1.0",
         "--out",
         str(out),
         "--video",
@@ -131,6 +139,7 @@ def test_oracle_mppi_episode_writes_results(tmp_path: Path):
     saved = json.loads((out / "result.json").read_text())
     assert saved["success"] is False and saved["time"] == pytest.approx(1.0)
     assert saved["mode_counts"] == {"oracle-mppi": 100}
+    assert saved["mppi_settings"]["horizon"] == 1.0 and saved["mppi_settings"]["samples"] == 4
     assert len(saved["solve_times"]) == 2
     assert "t     0.5 s  distance to goal" in result.stderr, "a log gets progress lines"
     assert (out / "path.png").stat().st_size > 0 and (out / "episode.mp4").stat().st_size > 0

@@ -472,6 +472,10 @@ def navigate(
         float,
         typer.Option(help="Cost-map weight that keeps paths off walls (0: plain metres).", min=0.0),
     ] = 0.0,
+    horizon: Annotated[
+        float,
+        typer.Option(help="MPPI planning horizon (s), whole 0.5 s knots (the paper: 2)."),
+    ] = 2.0,
     primitive_effects: Annotated[
         str,
         typer.Option(
@@ -481,11 +485,15 @@ def navigate(
     ] = "model",
 ) -> None:
     """Run one navigation episode in MuJoCo."""
-    from tensegrity_mpc.control.navigation import MPPISettings
+    from tensegrity_mpc.control.navigation import MPPISettings, whole_knots
     from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
 
     if controller not in CONTROLLERS:
         raise UserError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")
+    try:
+        whole_knots(horizon)
+    except ValueError as error:
+        raise UserError(f"--horizon: {error}") from None
     _check_output_folder(out)
     line: dict = {"text": ""}
 
@@ -514,7 +522,9 @@ def navigate(
         video=video,
         video_period=video_period,
         time_limit=time_limit,
-        settings=MPPISettings(samples=samples, clearance_penalty=clearance_penalty),
+        settings=MPPISettings(
+            samples=samples, clearance_penalty=clearance_penalty, horizon=horizon
+        ),
         progress=report,
     )
     if sys.stderr.isatty():

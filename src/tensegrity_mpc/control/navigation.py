@@ -54,6 +54,14 @@ class MPPISettings:
     clearance_penalty: float = 0.0  # wavefront step weight near walls (see control.costmap)
 
 
+def whole_knots(horizon: float, knot: float = MPPISettings.knot) -> float:
+    """``horizon`` (s) if it is a positive whole number of ``knot`` s, else ``ValueError``."""
+    knots = round(horizon / knot)
+    if knots < 1 or abs(knots * knot - horizon) > 1e-9:
+        raise ValueError(f"horizon {horizon:g} s is not a whole number of {knot:g} s knots")
+    return horizon
+
+
 @dataclass
 class Decision:
     commands: np.ndarray  # [n, 6] for the next n control periods

@@ -13,8 +13,13 @@ from tensegrity_mpc.io import atomic_output_path
 BOX_FACE_COLORS = {"wall": "#8c735f", "ramp": "#8fb08f", "ceiling": "#9b7fb5", "floor": "#b5b5b5"}
 
 
-def draw_course(course: Course, axes) -> None:  # axes: matplotlib.axes.Axes
-    """Draw ``course`` seen from above on matplotlib ``axes`` (metres)."""
+WALKABLE_KINDS = ("floor", "ramp")
+
+
+def draw_course(course: Course, axes, over_cost_map: bool = False) -> None:
+    """Draw ``course`` seen from above on matplotlib ``axes`` (metres). ``over_cost_map``
+    outlines floors and ramps instead of filling them, so a cost map drawn under the
+    course stays visible where the robot can walk."""
     from matplotlib.patches import Circle, Polygon, Rectangle
 
     xmin, xmax, ymin, ymax = course.bounds
@@ -30,8 +35,17 @@ def draw_course(course: Course, axes) -> None:  # axes: matplotlib.axes.Axes
         label = box.kind if box.kind not in seen_kinds else None
         seen_kinds.add(box.kind)
         alpha = 0.45 if box.kind == "ceiling" else 0.9
+        outline = over_cost_map and box.kind in WALKABLE_KINDS
         axes.add_patch(
-            Polygon(hull, closed=True, color=BOX_FACE_COLORS[box.kind], alpha=alpha, label=label)
+            Polygon(
+                hull,
+                closed=True,
+                fill=not outline,
+                lw=2.0 if outline else 1.0,
+                color=BOX_FACE_COLORS[box.kind],
+                alpha=alpha,
+                label=label,
+            )
         )
     start = course.start
     axes.arrow(

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from tensegrity_mpc.control.navigation import MPPISettings
+from tensegrity_mpc.control.navigation import MPPISettings, whole_knots
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
@@ -64,12 +64,26 @@ class ExperimentConfig(BaseModel):
     clearance_penalty: float = Field(
         0.0, ge=0.0, description="cost-map weight keeping MPPI paths off walls (0: the paper's)"
     )
+    horizon: float = Field(
+        2.0, gt=0.0, description="s, MPPI planning horizon, whole 0.5 s knots (the paper: 2 s)"
+    )
     primitive_effects: str = Field("model", description="A* deltas: model | table")
 
     @field_validator("controllers")
     @classmethod
     def _known_controllers(cls, value: tuple[str, ...]) -> tuple[str, ...]:
         return known_names(value, CONTROLLERS, "controllers")
+
+    @field_validator("horizon")
+    @classmethod
+    def _whole_knots(cls, value: float) -> float:
+        return whole_knots(value)
+
+    def mppi_settings(self) -> MPPISettings:
+        """The MPPI settings every MPPI-based trial of this experiment runs with."""
+        return MPPISettings(
+            samples=self.samples, clearance_penalty=self.clearance_penalty, horizon=self.horizon
+        )
 
     @model_validator(mode="after")
     def _one_model_source(self) -> ExperimentConfig:
@@ -142,10 +156,9 @@ def run_trial(
     model_path: Path | None,
     seed: int,
     time_limit: float | None,
-    samples: int,
+    settings: MPPISettings,
     primitive_effects: str,
     video: bool = False,
-    clearance_penalty: float = 0.0,
 ) -> dict:
     """One trial (a Ray task, or called in this process): ``navigate`` into ``folder``."""
     if video:
@@ -158,7 +171,7 @@ def run_trial(
         seed=seed,
         video=video,
         time_limit=time_limit,
-        settings=MPPISettings(samples=samples, clearance_penalty=clearance_penalty),
+        settings=settings,
         primitive_effects=primitive_effects,
         extra={"model_iteration": model_label},
     )
@@ -185,6 +198,7 @@ def run_experiment(
     write_text_atomic(stored, text)
     log_invocation(out, command or f"run_experiment({str(config_path)!r}, {str(out)!r})", parallel)
     last_label = list(models)[-1]
+    settings = config.mppi_settings()
     tasks = []  # run_trial's arguments, one tuple per trial
     # Trial-major: a run stopped early holds every cell with fewer trials, not some cells.
     for trial in range(config.trials):
@@ -202,10 +216,9 @@ def run_experiment(
                         model_path,
                         config.seed + trial,
                         config.time_limit,
-                        config.samples,
+                        settings,
                         config.primitive_effects,
                         video,
-                        config.clearance_penalty,
                     )
                 )
     total = len(tasks)

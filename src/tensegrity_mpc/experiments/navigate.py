@@ -226,7 +226,7 @@ def plot_path(
 
     figure, axes = plt.subplots(figsize=(8.5, 6), dpi=110)
     draw_cost_map(cost_map, axes, figure)
-    draw_course(course, axes)
+    draw_course(course, axes, over_cost_map=True)
     axes.plot(path[:, 0], path[:, 1], color="tab:red", lw=1.5, label="CoM path")
     axes.set_title(f"{course.name}: {'success' if success else 'failure'}")
     axes.legend(loc="upper left", bbox_to_anchor=(1.25, 1.0), fontsize="small")

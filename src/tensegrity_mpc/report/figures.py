@@ -58,7 +58,7 @@ def paths_over_cost_map(course_name: str, results: list[dict], out: Path) -> Pat
     cost_map = CostMap.from_course(course, MPPISettings().cost_map_resolution)
     figure, axes = plt.subplots(figsize=(9, 6), dpi=110)
     draw_cost_map(cost_map, axes, figure, alpha=0.45)
-    draw_course(course, axes)
+    draw_course(course, axes, over_cost_map=True)
     labelled: set[str] = set()
     for result in sorted(results, key=lambda r: controller_order_key(r["controller"])):
         path = np.asarray(result.get("path", []), dtype=float)
