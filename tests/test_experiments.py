@@ -171,6 +171,6 @@ def test_bad_experiment_configs_are_refused(tmp_path: Path):
     with pytest.raises(UserError, match="field 'trails': unknown key"):
         run_experiment(config, tmp_path / "out")
     config.write_text("horizon = 0.7\n")
-    with pytest.raises(UserError, match="horizon 0.7 s is not a whole number of 0.5 s knots"):
+    with pytest.raises(UserError, match=r"horizon 0\.7 s is not a whole number of 0\.5 s knots"):
         run_experiment(config, tmp_path / "out")
     assert not (tmp_path / "out").exists()
