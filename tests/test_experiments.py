@@ -117,12 +117,13 @@ def test_experiment_over_loop_iterations_names_each_model(tmp_path: Path):
     config = tmp_path / "experiment.toml"
     config.write_text(
         'courses = ["flat_obstacles"]\ncontrollers = ["mppi", "oracle-mppi"]\ntrials = 1\n'
-        f'time_limit = 0.5\nsamples = 4\nhorizon = 1.0\nloop = "{loop}"\n'
+        f'time_limit = 0.5\nsamples = 4\nhorizon = 1.0\nstall_recovery = 30.0\nloop = "{loop}"\n'
     )
     results = run_experiment(config, tmp_path / "run")
     labels = sorted((r["controller"], r["model_iteration"]) for r in results)
     assert labels == [("mppi", "iteration-0"), ("mppi", "iteration-1"), ("oracle-mppi", "oracle")]
-    assert {r["mppi_settings"]["horizon"] for r in results} == {1.0}, "the config's horizon"
+    settings = {(r["mppi_settings"]["horizon"], r["mppi_settings"]["stall_time"]) for r in results}
+    assert settings == {(1.0, 30.0)}, "the config's MPPI settings reach every trial"
     config.write_text(config.read_text() + "iterations = [2]\n")
     with pytest.raises(UserError, match="no trained model for iteration 2"):
         run_experiment(config, tmp_path / "other")

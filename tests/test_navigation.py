@@ -12,9 +12,17 @@ import torch
 from conftest import course_text, run_cli
 
 from tensegrity_mpc.control.costmap import CostMap
-from tensegrity_mpc.control.navigation import MPPISettings, NavigationCost, turn_choice
+from tensegrity_mpc.control.navigation import (
+    Controller,
+    Decision,
+    MPPISettings,
+    NavigationCost,
+    StallRecovery,
+    turn_choice,
+)
 from tensegrity_mpc.courses import load_course, parse_course
 from tensegrity_mpc.model.dynamics import Prediction
+from tensegrity_mpc.sim.simulator import Observation
 
 ALPHA = math.radians(45)
 
@@ -200,3 +208,52 @@ def test_astar_footprint_respects_ceilings():
     checker = FootprintChecker(load_course("low_clearance"))
     assert checker.free((0.0, 0.0, 0.0))
     assert not checker.free((1.25, 0.0, 0.0))  # under the hanging block
+
+
+class ScriptedController(Controller):
+    """Returns 0.5 s of zero commands in the scripted mode of each call."""
+
+    name = "scripted"
+
+    def __init__(self, modes: list[str]) -> None:
+        self.modes = modes
+
+    def next_commands(self, observation: Observation) -> Decision:
+        return Decision(np.zeros((50, 6)), self.modes.pop(0))
+
+
+def observations(times: np.ndarray, step: float) -> list[Observation]:
+    """The robot's end caps moved by ``step`` m along x at each time (s)."""
+    shift = np.array([step, 0.0, 0.0])
+    return [Observation(t, np.zeros((6, 3)) + k * shift, np.zeros(6)) for k, t in enumerate(times)]
+
+
+def run_recovery(modes: list[str], step: float) -> tuple[list[str], list[int], int]:
+    settings = MPPISettings(stall_time=2.0, stall_distance=0.05, release_time=1.0)
+    forgotten = []
+    controller = StallRecovery(
+        ScriptedController(list(modes)), settings, 0.01, lambda: forgotten.append(1)
+    )
+    seen, lengths = [], []
+    for observation in observations(np.arange(len(modes)) * 0.5, step):
+        decision = controller.next_commands(observation)
+        seen.append(decision.mode)
+        lengths.append(len(decision.commands))
+        if decision.mode == "release":
+            assert np.all(decision.commands == -1.0), "every cable reeled out"
+    assert controller.releases == len(forgotten), "the warm start is forgotten at each release"
+    return seen, lengths, controller.releases
+
+
+def test_stall_recovery_releases_the_cables_after_a_whole_window_without_progress():
+    seen, lengths, releases = run_recovery(["mppi"] * 12, step=0.0)
+    # Decisions at 0, 0.5, 1, 1.5 s; at 2 s the window [0, 2] is whole: release (1 s,
+    # 100 steps); a new window starts at the next MPPI decision (2.5 s): release at 4.5 s.
+    assert seen[:5] == ["mppi"] * 4 + ["release"]
+    assert lengths[4] == 100 and releases == 2 and seen[9] == "release"
+
+
+def test_stall_recovery_ignores_progress_and_turns():
+    assert run_recovery(["mppi"] * 12, step=0.02)[2] == 0, "2 cm per 0.5 s is progress"
+    turning = ["mppi", "cw", "mppi", "mppi"] * 3
+    assert run_recovery(turning, step=0.0)[2] == 0, "a turn in every window"

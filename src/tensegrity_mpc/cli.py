@@ -476,6 +476,14 @@ def navigate(
         float,
         typer.Option(help="MPPI planning horizon (s), whole 0.5 s knots (the paper: 2)."),
     ] = 2.0,
+    stall_recovery: Annotated[
+        float,
+        typer.Option(
+            help="Release every cable after this many s of MPPI without 5 cm of progress "
+            "(0: off, as in the paper).",
+            min=0.0,
+        ),
+    ] = 0.0,
     primitive_effects: Annotated[
         str,
         typer.Option(
@@ -523,7 +531,10 @@ def navigate(
         video_period=video_period,
         time_limit=time_limit,
         settings=MPPISettings(
-            samples=samples, clearance_penalty=clearance_penalty, horizon=horizon
+            samples=samples,
+            clearance_penalty=clearance_penalty,
+            horizon=horizon,
+            stall_time=stall_recovery,
         ),
         progress=report,
     )

@@ -52,6 +52,14 @@ class MPPISettings:
     goal_bonus: float = 1.0  # m
     cost_map_resolution: float = 0.02  # m
     clearance_penalty: float = 0.0  # wavefront step weight near walls (see control.costmap)
+    # Stall recovery (not in the paper; 0 = off): after ``stall_time`` s of MPPI control in
+    # which the CoM stays within ``stall_distance`` of where it is now, every cable is reeled
+    # out for ``release_time`` s and the warm start is forgotten. Measured: greedy plans can
+    # squash the robot flat (CoM 2-3 cm up instead of 8), a pose from which no 2 s plan
+    # looks better than any other; reeling out stands it up again in about 1 s.
+    stall_time: float = 0.0  # s
+    stall_distance: float = 0.05  # m
+    release_time: float = 2.0  # s
 
 
 def whole_knots(horizon: float, knot: float = MPPISettings.knot) -> float:
@@ -254,6 +262,64 @@ class OracleMPPIController(Controller):
         decision = self.inner.next_commands(observation)
         decision.mode = "oracle-mppi"
         return decision
+
+
+class StallRecovery(Controller):
+    """Wraps an MPPI-based controller with the stall recovery of ``MPPISettings``.
+
+    ``forget_plan`` resets the wrapped controller's MPPI warm start after a release. Only
+    MPPI decisions count towards a stall: turning primitives move the CoM little by design.
+    """
+
+    def __init__(
+        self,
+        inner: Controller,
+        settings: MPPISettings,
+        control_period: float,
+        forget_plan: Callable[[], None],
+    ) -> None:
+        self.inner, self.settings, self.forget_plan = inner, settings, forget_plan
+        self.name = inner.name
+        self.cost_map = getattr(inner, "cost_map", None)
+        self.release_steps = max(1, round(settings.release_time / control_period))
+        self.history: list[tuple[float, np.ndarray, str]] = []  # (time s, CoM [2] m, mode)
+        self.releases = 0
+
+    def reset(self, observation: Observation) -> None:
+        self.inner.reset(observation)
+        self.history = []
+        self.releases = 0
+
+    def observe(self, observation: Observation, command: np.ndarray) -> None:
+        self.inner.observe(observation, command)
+
+    def stalled(self, now: float, com: np.ndarray) -> bool:
+        """Whether the last ``stall_time`` s were all MPPI and the CoM stayed near ``com``."""
+        start = now - self.settings.stall_time
+        older = [i for i, (time_, _, _) in enumerate(self.history) if time_ <= start + 1e-9]
+        if not older:
+            return False  # less than a whole window observed since the start or a release
+        window = self.history[older[-1] :]
+        return all(mode in MPPI_MODES for _, _, mode in window) and all(
+            np.linalg.norm(point - com) < self.settings.stall_distance for _, point, _ in window
+        )
+
+    def next_commands(self, observation: Observation) -> Decision:
+        now = observation.time
+        com = geometry.robot_center_of_mass(observation.end_caps)[:2]
+        if self.stalled(now, com):
+            self.history, self.releases = [], self.releases + 1
+            self.forget_plan()
+            return Decision(np.full((self.release_steps, 6), -1.0), "release")
+        decision = self.inner.next_commands(observation)
+        self.history.append((now, com, decision.mode))
+        # Keep one entry older than the window: it shows the window is whole.
+        while len(self.history) > 1 and self.history[1][0] <= now - self.settings.stall_time:
+            self.history.pop(0)
+        return decision
+
+
+MPPI_MODES = ("mppi", "oracle-mppi")
 
 
 def turn_choice(heading: np.ndarray, descent: np.ndarray, alpha: float) -> str:

@@ -67,6 +67,9 @@ class ExperimentConfig(BaseModel):
     horizon: float = Field(
         2.0, gt=0.0, description="s, MPPI planning horizon, whole 0.5 s knots (the paper: 2 s)"
     )
+    stall_recovery: float = Field(
+        0.0, ge=0.0, description="s of MPPI without progress before cables are released (0: off)"
+    )
     primitive_effects: str = Field("model", description="A* deltas: model | table")
 
     @field_validator("controllers")
@@ -82,7 +85,10 @@ class ExperimentConfig(BaseModel):
     def mppi_settings(self) -> MPPISettings:
         """The MPPI settings every MPPI-based trial of this experiment runs with."""
         return MPPISettings(
-            samples=self.samples, clearance_penalty=self.clearance_penalty, horizon=self.horizon
+            samples=self.samples,
+            clearance_penalty=self.clearance_penalty,
+            horizon=self.horizon,
+            stall_time=self.stall_recovery,
         )
 
     @model_validator(mode="after")

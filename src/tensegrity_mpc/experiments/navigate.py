@@ -23,6 +23,7 @@ from tensegrity_mpc.control.navigation import (
     HybridController,
     MPPISettings,
     OracleMPPIController,
+    StallRecovery,
 )
 from tensegrity_mpc.courses import Course, load_course
 from tensegrity_mpc.errors import UserError
@@ -47,7 +48,8 @@ def build_controller(
         raise UserError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
     if name == "oracle-mppi":
         # As many MuJoCo rollout threads as PyTorch has (one in a parallel worker).
-        return OracleMPPIController(sim, settings, seed=seed, threads=torch.get_num_threads())
+        oracle = OracleMPPIController(sim, settings, seed=seed, threads=torch.get_num_threads())
+        return with_stall_recovery(oracle, oracle.inner.mppi.reset, settings, sim)
     if name.startswith("astar") and primitive_effects == "table":
         return astar_controller(name, course, None, seed)
     from tensegrity_mpc.model.bundled import bundled_model_path
@@ -60,9 +62,20 @@ def build_controller(
             name, course, model, seed, cache_key=str(Path(checkpoint).resolve())
         )
     mppi = GNNMPPIController(course, model, settings, seed=seed)
-    if name == "mppi":
-        return mppi
-    return HybridController(mppi, mppi.cost_map, course)
+    controller = mppi if name == "mppi" else HybridController(mppi, mppi.cost_map, course)
+    return with_stall_recovery(controller, mppi.inner.mppi.reset, settings, sim)
+
+
+def with_stall_recovery(
+    controller: Controller,
+    forget_plan: Callable[[], None],
+    settings: MPPISettings,
+    sim: TensegritySim,
+) -> Controller:
+    """``controller`` wrapped in ``StallRecovery`` when ``settings.stall_time`` > 0."""
+    if settings.stall_time <= 0:
+        return controller
+    return StallRecovery(controller, settings, sim.params.control_period, forget_plan)
 
 
 _MODEL_EFFECTS: dict[str, list] = {}  # checkpoint path -> its measured effects table
@@ -203,6 +216,7 @@ def run_episode(
         "median_solve_ms": 1000 * float(np.median(solve_times)) if solve_times else None,
         "wall_time": time.perf_counter() - begin,
         "mppi_settings": settings.__dict__,
+        "stall_releases": getattr(controller, "releases", 0),
         "primitive_effects": primitive_effects if controller_name.startswith("astar") else None,
         "path": path_array[:: max(1, len(path_array) // 2000)].tolist(),
         **(extra or {}),
