@@ -26,3 +26,10 @@ def test_shipped_config_parses(path: Path):
         load_train_config(path)
     else:
         pytest.fail(f"{path.name}: no schema known for this config name")
+
+
+@pytest.mark.parametrize("path", sorted(CONFIGS.glob("courses/*.toml")), ids=lambda p: p.name)
+def test_shipped_course_file_loads(path: Path):
+    from tensegrity_mpc.courses import load_course
+
+    assert load_course(str(path)).training

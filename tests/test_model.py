@@ -339,6 +339,16 @@ def test_train_and_evaluate_on_the_cli(tiny_dataset: Path, trained: Path, tmp_pa
     assert (run / "best.pt").exists() and "best validation 2 s rollout" in result.stdout
     again = run_cli("train", str(tiny_dataset), "--config", str(config), "--out", str(run))
     assert again.returncode == 2 and "holds a training run" in again.stderr
+    tuned = tmp_path / "tuned"
+    common = [str(tiny_dataset), "--config", str(config), "--variant", "edges_only"]
+    fine = run_cli("train", *common, "--initial", str(run / "best.pt"), "--out", str(tuned))
+    assert fine.returncode == 0, fine.stderr
+    assert read_checkpoint(tuned / "best.pt")["initial_checkpoint"] == str(run / "best.pt")
+    other = run_cli(
+        "train", *common, "--initial", str(trained / "best.pt"), "--out", str(tmp_path / "x")
+    )
+    assert other.returncode == 2 and len(other.stderr.strip().splitlines()) == 1
+    assert "its model does not match the training config's" in other.stderr
     evaluation = tmp_path / "evaluation"
     result = run_cli(
         "evaluate-model",

@@ -376,6 +376,10 @@ def train(
     seed: Annotated[int | None, typer.Option(help="Override the config's seed.")] = None,
     resume: Annotated[bool, typer.Option(help="Continue the run in --out.")] = False,
     skip_corrupt: Annotated[bool, typer.Option(help="Skip corrupt episodes.")] = False,
+    initial: Annotated[
+        Path | None,
+        typer.Option(help="Fine-tune: start from this checkpoint's weights and normalisers."),
+    ] = None,
 ) -> None:
     """Train the GNN dynamics model on multi-step rollouts."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
@@ -400,7 +404,13 @@ def train(
             progress.update(task, completed=step, **fields)
 
         summary = run_training(
-            datasets, train_config, out, resume=resume, skip_corrupt=skip_corrupt, progress=report
+            datasets,
+            train_config,
+            out,
+            resume=resume,
+            skip_corrupt=skip_corrupt,
+            progress=report,
+            initial_checkpoint=initial,
         )
     best = summary["best"]
     typer.echo(

@@ -280,7 +280,13 @@ def train(
     else:
         out.mkdir(parents=True, exist_ok=True)
         if initial_checkpoint is not None:
-            model.load_state_dict(read_checkpoint(initial_checkpoint)["state_dict"])
+            try:
+                model.load_state_dict(read_checkpoint(initial_checkpoint)["state_dict"])
+            except RuntimeError:
+                raise UserError(
+                    f"initial checkpoint {initial_checkpoint}: its model does not match the "
+                    "training config's (variant and [model] must be the same)"
+                ) from None
         else:
             accumulate_normalizers(model, train_sampler, config)
     manifests = [manifest.model_dump(mode="json") for manifest in dataset.manifests]
@@ -291,6 +297,7 @@ def train(
         "dataset_manifests": manifests,
         "provenance": provenance(params),
         "split": {"training": len(training_ids), "validation": len(validation_ids)},
+        "initial_checkpoint": str(initial_checkpoint) if initial_checkpoint else None,
     }
 
     def checkpoint(path: Path) -> None:
