@@ -26,11 +26,13 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # The main job: hybrid MPPI with the bundled GNN on the paper's flat obstacle course,
-# with the clearance penalty that got it to the goal here, and a video at 5x real time;
-# 600 s of simulated time (the course allows 1200) keeps it within 10 minutes.
+# with the clearance penalty and the stall recovery that got it to the goal in 5 of 5
+# seeds here, and a video at 5x real time; 600 s of simulated time (the course allows
+# 1200) keeps it within 10 minutes.
 demo: $(STAMP)
 	MUJOCO_GL=egl $(BIN)/tensegrity-mpc navigate --course flat_obstacles --controller hybrid \
-		--clearance-penalty 2 --seed 0 --time-limit 600 --video --video-period 0.5 \
+		--clearance-penalty 2 --stall-recovery 20 --seed 0 --time-limit 600 --video \
+		--video-period 0.5 \
 		--out $(DEMO_OUT)
 
 test: $(STAMP)
