@@ -257,3 +257,9 @@ def test_stall_recovery_ignores_progress_and_turns():
     assert run_recovery(["mppi"] * 12, step=0.02)[2] == 0, "2 cm per 0.5 s is progress"
     turning = ["mppi", "cw", "mppi", "mppi"] * 3
     assert run_recovery(turning, step=0.0)[2] == 0, "a turn in every window"
+
+
+def test_mppi_settings_refuse_a_horizon_that_is_not_whole_knots():
+    assert MPPISettings(horizon=4.0).horizon == 4.0
+    with pytest.raises(ValueError, match=r"horizon 0\.7 s is not a whole number of 0\.5 s knots"):
+        MPPISettings(horizon=0.7)

@@ -503,14 +503,19 @@ def navigate(
     ] = "model",
 ) -> None:
     """Run one navigation episode in MuJoCo."""
-    from tensegrity_mpc.control.navigation import MPPISettings, whole_knots
+    from tensegrity_mpc.control.navigation import MPPISettings
     from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
 
     if controller not in CONTROLLERS:
         raise UserError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")
     try:
-        whole_knots(horizon)
-    except ValueError as error:
+        settings = MPPISettings(
+            samples=samples,
+            clearance_penalty=clearance_penalty,
+            horizon=horizon,
+            stall_time=stall_recovery,
+        )
+    except ValueError as error:  # the only checked setting is the horizon
         raise UserError(f"--horizon: {error}") from None
     _check_output_folder(out)
     line: dict = {"text": ""}
@@ -540,12 +545,7 @@ def navigate(
         video=video,
         video_period=video_period,
         time_limit=time_limit,
-        settings=MPPISettings(
-            samples=samples,
-            clearance_penalty=clearance_penalty,
-            horizon=horizon,
-            stall_time=stall_recovery,
-        ),
+        settings=settings,
         progress=report,
     )
     if sys.stderr.isatty():

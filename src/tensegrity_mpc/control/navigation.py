@@ -61,6 +61,9 @@ class MPPISettings:
     stall_distance: float = 0.05  # m
     release_time: float = 2.0  # s
 
+    def __post_init__(self) -> None:
+        whole_knots(self.horizon, self.knot)
+
 
 def whole_knots(horizon: float, knot: float = MPPISettings.knot) -> float:
     """``horizon`` (s) if it is a positive whole number of ``knot`` s, else ``ValueError``."""
@@ -268,7 +271,8 @@ class StallRecovery(Controller):
     """Wraps an MPPI-based controller with the stall recovery of ``MPPISettings``.
 
     ``forget_plan`` resets the wrapped controller's MPPI warm start after a release. Only
-    MPPI decisions count towards a stall: turning primitives move the CoM little by design.
+    MPPI decisions count towards a stall: turning primitives move the CoM little by design,
+    so any other decision empties the history and a stall needs ``stall_time`` s of MPPI.
     """
 
     def __init__(
@@ -280,9 +284,8 @@ class StallRecovery(Controller):
     ) -> None:
         self.inner, self.settings, self.forget_plan = inner, settings, forget_plan
         self.name = inner.name
-        self.cost_map = getattr(inner, "cost_map", None)
         self.release_steps = max(1, round(settings.release_time / control_period))
-        self.history: list[tuple[float, np.ndarray, str]] = []  # (time s, CoM [2] m, mode)
+        self.history: list[tuple[float, np.ndarray]] = []  # MPPI decisions: (time s, CoM [2] m)
         self.releases = 0
 
     def reset(self, observation: Observation) -> None:
@@ -295,14 +298,10 @@ class StallRecovery(Controller):
 
     def stalled(self, now: float, com: np.ndarray) -> bool:
         """Whether the last ``stall_time`` s were all MPPI and the CoM stayed near ``com``."""
-        start = now - self.settings.stall_time
-        older = [i for i, (time_, _, _) in enumerate(self.history) if time_ <= start + 1e-9]
-        if not older:
-            return False  # less than a whole window observed since the start or a release
-        window = self.history[older[-1] :]
-        return all(mode in MPPI_MODES for _, _, mode in window) and all(
-            np.linalg.norm(point - com) < self.settings.stall_distance for _, point, _ in window
-        )
+        if not self.history or self.history[0][0] > now - self.settings.stall_time + 1e-9:
+            return False  # less than a whole window of MPPI since the start, a turn or a release
+        points = np.array([point for _, point in self.history])
+        return bool(np.all(np.linalg.norm(points - com, axis=1) < self.settings.stall_distance))
 
     def next_commands(self, observation: Observation) -> Decision:
         now = observation.time
@@ -312,7 +311,10 @@ class StallRecovery(Controller):
             self.forget_plan()
             return Decision(np.full((self.release_steps, 6), -1.0), "release")
         decision = self.inner.next_commands(observation)
-        self.history.append((now, com, decision.mode))
+        if decision.mode not in MPPI_MODES:
+            self.history = []
+            return decision
+        self.history.append((now, com))
         # Keep one entry older than the window: it shows the window is whole.
         while len(self.history) > 1 and self.history[1][0] <= now - self.settings.stall_time:
             self.history.pop(0)

@@ -228,9 +228,12 @@ def run_experiment(
                     )
                 )
     total = len(tasks)
-    finished_paths = [task[2] / "result.json" for task in tasks]
-    results = [json.loads(path.read_text()) for path in finished_paths if path.exists()]
-    missing = [task for task, path in zip(tasks, finished_paths, strict=True) if not path.exists()]
+    result_paths = [task[2] / "result.json" for task in tasks]
+    done = [path.exists() for path in result_paths]
+    results = [
+        json.loads(path.read_text()) for path, d in zip(result_paths, done, strict=True) if d
+    ]
+    missing = [task for task, d in zip(tasks, done, strict=True) if not d]
     if progress is not None and results:
         progress(len(results), total, None)
 
