@@ -105,6 +105,40 @@ def test_experiment_writes_each_trial_and_restarts_only_missing_ones(tmp_path: P
     assert f"[mp4]({name})" in (travelling / "summary.md").read_text()
 
 
+def test_report_merges_experiment_runs_and_refuses_a_shared_cell(tmp_path: Path):
+    runs = []
+    for name, course, controller in (
+        ("a", "flat_obstacles", "astar-reverse"),
+        ("b", "incline", "astar-wavefront"),
+    ):
+        config = tmp_path / f"{name}.toml"
+        config.write_text(
+            f'courses = ["{course}"]\ncontrollers = ["{controller}"]\ntrials = 1\n'
+            'time_limit = 0.5\nprimitive_effects = "table"\n'
+        )
+        run_experiment(config, tmp_path / name)
+        runs.append(str(tmp_path / name))
+    merged = tmp_path / "merged"
+    done = run_cli("report", *runs, "--out", str(merged))
+    assert done.returncode == 0, done.stderr
+    table = (merged / "table1.md").read_text()
+    assert "| flat_obstacles | astar-reverse | bundled | 1 | 0 |" in table
+    assert "| incline | astar-wavefront | bundled | 1 | 0 |" in table
+    summary = (merged / "summary.md").read_text()
+    assert f"## How {runs[0]} was produced" in summary and f"## How {runs[1]} was produced" in summary
+    assert f"`tensegrity-mpc report {runs[0]} {runs[1]} --out {merged}`" in summary
+    copy = tmp_path / "a-copy"
+    shutil.copytree(runs[0], copy)
+    shared = run_cli("report", runs[0], str(copy), "--out", str(tmp_path / "shared"))
+    assert shared.returncode != 0
+    assert "cell flat_obstacles/astar-reverse/bundled is in both" in shared.stderr
+    assert "Traceback" not in shared.stderr and not (tmp_path / "shared").exists()
+    twice = run_cli("report", runs[0], runs[0], "--out", str(tmp_path / "twice"))
+    assert twice.returncode != 0 and "is given twice" in twice.stderr
+    no_out = run_cli("report", *runs)
+    assert no_out.returncode != 0 and "several run folders need --out" in no_out.stderr
+
+
 def test_experiment_over_loop_iterations_names_each_model(tmp_path: Path):
     from tensegrity_mpc.model.bundled import bundled_model_path
 
@@ -124,6 +158,9 @@ def test_experiment_over_loop_iterations_names_each_model(tmp_path: Path):
     assert labels == [("mppi", "iteration-0"), ("mppi", "iteration-1"), ("oracle-mppi", "oracle")]
     settings = {(r["mppi_settings"]["horizon"], r["mppi_settings"]["stall_time"]) for r in results}
     assert settings == {(1.0, 30.0)}, "the config's MPPI settings reach every trial"
+    labels = {(row["controller"], row["settings"]) for row in table_rows(results)}
+    expected = "4 samples, horizon 1 s, clearance penalty 0, stall recovery 30 s"
+    assert labels == {("mppi", expected), ("oracle-mppi", expected)}
     config.write_text(config.read_text() + "iterations = [2]\n")
     with pytest.raises(UserError, match="no trained model for iteration 2"):
         run_experiment(config, tmp_path / "other")

@@ -606,7 +606,14 @@ def experiment(
 @app.command()
 @user_errors_as_one_line
 def report(
-    run: Annotated[Path, typer.Argument(help="An experiment run folder, or a loop run folder.")],
+    runs: Annotated[
+        list[Path],
+        typer.Argument(
+            help="An experiment or loop run folder; or several experiment run folders, "
+            "merged into one Table I (with --out).",
+            show_default=False,
+        ),
+    ],
     ablation: Annotated[
         Path | None,
         typer.Option(help="evaluate-model output (evaluation.json) with the model variants."),
@@ -619,8 +626,8 @@ def report(
     """Write Table I (Markdown, CSV; 95 % intervals), the figures and a summary page."""
     from tensegrity_mpc.report.build import write_report
 
-    written = write_report(run, ablation, out, copy_videos)
-    folder = out if out is not None else run / "report"
+    written = write_report(runs, ablation, out, copy_videos)
+    folder = out if out is not None else runs[0] / "report"
     table = folder / "table1.md"
     if table.exists():
         typer.echo(table.read_text(encoding="utf-8").split("\n\n")[0])

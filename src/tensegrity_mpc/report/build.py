@@ -1,7 +1,9 @@
-"""``tensegrity-mpc report RUN``: Table I, the figures, the video gallery and a summary page.
+"""``tensegrity-mpc report RUN [RUN ...]``: Table I, the figures, the video gallery and a
+summary page.
 
 ``RUN`` is an experiment run folder (``experiment.toml``, ``trials/``) or a loop run
-folder (``loop.json``). Everything is written under ``RUN/report/``:
+folder (``loop.json``); several experiment run folders (no cell in two of them) are merged
+into one report under ``--out``. Everything is written under ``RUN/report/`` by default:
 
 - ``table1.md`` / ``table1.csv``: success rate and mean completion time per course,
   controller and model iteration, with 95 % intervals (Wilson; percentile bootstrap);
@@ -20,6 +22,7 @@ import io
 import json
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 from tensegrity_mpc.errors import UserError
@@ -29,6 +32,7 @@ from tensegrity_mpc.report.table import (
     collect_results,
     details_table,
     markdown_table,
+    result_iteration,
     table_rows,
 )
 
@@ -80,37 +84,69 @@ def _loop_table(status: dict) -> str:
 
 
 def write_report(
-    run: Path, ablation: Path | None = None, out: Path | None = None, copy_videos: bool = False
+    runs: Path | Sequence[Path],
+    ablation: Path | None = None,
+    out: Path | None = None,
+    copy_videos: bool = False,
 ) -> list[Path]:
-    """Write the report of ``run`` into ``out`` (default ``RUN/report``); returns the files
-    written. With ``copy_videos`` the recorded videos are copied into ``out/videos/`` (for a
-    report that travels without its run folder); otherwise the gallery links to them."""
-    if not run.is_dir():
-        raise UserError(f"run folder {run}: no such folder")
-    is_experiment = (run / "experiment.toml").is_file()
-    is_loop = (run / "loop.json").is_file()
-    if not (is_experiment or is_loop):
-        raise UserError(f"run folder {run}: neither an experiment run nor a loop run")
+    """Write the report of one run folder, or of several experiment run folders merged into
+    one Table I, into ``out`` (default ``RUN/report``; required for several runs); returns
+    the files written. Merged runs must not share a cell (course, controller, model): each
+    cell keeps the settings of the one experiment that ran it. With ``copy_videos`` the
+    recorded videos are copied into ``out/videos/`` (for a report that travels without its
+    run folders); otherwise the gallery links to them."""
+    runs = [runs] if isinstance(runs, Path) else list(runs)
+    if not runs:
+        raise UserError("report: give at least one run folder")
+    for run in runs:
+        if not run.is_dir():
+            raise UserError(f"run folder {run}: no such folder")
+        if not ((run / "experiment.toml").is_file() or (run / "loop.json").is_file()):
+            raise UserError(f"run folder {run}: neither an experiment run nor a loop run")
+    if len(runs) > 1:
+        resolved = [run.resolve() for run in runs]
+        twice = next((run for k, run in enumerate(runs) if resolved[k] in resolved[:k]), None)
+        if twice is not None:
+            raise UserError(f"run folder {twice} is given twice")
+        if out is None:
+            raise UserError("report: several run folders need --out")
+        loops = [run for run in runs if not (run / "experiment.toml").is_file()]
+        if loops:
+            raise UserError(f"run folder {loops[0]}: a loop run is reported alone")
     if ablation is not None and not ablation.is_file():
         raise UserError(f"ablation evaluation {ablation}: no such file")
-    report = out if out is not None else run / "report"
+    report = out if out is not None else runs[0] / "report"
     if report.exists() and not report.is_dir():
         raise UserError(f"report folder {report} is a file")
     written: list[Path] = []
-    sections: list[str] = [f"# Report: {run.name}\n"]
-    loop_folder: Path | None = run if is_loop else None
+    sections: list[str] = [f"# Report: {', '.join(run.name for run in runs)}\n"]
+    experiments = [run for run in runs if (run / "experiment.toml").is_file()]
+    loop_folders = {run for run in runs if (run / "loop.json").is_file()}
 
-    if is_experiment:
+    if experiments:
         from tensegrity_mpc.experiments.grid import ExperimentConfig
         from tensegrity_mpc.validation import parse_toml_model
 
-        config_text = (run / "experiment.toml").read_text(encoding="utf-8")
-        config = parse_toml_model(ExperimentConfig, config_text, f"{run}/experiment.toml")
-        if config.loop and (Path(config.loop) / "loop.json").is_file():
-            loop_folder = Path(config.loop)
-        results = collect_results(run)
-        if not results:
-            raise UserError(f"run folder {run}: no trial results yet")
+        results: list[dict] = []
+        commands: list[str] = []
+        owner: dict[tuple[str, str, str], Path] = {}
+        for run in experiments:
+            config_text = (run / "experiment.toml").read_text(encoding="utf-8")
+            config = parse_toml_model(ExperimentConfig, config_text, f"{run}/experiment.toml")
+            if config.loop and (Path(config.loop) / "loop.json").is_file():
+                loop_folders.add(Path(config.loop))
+            mine = collect_results(run)
+            if not mine:
+                raise UserError(f"run folder {run}: no trial results yet")
+            for result in mine:
+                key = (result["course"], result["controller"], result_iteration(result))
+                if owner.setdefault(key, run) != run:
+                    raise UserError(
+                        f"cell {'/'.join(key)} is in both {owner[key]} and {run}; "
+                        "report them apart"
+                    )
+            results += mine
+            commands += _commands_section(run, config_text, len(experiments) > 1)
         rows = table_rows(results)
         wide, details = markdown_table(rows), details_table(rows)
         write_text_atomic(report / "table1.md", wide + "\n" + details)
@@ -120,7 +156,9 @@ def write_report(
         writer.writerows(rows)
         write_text_atomic(report / "table1.csv", buffer.getvalue())
         written += [report / "table1.md", report / "table1.csv"]
-        sections += _commands_section(run, config_text)
+        command = " ".join(["tensegrity-mpc report", *map(str, runs)])
+        command += f" --out {out}" if out is not None else ""
+        sections += [*commands, f"Report: `{command}`\n"]
         sections += [
             "## Table I\n",
             "Success rate (%) and mean completion time (s; a failed trial counts with the "
@@ -143,11 +181,13 @@ def write_report(
             written.append(path)
             figure_lines.append(f"![{course} paths]({path.relative_to(report)})\n")
         sections += figure_lines
-        gallery, videos = _gallery(run, report, copy_videos)
+        gallery, videos = _gallery(experiments, report, copy_videos)
         sections += gallery
         written += videos
 
-    if loop_folder is not None:
+    # One loop's model-error figure; merged experiments over different loops get none.
+    if len(loop_folders) == 1:
+        (loop_folder,) = loop_folders
         loop_figures, status = _loop_figures(loop_folder, report)
         written += loop_figures
         sections += [
@@ -167,8 +207,8 @@ def write_report(
     return written
 
 
-def _commands_section(run: Path, config_text: str) -> list[str]:
-    lines = ["## How this was produced\n"]
+def _commands_section(run: Path, config_text: str, named: bool = False) -> list[str]:
+    lines = [f"## How {run} was produced\n" if named else "## How this was produced\n"]
     log = run / "invocations.jsonl"
     entries = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
     for entry in entries:
@@ -183,17 +223,18 @@ def _commands_section(run: Path, config_text: str) -> list[str]:
             "\nVersions: " + ", ".join(f"{key} {value}" for key, value in versions.items())
         )
     lines += [
-        f"\nReport: `tensegrity-mpc report {run}`\n",
-        "Experiment config:\n",
+        "\nExperiment config:\n",
         "```toml\n" + config_text.rstrip() + "\n```\n",
     ]
     return lines
 
 
-def _gallery(run: Path, report: Path, copy_videos: bool) -> tuple[list[str], list[Path]]:
+def _gallery(
+    runs: list[Path], report: Path, copy_videos: bool
+) -> tuple[list[str], list[Path]]:
     import shutil
 
-    videos = sorted(run.glob("trials/*/*/*/trial-*/episode.mp4"))
+    videos = [v for run in runs for v in sorted(run.glob("trials/*/*/*/trial-*/episode.mp4"))]
     if not videos:
         text = "None recorded (set `videos = true` in the experiment config).\n"
         return ["## Videos\n", text], []

@@ -88,9 +88,23 @@ def table_rows(results: list[dict]) -> list[dict]:
                 ),
                 "median_solve_ms": float(np.median(solves)) if solves else None,
                 "mean_wall_time": float(np.mean([t.get("wall_time", math.nan) for t in trials])),
+                "settings": settings_label(trials[0]),
             }
         )
     return rows
+
+
+def settings_label(result: dict) -> str:
+    """The MPPI settings a trial differs in from run to run (``-`` for A*, which has none)."""
+    settings = result.get("mppi_settings")
+    if not settings or result["controller"].startswith("astar"):
+        return "-"
+    recovery = settings.get("stall_time", 0.0)
+    return (
+        f"{settings['samples']} samples, horizon {settings['horizon']:g} s, "
+        f"clearance penalty {settings.get('clearance_penalty', 0.0):g}, "
+        + (f"stall recovery {recovery:g} s" if recovery > 0 else "no stall recovery")
+    )
 
 
 # The paper's row order within a course.
@@ -152,8 +166,9 @@ def details_table(rows: list[dict]) -> str:
     """Every cell with what the paper's table leaves out: final distance, solve time, wall time."""
     lines = [
         "| course | controller | model | trials | success | mean time, s | time limit, s "
-        "| mean final distance to goal, m | median ms per solve | wall time per trial, s |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| mean final distance to goal, m | median ms per solve | wall time per trial, s "
+        "| MPPI settings |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         solve = f"{row['median_solve_ms']:.0f}" if row["median_solve_ms"] else "-"
@@ -161,7 +176,7 @@ def details_table(rows: list[dict]) -> str:
             f"| {row['course']} | {row['controller']} | {row['model_iteration']} | "
             f"{row['trials']} | {row['successes']} | {row['mean_time']:.0f} | "
             f"{row['time_limit']:.0f} | {row['mean_final_distance']:.2f} | {solve} | "
-            f"{row['mean_wall_time']:.0f} |"
+            f"{row['mean_wall_time']:.0f} | {row['settings']} |"
         )
     return "\n".join(lines) + "\n"
 
