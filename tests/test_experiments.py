@@ -125,7 +125,7 @@ def test_report_merges_experiment_runs_and_refuses_a_shared_cell(tmp_path: Path)
     assert "| flat_obstacles | astar-reverse | bundled | 1 | 0 |" in table
     assert "| incline | astar-wavefront | bundled | 1 | 0 |" in table
     summary = (merged / "summary.md").read_text()
-    assert f"## How {runs[0]} was produced" in summary and f"## How {runs[1]} was produced" in summary
+    assert all(f"## How {run} was produced" in summary for run in runs)
     assert f"`tensegrity-mpc report {runs[0]} {runs[1]} --out {merged}`" in summary
     copy = tmp_path / "a-copy"
     shutil.copytree(runs[0], copy)

@@ -142,8 +142,7 @@ def write_report(
                 key = (result["course"], result["controller"], result_iteration(result))
                 if owner.setdefault(key, run) != run:
                     raise UserError(
-                        f"cell {'/'.join(key)} is in both {owner[key]} and {run}; "
-                        "report them apart"
+                        f"cell {'/'.join(key)} is in both {owner[key]} and {run}; report them apart"
                     )
             results += mine
             commands += _commands_section(run, config_text, len(experiments) > 1)
@@ -229,9 +228,7 @@ def _commands_section(run: Path, config_text: str, named: bool = False) -> list[
     return lines
 
 
-def _gallery(
-    runs: list[Path], report: Path, copy_videos: bool
-) -> tuple[list[str], list[Path]]:
+def _gallery(runs: list[Path], report: Path, copy_videos: bool) -> tuple[list[str], list[Path]]:
     import shutil
 
     videos = [v for run in runs for v in sorted(run.glob("trials/*/*/*/trial-*/episode.mp4"))]
