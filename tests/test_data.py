@@ -149,6 +149,7 @@ def test_a_killed_collection_resumes_without_loss_or_duplicates(tmp_path: Path):
         (["--courses", "flat", "--controller", "magic"], "unknown controller 'magic'"),
         (["--courses", "flat", "--episodes", "0"], "--episodes must be > 0, got 0"),
         (["--courses", "flat", "--episodes", "-3"], "--episodes must be > 0, got -3"),
+        (["--courses", "flat", "--horizon", "1.3"], "--horizon: horizon 1.3 s is not a whole"),
     ],
 )
 def test_collect_refuses_bad_arguments_in_one_line(arguments, message, tmp_path: Path):

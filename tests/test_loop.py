@@ -68,9 +68,21 @@ def write_config(folder: Path, heldout: Path, **changes) -> Path:
     return config
 
 
-def test_collecting_with_an_mppi_controller_records_its_modes(tmp_path: Path, heldout: Path):
+def test_collecting_with_an_mppi_controller_records_its_modes(
+    tmp_path: Path, heldout: Path, monkeypatch
+):
+    import tensegrity_mpc.experiments.navigate as navigate_module
+    from tensegrity_mpc.control.navigation import MPPISettings
     from tensegrity_mpc.data.episode import load_episode
 
+    used = []
+    original = navigate_module.build_controller
+
+    def recording(name, course, sim, model, seed, settings, *rest):
+        used.append(settings)
+        return original(name, course, sim, model, seed, settings, *rest)
+
+    monkeypatch.setattr(navigate_module, "build_controller", recording)
     out = tmp_path / "mppi-data"
     collect(
         CollectionSettings(
@@ -82,6 +94,9 @@ def test_collecting_with_an_mppi_controller_records_its_modes(tmp_path: Path, he
             end_cap_noise=0.0,
             rest_length_noise=0.0,
             mppi_samples=4,
+            mppi_horizon=1.0,
+            mppi_clearance_penalty=2.0,
+            mppi_stall_recovery=30.0,
         ),
         out,
         runners=navigation_runners(),
@@ -89,18 +104,21 @@ def test_collecting_with_an_mppi_controller_records_its_modes(tmp_path: Path, he
     episode = load_episode(out / "episode-000000.npz")
     assert episode.mode_names == ["mppi"] and episode.steps == 60
     assert read_manifest(out).settings.controller == "mppi"
+    expected = MPPISettings(samples=4, horizon=1.0, clearance_penalty=2.0, stall_time=30.0)
+    assert used == [expected], "the dataset's MPPI settings drive its episodes"
 
 
 def test_the_loop_runs_resumes_and_refuses_another_config(
     tmp_path: Path, heldout: Path, monkeypatch
 ):
-    config = write_config(tmp_path, heldout)
+    config = write_config(tmp_path, heldout, mppi_horizon=1.0, mppi_stall_recovery=30.0)
     out = tmp_path / "run"
     original = loop_module.collect
     calls = {"count": 0}
 
     def killed_in_iteration_one(settings, folder, **kwargs):
         calls["count"] += 1
+        assert (settings.mppi_horizon, settings.mppi_stall_recovery) == (1.0, 30.0)
         if settings.controller == "mppi" and calls["count"] == 2:
             raise KeyboardInterrupt  # killed at the start of iteration 1
         return original(settings, folder, **kwargs)
@@ -141,6 +159,9 @@ def test_bad_loop_configs_are_refused(tmp_path: Path, heldout: Path):
         run_loop(config, tmp_path / "out")
     config = write_config(tmp_path, heldout, courses='["obstacle_course_3d"]')
     with pytest.raises(UserError, match="kept out of training"):
+        run_loop(config, tmp_path / "out")
+    config = write_config(tmp_path, heldout, mppi_horizon=1.3)
+    with pytest.raises(UserError, match="mppi_horizon.*not a whole number of 0.5 s knots"):
         run_loop(config, tmp_path / "out")
     assert not (tmp_path / "out").exists()
 

@@ -49,6 +49,38 @@ RayAddressOption = Annotated[
     typer.Option(help="An existing Ray cluster (e.g. auto, ray://HEAD:10001)."),
 ]
 RetriesOption = Annotated[int, typer.Option(help="Re-runs of a task whose Ray worker died.", min=0)]
+# MPPI options shared by navigate and collect (control.navigation.MPPISettings).
+SamplesOption = Annotated[int, typer.Option(help="MPPI samples.", min=1)]
+ClearancePenaltyOption = Annotated[
+    float,
+    typer.Option(help="Cost-map weight that keeps paths off walls (0: plain metres).", min=0.0),
+]
+HorizonOption = Annotated[
+    float, typer.Option(help="MPPI planning horizon (s), whole 0.5 s knots (the paper: 2).")
+]
+StallRecoveryOption = Annotated[
+    float,
+    typer.Option(
+        help="Release every cable after this many s of MPPI without 5 cm of progress "
+        "(0: off, as in the paper).",
+        min=0.0,
+    ),
+]
+
+
+def mppi_settings(samples: int, horizon: float, clearance_penalty: float, stall_recovery: float):
+    """The MPPI settings of the command line, checked before any work starts."""
+    from tensegrity_mpc.control.navigation import MPPISettings
+
+    try:
+        return MPPISettings(
+            samples=samples,
+            clearance_penalty=clearance_penalty,
+            horizon=horizon,
+            stall_time=stall_recovery,
+        )
+    except ValueError as error:  # the only checked setting is the horizon
+        raise UserError(f"--horizon: {error}") from None
 
 
 def invocation() -> str:
@@ -288,7 +320,10 @@ def collect(
     model: Annotated[
         Path | None, typer.Option(help="GNN checkpoint for hybrid/mppi; default: bundled.")
     ] = None,
-    samples: Annotated[int, typer.Option(help="MPPI samples for hybrid/mppi.", min=1)] = 128,
+    samples: SamplesOption = 128,
+    horizon: HorizonOption = 2.0,
+    clearance_penalty: ClearancePenaltyOption = 0.0,
+    stall_recovery: StallRecoveryOption = 0.0,
     episodes: Annotated[int, typer.Option(help="Number of episodes.")] = 10,
     seed: Annotated[int, typer.Option(help="Dataset seed.")] = 0,
     duration: Annotated[float, typer.Option(help="Seconds simulated per episode.")] = 60.0,
@@ -318,10 +353,14 @@ def collect(
         raise UserError(f"--duration must be > 0, got {duration}")
     if end_cap_noise < 0 or rest_length_noise < 0:
         raise UserError("noise standard deviations must be >= 0")
+    mppi_settings(samples, horizon, clearance_penalty, stall_recovery)
     settings = CollectionSettings(
         controller=controller,
         model=str(model) if model else None,
         mppi_samples=samples,
+        mppi_horizon=horizon,
+        mppi_clearance_penalty=clearance_penalty,
+        mppi_stall_recovery=stall_recovery,
         courses=courses,
         episodes=episodes,
         seed=seed,
@@ -477,23 +516,10 @@ def navigate(
     time_limit: Annotated[
         float | None, typer.Option(help="Stop earlier than the course's limit (s).", min=0.01)
     ] = None,
-    samples: Annotated[int, typer.Option(help="MPPI samples.", min=1)] = 128,
-    clearance_penalty: Annotated[
-        float,
-        typer.Option(help="Cost-map weight that keeps paths off walls (0: plain metres).", min=0.0),
-    ] = 0.0,
-    horizon: Annotated[
-        float,
-        typer.Option(help="MPPI planning horizon (s), whole 0.5 s knots (the paper: 2)."),
-    ] = 2.0,
-    stall_recovery: Annotated[
-        float,
-        typer.Option(
-            help="Release every cable after this many s of MPPI without 5 cm of progress "
-            "(0: off, as in the paper).",
-            min=0.0,
-        ),
-    ] = 0.0,
+    samples: SamplesOption = 128,
+    clearance_penalty: ClearancePenaltyOption = 0.0,
+    horizon: HorizonOption = 2.0,
+    stall_recovery: StallRecoveryOption = 0.0,
     primitive_effects: Annotated[
         str,
         typer.Option(
@@ -503,20 +529,11 @@ def navigate(
     ] = "model",
 ) -> None:
     """Run one navigation episode in MuJoCo."""
-    from tensegrity_mpc.control.navigation import MPPISettings
     from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
 
     if controller not in CONTROLLERS:
         raise UserError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")
-    try:
-        settings = MPPISettings(
-            samples=samples,
-            clearance_penalty=clearance_penalty,
-            horizon=horizon,
-            stall_time=stall_recovery,
-        )
-    except ValueError as error:  # the only checked setting is the horizon
-        raise UserError(f"--horizon: {error}") from None
+    settings = mppi_settings(samples, horizon, clearance_penalty, stall_recovery)
     _check_output_folder(out)
     line: dict = {"text": ""}
 

@@ -52,6 +52,11 @@ class CollectionSettings(BaseModel):
     end_cap_noise: float = Field(ge=0.0, description="m")
     rest_length_noise: float = Field(ge=0.0, description="m")
     mppi_samples: int = Field(128, ge=1, description="for MPPI-driven collection")
+    # The other MPPI settings of MPPI-driven collection (control.navigation.MPPISettings);
+    # the defaults are the paper's, so manifests written before these existed still match.
+    mppi_horizon: float = Field(2.0, gt=0.0, description="s, whole 0.5 s knots")
+    mppi_clearance_penalty: float = Field(0.0, ge=0.0, description="cost-map wall weight")
+    mppi_stall_recovery: float = Field(0.0, ge=0.0, description="s without progress; 0 = off")
 
 
 class DatasetManifest(BaseModel):

@@ -21,7 +21,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from tensegrity_mpc import geometry
-from tensegrity_mpc.control.navigation import MPPISettings
+from tensegrity_mpc.control.navigation import MPPISettings, whole_knots
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.data.collect import EpisodeRunner, collect
 from tensegrity_mpc.data.manifest import CollectionSettings
@@ -59,6 +59,13 @@ class LoopConfig(BaseModel):
     heldout: str = Field(description="held-out dataset folder, the same for every iteration")
     evaluation_starts: int = Field(10, ge=1)
     mppi_samples: int = Field(128, ge=1)
+    mppi_horizon: float = Field(
+        2.0, gt=0.0, description="s, the controllers' planning horizon (the paper: 2 s)"
+    )
+    mppi_clearance_penalty: float = Field(0.0, ge=0.0, description="0: the paper's cost map")
+    mppi_stall_recovery: float = Field(
+        0.0, ge=0.0, description="s of MPPI without progress before cables are released"
+    )
     baselines: tuple[str, ...] = Field(
         (),
         description="model variants also trained and evaluated on each iteration's data "
@@ -77,6 +84,22 @@ class LoopConfig(BaseModel):
     def _known(cls, value: tuple[str, ...]) -> tuple[str, ...]:
         return known_names(value, LOOP_CONTROLLERS, "controllers")
 
+    @field_validator("mppi_horizon")
+    @classmethod
+    def _whole_knots(cls, value: float) -> float:
+        return whole_knots(value)
+
+
+def collection_mppi_settings(settings: CollectionSettings) -> MPPISettings:
+    """The MPPI settings of a dataset's MPPI-driven episodes (``ValueError`` on a horizon
+    that is not whole knots)."""
+    return MPPISettings(
+        samples=settings.mppi_samples,
+        horizon=settings.mppi_horizon,
+        clearance_penalty=settings.mppi_clearance_penalty,
+        stall_time=settings.mppi_stall_recovery,
+    )
+
 
 def navigation_runners() -> dict[str, EpisodeRunner]:
     """Episode runners that drive the robot with the navigation controllers."""
@@ -91,7 +114,7 @@ def navigation_runners() -> dict[str, EpisodeRunner]:
                 sim,
                 model,
                 int(rng.integers(2**31)),
-                MPPISettings(samples=settings.mppi_samples),
+                collection_mppi_settings(settings),
             )
             observation = sim.observation()
             controller.reset(observation)
@@ -209,6 +232,9 @@ def _run_iterations(
                     end_cap_noise=0.0,
                     rest_length_noise=0.0,
                     mppi_samples=config.mppi_samples,
+                    mppi_horizon=config.mppi_horizon,
+                    mppi_clearance_penalty=config.mppi_clearance_penalty,
+                    mppi_stall_recovery=config.mppi_stall_recovery,
                 ),
                 data,
                 runners=runners,
