@@ -161,7 +161,7 @@ def test_bad_loop_configs_are_refused(tmp_path: Path, heldout: Path):
     with pytest.raises(UserError, match="kept out of training"):
         run_loop(config, tmp_path / "out")
     config = write_config(tmp_path, heldout, mppi_horizon=1.3)
-    with pytest.raises(UserError, match="mppi_horizon.*not a whole number of 0.5 s knots"):
+    with pytest.raises(UserError, match=r"mppi_horizon.*not a whole number of 0\.5 s knots"):
         run_loop(config, tmp_path / "out")
     assert not (tmp_path / "out").exists()
 
