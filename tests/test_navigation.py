@@ -202,6 +202,30 @@ def test_astar_refuses_a_blocked_course(heuristic):
     assert not reached and plan == []
 
 
+@pytest.mark.parametrize("heuristic", ["wavefront", "reverse"])
+def test_astar_plans_out_of_a_wall_zone_the_robot_rolled_into(heuristic):
+    """The real robot can stop with its CoM inside a wall's footprint-inflated zone, where
+    the heuristic is infinite: A* must still plan away from there (it used to return no
+    plan, and the controller idled for the rest of the episode: 700-900 s of 1200 s on
+    flat_obstacles)."""
+    from tensegrity_mpc.control.astar import AStarPlanner
+
+    course = parse_course(
+        course_text(
+            boxes='[[boxes]]\nname = "side"\nkind = "wall"\ncenter = [0.0, 0.35, 0.2]\n'
+            "half_size = [0.6, 0.05, 0.2]\n"
+        ),
+        "side wall",
+    )
+    planner = AStarPlanner(course, _deltas(), heuristic=heuristic, timeout=5.0)
+    against_the_wall = (0.0, 0.2, math.pi / 2)  # 10 cm from it, heading at it
+    assert not math.isfinite(planner.heuristic(against_the_wall)), "the setup: a blocked start"
+    plan, reached = planner.plan(against_the_wall)
+    assert reached and plan
+    deltas = {delta.name: delta for delta in _deltas()}
+    assert deltas[plan[0]].apply(against_the_wall)[1] < 0.2, "the first step leaves the wall"
+
+
 def test_astar_footprint_respects_ceilings():
     from tensegrity_mpc.control.astar import FootprintChecker
 

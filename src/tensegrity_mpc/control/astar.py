@@ -227,10 +227,11 @@ class AStarPlanner:
         partial plan found before the timeout, or none if nothing is reachable)."""
         begin = time.perf_counter()
         start_h = self.heuristic(start)
-        if not math.isfinite(start_h):
-            return [], False
+        # The real robot can stop with its CoM inside a wall's footprint-inflated zone
+        # (inf heuristic there): search from it anyway. Successors are still checked, so
+        # a plan leaves the zone first; if none can, the plan is empty.
         counter = 0
-        frontier = [(start_h, counter, 0.0, start, None)]
+        frontier = [(start_h if math.isfinite(start_h) else 0.0, counter, 0.0, start, None)]
         parents: dict[tuple, tuple] = {}
         closed: set[tuple] = set()
         best = (start_h, start, self._key(start))
