@@ -226,6 +226,18 @@ def test_astar_plans_out_of_a_wall_zone_the_robot_rolled_into(heuristic):
     assert deltas[plan[0]].apply(against_the_wall)[1] < 0.2, "the first step leaves the wall"
 
 
+def test_astar_search_budget_is_counted_in_expansions_so_plans_repeat():
+    from tensegrity_mpc.control.astar import AStarPlanner
+
+    course = load_course("flat_obstacles")
+    start = (course.start.x, course.start.y, course.start.heading)
+    planner = AStarPlanner(course, _deltas(), heuristic="wavefront", max_expansions=300)
+    first, reached = planner.plan(start)
+    assert not reached and first, "a partial plan after the budget"
+    assert planner.expansions == 300
+    assert planner.plan(start) == (first, False), "the same search gives the same plan"
+
+
 def test_astar_footprint_respects_ceilings():
     from tensegrity_mpc.control.astar import FootprintChecker
 

@@ -6,8 +6,11 @@ beforehand with a dynamics model (``primitives.effects``; the paper uses the GNN
 cost of a step is the primitive's mean duration (s), so plans are fast, not short. Poses
 whose footprint (a rectangle of the robot's resting depth and width) overlaps a wall or a
 ceiling are refused: A* cannot plan to deform, so ceilings block it. Closed set: cells of
-``position_resolution`` x ``heading_resolution``. After ``timeout`` s of search the best
-partial plan (the expanded pose with the lowest heuristic) is returned.
+``position_resolution`` x ``heading_resolution``. After ``max_expansions`` expanded poses
+(the planning timeout, counted in search steps so that the same seed gives the same
+episode on any machine and under any load; 12,000 take about 3 s here) the best partial
+plan (the expanded pose with the lowest heuristic) is returned. ``timeout`` (s of wall
+clock) is only a guard against a slow machine and should not bind.
 
 Heuristics (in seconds):
 
@@ -195,13 +198,16 @@ class AStarPlanner:
         course: Course,
         deltas: list[PrimitiveDelta],
         heuristic: str = "wavefront",
-        timeout: float = 3.0,
+        timeout: float = 30.0,
+        max_expansions: int = 12_000,
         position_resolution: float = 0.05,
         heading_resolution: float = math.radians(10.0),
     ) -> None:
         if heuristic not in ("wavefront", "reverse"):
             raise ValueError("heuristic must be 'wavefront' or 'reverse'")
         self.course, self.deltas, self.timeout = course, deltas, timeout
+        self.max_expansions = max_expansions
+        self.expansions = 0  # poses expanded by the last plan
         self.position_resolution, self.heading_resolution = position_resolution, heading_resolution
         self.checker = FootprintChecker(course)
         speed = max(math.hypot(d.dx, d.dy) / d.duration for d in deltas)
@@ -235,12 +241,18 @@ class AStarPlanner:
         parents: dict[tuple, tuple] = {}
         closed: set[tuple] = set()
         best = (start_h, start, self._key(start))
-        while frontier and time.perf_counter() - begin < self.timeout:
+        self.expansions = 0
+        while (
+            frontier
+            and self.expansions < self.max_expansions
+            and time.perf_counter() - begin < self.timeout
+        ):
             _, _, cost, pose, parent = heapq.heappop(frontier)
             key = self._key(pose)
             if key in closed:
                 continue
             closed.add(key)
+            self.expansions += 1
             parents[key] = parent
             if self._at_goal(pose):
                 return self._names(parents, key), True
