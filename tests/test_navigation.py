@@ -299,3 +299,24 @@ def test_mppi_settings_refuse_a_horizon_that_is_not_whole_knots():
     assert MPPISettings(horizon=4.0).horizon == 4.0
     with pytest.raises(ValueError, match=r"horizon 0\.7 s is not a whole number of 0\.5 s knots"):
         MPPISettings(horizon=0.7)
+
+
+@pytest.mark.parametrize(("controller", "limit"), [("hybrid", 1.0), ("astar-reverse", 5.0)])
+def test_the_same_seed_gives_the_same_navigation_episode(controller, limit, tmp_path: Path):
+    from tensegrity_mpc.control.navigation import MPPISettings
+    from tensegrity_mpc.experiments.navigate import run_episode
+
+    runs = [
+        run_episode(
+            "flat_obstacles",
+            controller,
+            tmp_path / f"run-{k}",
+            seed=3,
+            time_limit=limit,
+            settings=MPPISettings(samples=4, horizon=1.0),
+            primitive_effects="table",
+        )
+        for k in range(2)
+    ]
+    assert runs[0]["path"] == runs[1]["path"] and runs[0]["modes"] == runs[1]["modes"]
+    assert len(runs[0]["modes"]) == round(100 * limit)
