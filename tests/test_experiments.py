@@ -139,6 +139,21 @@ def test_report_merges_experiment_runs_and_refuses_a_shared_cell(tmp_path: Path)
     assert no_out.returncode != 0 and "several run folders need --out" in no_out.stderr
 
 
+def test_cycled_start_faces_give_each_trial_its_own_face(tmp_path: Path):
+    faces = {}
+    for mode in ("seeded", "cycle"):
+        config = tmp_path / f"{mode}.toml"
+        config.write_text(
+            'courses = ["incline"]\ncontrollers = ["astar-wavefront"]\ntrials = 3\n'
+            f'time_limit = 0.1\nprimitive_effects = "table"\nstart_faces = "{mode}"\n'
+        )
+        results = run_experiment(config, tmp_path / mode)
+        faces[mode] = [r["face"] for r in sorted(results, key=lambda r: r["seed"])]
+    assert faces == {"seeded": [5, 2, 5], "cycle": [0, 1, 2]}
+    with pytest.raises(ValueError, match="start_faces"):
+        ExperimentConfig(start_faces="random")
+
+
 def test_experiment_over_loop_iterations_names_each_model(tmp_path: Path):
     from tensegrity_mpc.model.bundled import bundled_model_path
 

@@ -320,3 +320,31 @@ def test_the_same_seed_gives_the_same_navigation_episode(controller, limit, tmp_
     ]
     assert runs[0]["path"] == runs[1]["path"] and runs[0]["modes"] == runs[1]["modes"]
     assert len(runs[0]["modes"]) == round(100 * limit)
+
+
+def test_navigate_passes_the_primitive_effects_and_the_start_face(tmp_path: Path):
+    out = tmp_path / "astar"
+    result = run_cli(
+        "navigate",
+        "--course",
+        "flat_obstacles",
+        "--controller",
+        "astar-reverse",
+        "--primitive-effects",
+        "table",
+        "--face",
+        "1",
+        "--time-limit",
+        "0.5",
+        "--out",
+        str(out),
+    )
+    assert result.returncode == 0, result.stderr
+    saved = json.loads((out / "result.json").read_text())
+    assert saved["primitive_effects"] == "table" and saved["face"] == 1
+    bad = run_cli(
+        "navigate", "--course", "flat", "--controller", "mppi", "--face", "6",
+        "--out", str(tmp_path / "bad"),
+    )  # fmt: skip
+    assert bad.returncode == 2 and "--face must be in [0, 6), got 6" in bad.stderr
+    assert not (tmp_path / "bad").exists()

@@ -508,6 +508,10 @@ def navigate(
     out: Annotated[Path, typer.Option(help="Folder for result.json, path.png, episode.mp4.")],
     model: Annotated[Path | None, typer.Option(help="GNN checkpoint; default: bundled.")] = None,
     seed: Annotated[int, typer.Option(help="Episode seed.")] = 0,
+    face: Annotated[
+        int | None,
+        typer.Option(help="Side face to start on, 0-5 (default: the seed chooses)."),
+    ] = None,
     video: Annotated[bool, typer.Option(help="Also write episode.mp4.")] = False,
     video_period: Annotated[
         float,
@@ -564,6 +568,8 @@ def navigate(
         time_limit=time_limit,
         settings=settings,
         progress=report,
+        primitive_effects=primitive_effects,
+        face=face,
     )
     if sys.stderr.isatty():
         sys.stderr.write("\n")

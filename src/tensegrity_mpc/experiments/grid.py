@@ -17,6 +17,7 @@ import json
 import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -26,6 +27,7 @@ from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
 from tensegrity_mpc.io import write_text_atomic
 from tensegrity_mpc.parallel import ParallelSettings, run_tasks
+from tensegrity_mpc.robot import RobotParameters
 from tensegrity_mpc.validation import known_names, parse_toml_model
 
 ASTAR = ("astar-wavefront", "astar-reverse")
@@ -71,6 +73,12 @@ class ExperimentConfig(BaseModel):
         0.0, ge=0.0, description="s of MPPI without progress before cables are released (0: off)"
     )
     primitive_effects: str = Field("model", description="A* deltas: model | table")
+    start_faces: Literal["seeded", "cycle"] = Field(
+        "seeded",
+        description="seeded: trial k's seed picks its resting face (seeds 0-4 pick faces "
+        "5, 2, 5, 4, 4); cycle: trial k starts on face k mod 6, so that a deterministic "
+        "controller (A*) meets a different start in each of up to 6 trials",
+    )
 
     @field_validator("controllers")
     @classmethod
@@ -165,6 +173,7 @@ def run_trial(
     settings: MPPISettings,
     primitive_effects: str,
     video: bool = False,
+    face: int | None = None,
 ) -> dict:
     """One trial (a Ray task, or called in this process): ``navigate`` into ``folder``."""
     if video:
@@ -180,6 +189,7 @@ def run_trial(
         settings=settings,
         primitive_effects=primitive_effects,
         extra={"model_iteration": model_label},
+        face=face,
     )
 
 
@@ -205,6 +215,7 @@ def run_experiment(
     log_invocation(out, command or f"run_experiment({str(config_path)!r}, {str(out)!r})", parallel)
     last_label = list(models)[-1]
     settings = config.mppi_settings()
+    faces = len(RobotParameters().side_faces())
     tasks = []  # run_trial's arguments, one tuple per trial
     # Trial-major: a run stopped early holds every cell with fewer trials, not some cells.
     for trial in range(config.trials):
@@ -225,6 +236,7 @@ def run_experiment(
                         settings,
                         config.primitive_effects,
                         video,
+                        trial % faces if config.start_faces == "cycle" else None,
                     )
                 )
     total = len(tasks)

@@ -122,9 +122,12 @@ def run_episode(
     progress: Callable[[dict], None] | None = None,
     primitive_effects: str = "model",
     extra: dict | None = None,
+    face: int | None = None,
 ) -> dict:
     """Run one episode; write its results into ``out``; return ``result.json``'s contents
-    (``extra`` is added to them). ``result.json`` is written last: it marks a finished run."""
+    (``extra`` is added to them). ``result.json`` is written last: it marks a finished run.
+    ``face``: the side face the robot starts on (index into ``TensegritySim.faces()``);
+    ``None`` lets the seed choose it."""
     torch.set_num_threads(max(1, torch.get_num_threads()))
     if video_period <= 0:
         raise UserError(f"--video-period must be > 0, got {video_period}")
@@ -135,7 +138,9 @@ def run_episode(
         raise UserError(
             f"course {course.name}: the goal is unreachable from the start on the cost map"
         )
-    sim = TensegritySim(course, seed=seed)
+    sim = TensegritySim(course, seed=seed, face=face)
+    if face is not None and not 0 <= face < len(sim.faces()):
+        raise UserError(f"--face must be in [0, {len(sim.faces())}), got {face}")
     observation = sim.reset()
     if primitive_effects not in ("model", "table"):
         raise UserError(f"--primitive-effects must be model or table, got {primitive_effects!r}")
@@ -203,6 +208,7 @@ def run_episode(
         if model_path
         else ("bundled" if controller_name != "oracle-mppi" else None),
         "seed": seed,
+        "face": sim.face,
         "success": success,
         "end_reason": reason,
         "time": sim.time,
