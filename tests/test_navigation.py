@@ -325,20 +325,9 @@ def test_the_same_seed_gives_the_same_navigation_episode(controller, limit, tmp_
 def test_navigate_passes_the_primitive_effects_and_the_start_face(tmp_path: Path):
     out = tmp_path / "astar"
     result = run_cli(
-        "navigate",
-        "--course",
-        "flat_obstacles",
-        "--controller",
-        "astar-reverse",
-        "--primitive-effects",
-        "table",
-        "--face",
-        "1",
-        "--time-limit",
-        "0.5",
-        "--out",
-        str(out),
-    )
+        "navigate", "--course", "flat_obstacles", "--controller", "astar-reverse",
+        "--primitive-effects", "table", "--face", "1", "--time-limit", "0.5", "--out", str(out),
+    )  # fmt: skip
     assert result.returncode == 0, result.stderr
     saved = json.loads((out / "result.json").read_text())
     assert saved["primitive_effects"] == "table" and saved["face"] == 1

@@ -8,7 +8,8 @@ whose footprint (a rectangle of the robot's resting depth and width) overlaps a 
 ceiling are refused: A* cannot plan to deform, so ceilings block it. Closed set: cells of
 ``position_resolution`` x ``heading_resolution``. After ``max_expansions`` expanded poses
 (the planning timeout, counted in search steps so that the same seed gives the same
-episode on any machine and under any load; 12,000 take about 3 s here) the best partial
+episode on any machine and under any load; 12,000 take 1.5 s on one idle core of the
+2-core development machine, 2.7 s with three processes sharing it) the best partial
 plan (the expanded pose with the lowest heuristic) is returned. ``timeout`` (s of wall
 clock) is only a guard against a slow machine and should not bind.
 

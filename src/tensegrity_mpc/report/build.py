@@ -103,6 +103,8 @@ def write_report(
             raise UserError(f"run folder {run}: no such folder")
         if not ((run / "experiment.toml").is_file() or (run / "loop.json").is_file()):
             raise UserError(f"run folder {run}: neither an experiment run nor a loop run")
+    experiments = [run for run in runs if (run / "experiment.toml").is_file()]
+    loop_folders = {run for run in runs if (run / "loop.json").is_file()}
     if len(runs) > 1:
         resolved = [run.resolve() for run in runs]
         twice = next((run for k, run in enumerate(runs) if resolved[k] in resolved[:k]), None)
@@ -110,7 +112,7 @@ def write_report(
             raise UserError(f"run folder {twice} is given twice")
         if out is None:
             raise UserError("report: several run folders need --out")
-        loops = [run for run in runs if not (run / "experiment.toml").is_file()]
+        loops = [run for run in runs if run not in experiments]
         if loops:
             raise UserError(f"run folder {loops[0]}: a loop run is reported alone")
     if ablation is not None and not ablation.is_file():
@@ -120,8 +122,6 @@ def write_report(
         raise UserError(f"report folder {report} is a file")
     written: list[Path] = []
     sections: list[str] = [f"# Report: {', '.join(run.name for run in runs)}\n"]
-    experiments = [run for run in runs if (run / "experiment.toml").is_file()]
-    loop_folders = {run for run in runs if (run / "loop.json").is_file()}
 
     if experiments:
         from tensegrity_mpc.experiments.grid import ExperimentConfig
