@@ -301,6 +301,40 @@ def test_mppi_settings_refuse_a_horizon_that_is_not_whole_knots():
         MPPISettings(horizon=0.7)
 
 
+def test_every_settings_source_maps_the_user_options_alike():
+    from tensegrity_mpc.cli import mppi_settings
+    from tensegrity_mpc.data.manifest import CollectionSettings
+    from tensegrity_mpc.experiments.grid import ExperimentConfig
+    from tensegrity_mpc.experiments.loop import collection_mppi_settings
+
+    expected = MPPISettings(samples=32, horizon=3.0, clearance_penalty=1.5, stall_time=12.0)
+    assert MPPISettings.from_options(32, 3.0, 1.5, 12.0) == expected
+    assert mppi_settings(32, 3.0, 1.5, 12.0) == expected
+    experiment = ExperimentConfig(
+        courses=["flat_obstacles"],
+        controllers=["hybrid"],
+        samples=32,
+        horizon=3.0,
+        clearance_penalty=1.5,
+        stall_recovery=12.0,
+    )
+    assert experiment.mppi_settings() == expected
+    collection = CollectionSettings(
+        controller="mppi",
+        courses=["flat_obstacles"],
+        episodes=1,
+        seed=0,
+        episode_duration=1.0,
+        end_cap_noise=0.0,
+        rest_length_noise=0.0,
+        mppi_samples=32,
+        mppi_horizon=3.0,
+        mppi_clearance_penalty=1.5,
+        mppi_stall_recovery=12.0,
+    )
+    assert collection_mppi_settings(collection) == expected
+
+
 @pytest.mark.parametrize(("controller", "limit"), [("hybrid", 1.0), ("astar-reverse", 5.0)])
 def test_the_same_seed_gives_the_same_navigation_episode(controller, limit, tmp_path: Path):
     from tensegrity_mpc.control.navigation import MPPISettings

@@ -73,12 +73,7 @@ def mppi_settings(samples: int, horizon: float, clearance_penalty: float, stall_
     from tensegrity_mpc.control.navigation import MPPISettings
 
     try:
-        return MPPISettings(
-            samples=samples,
-            clearance_penalty=clearance_penalty,
-            horizon=horizon,
-            stall_time=stall_recovery,
-        )
+        return MPPISettings.from_options(samples, horizon, clearance_penalty, stall_recovery)
     except ValueError as error:  # the only checked setting is the horizon
         raise UserError(f"--horizon: {error}") from None
 

@@ -64,6 +64,20 @@ class MPPISettings:
     def __post_init__(self) -> None:
         whole_knots(self.horizon, self.knot)
 
+    @classmethod
+    def from_options(
+        cls, samples: int, horizon: float, clearance_penalty: float, stall_recovery: float
+    ) -> MPPISettings:
+        """The settings from the four that users set (command line, experiment and loop
+        files, dataset manifests), the rest at their defaults; ``ValueError`` on a horizon
+        that is not whole knots. ``stall_recovery`` (s) is ``stall_time``; 0 turns it off."""
+        return cls(
+            samples=samples,
+            horizon=horizon,
+            clearance_penalty=clearance_penalty,
+            stall_time=stall_recovery,
+        )
+
 
 def whole_knots(horizon: float, knot: float = MPPISettings.knot) -> float:
     """``horizon`` (s) if it is a positive whole number of ``knot`` s, else ``ValueError``."""

@@ -92,11 +92,8 @@ class ExperimentConfig(BaseModel):
 
     def mppi_settings(self) -> MPPISettings:
         """The MPPI settings every MPPI-based trial of this experiment runs with."""
-        return MPPISettings(
-            samples=self.samples,
-            clearance_penalty=self.clearance_penalty,
-            horizon=self.horizon,
-            stall_time=self.stall_recovery,
+        return MPPISettings.from_options(
+            self.samples, self.horizon, self.clearance_penalty, self.stall_recovery
         )
 
     @model_validator(mode="after")

@@ -93,11 +93,11 @@ class LoopConfig(BaseModel):
 def collection_mppi_settings(settings: CollectionSettings) -> MPPISettings:
     """The MPPI settings of a dataset's MPPI-driven episodes (``ValueError`` on a horizon
     that is not whole knots)."""
-    return MPPISettings(
-        samples=settings.mppi_samples,
-        horizon=settings.mppi_horizon,
-        clearance_penalty=settings.mppi_clearance_penalty,
-        stall_time=settings.mppi_stall_recovery,
+    return MPPISettings.from_options(
+        settings.mppi_samples,
+        settings.mppi_horizon,
+        settings.mppi_clearance_penalty,
+        settings.mppi_stall_recovery,
     )
 
 
