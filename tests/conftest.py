@@ -34,6 +34,24 @@ def course_text(**overrides: str) -> str:
     return "\n".join(sections.values())
 
 
+def collection_settings(**changes):
+    """Dataset collection settings for tests: two tiny primitive episodes, ``changes``
+    replacing any field."""
+    from tensegrity_mpc.data.manifest import CollectionSettings
+
+    values = dict(
+        controller="primitives",
+        courses=["flat", "incline_random"],
+        episodes=2,
+        seed=0,
+        episode_duration=2.0,
+        end_cap_noise=0.001,
+        rest_length_noise=0.0005,
+    )
+    values.update(changes)
+    return CollectionSettings(**values)
+
+
 def run_cli(*arguments: str):
     """Run ``python -m tensegrity_mpc ARGUMENTS`` and return the completed process."""
     import subprocess

@@ -12,33 +12,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from conftest import collection_settings, run_cli
 
 from tensegrity_mpc.data.collect import collect, replay_episode
 from tensegrity_mpc.data.episode import CorruptEpisodeError, load_episode
-from tensegrity_mpc.data.manifest import CollectionSettings, read_manifest
+from tensegrity_mpc.data.manifest import read_manifest
 from tensegrity_mpc.data.windows import TrajectoryDataset
 from tensegrity_mpc.errors import UserError
-
-
-def settings(**changes) -> CollectionSettings:
-    values = dict(
-        controller="primitives",
-        courses=["flat", "incline_random"],
-        episodes=2,
-        seed=0,
-        episode_duration=2.0,
-        end_cap_noise=0.001,
-        rest_length_noise=0.0005,
-    )
-    values.update(changes)
-    return CollectionSettings(**values)
 
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("data") / "iteration0"
-    collect(settings(), out)
+    collect(collection_settings(), out)
     return out
 
 
@@ -77,7 +63,7 @@ def test_replay_reproduces_the_recorded_trajectory(dataset: Path):
 
 def test_the_same_settings_give_the_same_episodes(dataset: Path, tmp_path: Path):
     again = tmp_path / "again"
-    collect(settings(episodes=1), again)  # episode 0 of a shorter run: the same episode
+    collect(collection_settings(episodes=1), again)  # episode 0 of a shorter run: the same episode
     first = load_episode(dataset / "episode-000000.npz")
     second = load_episode(again / "episode-000000.npz")
     for key in ("end_caps", "commands", "physics_state"):
@@ -124,7 +110,7 @@ def test_a_killed_collection_resumes_without_loss_or_duplicates(tmp_path: Path):
     # The resumed dataset equals one collected without interruption.
     reference = tmp_path / "reference"
     collect(
-        settings(
+        collection_settings(
             courses=["flat"],
             episodes=4,
             episode_duration=3.0,
@@ -188,8 +174,8 @@ def test_a_corrupt_episode_is_named_and_skipped_only_when_asked(dataset: Path, t
     assert len(loaded.episodes) == 1 and loaded.skipped == [str(broken)]
     # Resuming a collection over it stops too, unless asked to re-record.
     with pytest.raises(UserError, match="--skip-corrupt"):
-        collect(settings(), copy)
-    collect(settings(), copy, rerecord_corrupt=True)
+        collect(collection_settings(), copy)
+    collect(collection_settings(), copy, rerecord_corrupt=True)
     np.testing.assert_array_equal(
         load_episode(broken)["end_caps"], load_episode(dataset / broken.name)["end_caps"]
     )

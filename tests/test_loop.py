@@ -6,9 +6,10 @@ import json
 from pathlib import Path
 
 import pytest
+from conftest import collection_settings
 
 from tensegrity_mpc.data.collect import collect
-from tensegrity_mpc.data.manifest import CollectionSettings, read_manifest
+from tensegrity_mpc.data.manifest import read_manifest
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments import loop as loop_module
 from tensegrity_mpc.experiments.loop import navigation_runners, run_loop
@@ -33,8 +34,7 @@ command_history = 3
 def heldout(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("loop") / "heldout"
     collect(
-        CollectionSettings(
-            controller="primitives",
+        collection_settings(
             courses=["flat"],
             episodes=1,
             seed=9,
@@ -85,11 +85,10 @@ def test_collecting_with_an_mppi_controller_records_its_modes(
     monkeypatch.setattr(navigate_module, "build_controller", recording)
     out = tmp_path / "mppi-data"
     collect(
-        CollectionSettings(
+        collection_settings(
             controller="mppi",
             courses=["flat"],
             episodes=1,
-            seed=0,
             episode_duration=0.6,
             end_cap_noise=0.0,
             rest_length_noise=0.0,

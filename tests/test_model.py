@@ -9,11 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import run_cli
+from conftest import collection_settings, run_cli
 
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.data.collect import collect
-from tensegrity_mpc.data.manifest import CollectionSettings
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.model import train as train_module
 from tensegrity_mpc.model.checkpoint import load_model, read_checkpoint, save_checkpoint
@@ -50,14 +49,8 @@ def tiny_config(**changes) -> TrainConfig:
 def tiny_dataset(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("gnn") / "data"
     collect(
-        CollectionSettings(
-            controller="primitives",
-            courses=["flat_obstacles", "incline"],
-            episodes=2,
-            seed=3,
-            episode_duration=2.0,
-            end_cap_noise=0.0,
-            rest_length_noise=0.0,
+        collection_settings(
+            courses=["flat_obstacles", "incline"], seed=3, end_cap_noise=0.0, rest_length_noise=0.0
         ),
         out,
     )

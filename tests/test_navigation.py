@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import course_text, run_cli
+from conftest import collection_settings, course_text, run_cli
 
 from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.control.navigation import (
@@ -303,7 +303,6 @@ def test_mppi_settings_refuse_a_horizon_that_is_not_whole_knots():
 
 def test_every_settings_source_maps_the_user_options_alike():
     from tensegrity_mpc.cli import mppi_settings
-    from tensegrity_mpc.data.manifest import CollectionSettings
     from tensegrity_mpc.experiments.grid import ExperimentConfig
     from tensegrity_mpc.experiments.loop import collection_mppi_settings
 
@@ -319,14 +318,8 @@ def test_every_settings_source_maps_the_user_options_alike():
         stall_recovery=12.0,
     )
     assert experiment.mppi_settings() == expected
-    collection = CollectionSettings(
+    collection = collection_settings(
         controller="mppi",
-        courses=["flat_obstacles"],
-        episodes=1,
-        seed=0,
-        episode_duration=1.0,
-        end_cap_noise=0.0,
-        rest_length_noise=0.0,
         mppi_samples=32,
         mppi_horizon=3.0,
         mppi_clearance_penalty=1.5,
