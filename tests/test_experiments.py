@@ -15,7 +15,12 @@ import pytest
 from conftest import run_cli
 
 from tensegrity_mpc.errors import UserError
-from tensegrity_mpc.experiments.grid import ExperimentConfig, run_experiment, trial_folder
+from tensegrity_mpc.experiments.grid import (
+    ExperimentConfig,
+    run_experiment,
+    run_trial,
+    trial_folder,
+)
 from tensegrity_mpc.report.table import bootstrap_mean_interval, table_rows, wilson_interval
 
 CONFIG = """
@@ -103,6 +108,60 @@ def test_experiment_writes_each_trial_and_restarts_only_missing_ones(tmp_path: P
     name = "videos/flat_obstacles-astar-reverse-bundled-trial-000.mp4"
     assert (travelling / name).read_bytes() == (out / video).read_bytes()
     assert f"[mp4]({name})" in (travelling / "summary.md").read_text()
+
+
+def test_two_processes_share_a_run_folder_without_running_a_trial_twice(tmp_path: Path):
+    config = tmp_path / "experiment.toml"
+    config.write_text(
+        'courses = ["flat_obstacles"]\ncontrollers = ["astar-reverse"]\ntrials = 3\n'
+        'time_limit = 0.5\nprimitive_effects = "table"\n'
+    )
+    out = tmp_path / "run"
+    busy = trial_folder(out, "flat_obstacles", "astar-reverse", 1)
+    # Another process is running trial 1: it holds the trial's lock (an flock, as a second
+    # `tensegrity-mpc experiment` on this folder would) until it is killed.
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from pathlib import Path;"
+            "from tensegrity_mpc.experiments.grid import claimed_trial\n"
+            "with claimed_trial(Path(sys.argv[1])) as claimed:\n"
+            "    print(claimed, flush=True); time.sleep(600)",
+            str(busy),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "True"
+        done = run_cli("experiment", "--config", str(config), "--out", str(out), "--workers", "1")
+        assert done.returncode == 0, done.stderr
+        assert "2 trials in" in done.stdout and "1 more running in another process" in done.stdout
+        assert not (busy / "result.json").exists(), "a trial another process holds is skipped"
+    finally:
+        holder.kill()
+        holder.wait()
+    # Killed, the holder leaves no claim: a restart runs the trial it held.
+    again = run_experiment(config, out)
+    assert sorted(r["seed"] for r in again) == [0, 1, 2]
+    # A trial finished by another process after this one listed the missing trials is read
+    # back, not run again.
+    finished = trial_folder(out, "flat_obstacles", "astar-reverse", 0) / "result.json"
+    before = finished.stat().st_mtime_ns
+    settings = ExperimentConfig().mppi_settings()
+    kept = run_trial(
+        "flat_obstacles",
+        "astar-reverse",
+        finished.parent,
+        "bundled",
+        None,
+        0,
+        0.5,
+        settings,
+        "table",
+    )
+    assert kept == json.loads(finished.read_text()) and finished.stat().st_mtime_ns == before
 
 
 def test_report_merges_experiment_runs_and_refuses_a_shared_cell(tmp_path: Path):

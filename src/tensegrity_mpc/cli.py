@@ -601,8 +601,10 @@ def experiment(
         TimeRemainingColumn(),
     ) as progress:
         task = progress.add_task("experiment", total=None, last="")
+        grid = {"total": 0}
 
         def report(done: int, total: int, result: dict | None) -> None:
+            grid["total"] = total
             last = ""
             if result is not None:
                 last = (
@@ -618,7 +620,12 @@ def experiment(
             progress=report,
             command=invocation(),
         )
-    typer.echo(f"{len(results)} trials in {out}; tables: tensegrity-mpc report {out}")
+    elsewhere = grid["total"] - len(results)
+    typer.echo(
+        f"{len(results)} trials in {out}"
+        + (f" ({elsewhere} more running in another process)" if elsewhere > 0 else "")
+        + f"; tables: tensegrity-mpc report {out}"
+    )
 
 
 @app.command()

@@ -3,7 +3,10 @@
 ``tensegrity-mpc experiment --config CONFIG.toml --out runs/NAME`` runs each trial (one
 ``navigate`` episode, seed = ``seed`` + the trial index) and writes its ``result.json`` the
 moment it finishes, under ``runs/NAME/trials/<course>/<controller>/<model>/trial-NNN/``;
-a restart runs only the trials that have no result yet. The models are the iterations of a
+a restart runs only the trials that have no result yet. Several processes (on one machine or
+on machines sharing the folder) may work on one run folder at once: each trial is locked
+while it runs (``trial-NNN.lock`` beside its folder) and a process skips the trials another
+one holds or has finished. The models are the iterations of a
 loop run (``loop = "runs/LOOP"``: ``iteration-K``), one checkpoint (``model``: ``model``),
 or the bundled model (``bundled``); the MuJoCo oracle uses no model (``oracle``), so its
 trials are run once. The config is copied to ``runs/NAME/experiment.toml``; a run folder
@@ -13,9 +16,11 @@ serially with ``--workers 1``.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Literal
 
@@ -159,6 +164,26 @@ def trial_folder(
     return out / "trials" / Path(course).stem / controller / model / f"trial-{trial:03d}"
 
 
+@contextlib.contextmanager
+def claimed_trial(folder: Path) -> Iterator[bool]:
+    """Hold trial ``folder``'s lock while the trial runs: yields True when this process got
+    it, False when another process is running that trial. The lock (an ``flock`` on
+    ``trial-NNN.lock`` beside the folder) is released by the kernel when its holder exits or
+    is killed, so a stopped run never leaves a trial claimed."""
+    lock = folder.with_name(f"{folder.name}.lock")
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        try:
+            yield True
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
 def run_trial(
     course: str,
     controller: str,
@@ -171,23 +196,31 @@ def run_trial(
     primitive_effects: str,
     video: bool = False,
     face: int | None = None,
-) -> dict:
-    """One trial (a Ray task, or called in this process): ``navigate`` into ``folder``."""
-    if video:
-        os.environ.setdefault("MUJOCO_GL", "egl")  # headless workers
-    return run_episode(
-        course,
-        controller,
-        folder,
-        model_path=model_path,
-        seed=seed,
-        video=video,
-        time_limit=time_limit,
-        settings=settings,
-        primitive_effects=primitive_effects,
-        extra={"model_iteration": model_label},
-        face=face,
-    )
+) -> dict | None:
+    """One trial (a Ray task, or called in this process): ``navigate`` into ``folder``.
+    Returns its result, or ``None`` when another process is running it; a trial another
+    process finished after this one listed the missing trials is read back, not re-run."""
+    with claimed_trial(folder) as claimed:
+        if not claimed:
+            return None
+        finished = folder / "result.json"
+        if finished.exists():
+            return json.loads(finished.read_text())
+        if video:
+            os.environ.setdefault("MUJOCO_GL", "egl")  # headless workers
+        return run_episode(
+            course,
+            controller,
+            folder,
+            model_path=model_path,
+            seed=seed,
+            video=video,
+            time_limit=time_limit,
+            settings=settings,
+            primitive_effects=primitive_effects,
+            extra={"model_iteration": model_label},
+            face=face,
+        )
 
 
 def run_experiment(
@@ -197,8 +230,10 @@ def run_experiment(
     progress: Callable[[int, int, dict | None], None] | None = None,
     command: str | None = None,
 ) -> list[dict]:
-    """Run every missing trial; return all results (finished ones read back). Each call is
-    logged in ``out/invocations.jsonl`` (``command``, versions, commit) for the report."""
+    """Run every missing trial; return all results (finished ones read back), less the
+    trials another process is running (``progress`` is told the grid's total, so a caller
+    sees how many those are). Each call is logged in ``out/invocations.jsonl``
+    (``command``, versions, commit) for the report."""
     parallel = parallel or ParallelSettings(workers=1)
     config, text = load_experiment_config(config_path)
     models = model_iterations(config, config_path)
@@ -243,10 +278,12 @@ def run_experiment(
         json.loads(path.read_text()) for path, d in zip(result_paths, done, strict=True) if d
     ]
     missing = [task for task, d in zip(tasks, done, strict=True) if not d]
-    if progress is not None and results:
+    if progress is not None:
         progress(len(results), total, None)
 
-    def finished(index: int, result: dict) -> None:
+    def finished(index: int, result: dict | None) -> None:
+        if result is None:  # another process holds this trial
+            return
         results.append(result)
         if progress is not None:
             progress(len(results), total, result)
