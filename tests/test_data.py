@@ -89,11 +89,13 @@ def test_a_killed_collection_resumes_without_loss_or_duplicates(tmp_path: Path):
         str(out),
     ]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 120
-    while time.time() < deadline:
-        manifest = out / "manifest.json"
-        if manifest.exists() and json.loads(manifest.read_text())["episodes"]:
-            break
+    # 7 s idle; the deadline is generous so that a loaded machine (a niced test run beside
+    # experiments took over 120 s) waits for the first episode instead of failing.
+    deadline = time.monotonic() + 600
+    manifest = out / "manifest.json"
+    while not (manifest.exists() and json.loads(manifest.read_text())["episodes"]):
+        assert process.poll() is None, "the collection ended before it was killed"
+        assert time.monotonic() < deadline, "no episode finished within 600 s"
         time.sleep(0.05)
     os.kill(process.pid, signal.SIGKILL)
     process.wait()
