@@ -582,7 +582,13 @@ def navigate(
 @user_errors_as_one_line
 def experiment(
     config: Annotated[Path, typer.Option(help="Experiment config TOML.")],
-    out: Annotated[Path, typer.Option(help="Run folder; a restart runs only missing trials.")],
+    out: Annotated[
+        Path,
+        typer.Option(
+            help="Run folder; a restart runs only missing trials, and several processes may "
+            "work on one folder at once (each skips the trials another holds)."
+        ),
+    ],
     workers: WorkersOption = None,
     ray_address: RayAddressOption = None,
     retries: RetriesOption = 2,
