@@ -137,7 +137,10 @@ def test_two_processes_share_a_run_folder_without_running_a_trial_twice(tmp_path
         assert holder.stdout.readline().strip() == "True"
         done = run_cli("experiment", "--config", str(config), "--out", str(out), "--workers", "1")
         assert done.returncode == 0, done.stderr
-        assert "2 trials in" in done.stdout and "1 more running in another process" in done.stdout
+        assert (
+            "2 trials in" in done.stdout
+            and "1 left to another process that held them" in done.stdout
+        )
         assert not (busy / "result.json").exists(), "a trial another process holds is skipped"
     finally:
         holder.kill()

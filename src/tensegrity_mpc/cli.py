@@ -629,7 +629,7 @@ def experiment(
     elsewhere = grid["total"] - len(results)
     typer.echo(
         f"{len(results)} trials in {out}"
-        + (f" ({elsewhere} more running in another process)" if elsewhere > 0 else "")
+        + (f" ({elsewhere} left to another process that held them)" if elsewhere > 0 else "")
         + f"; tables: tensegrity-mpc report {out}"
     )
 
