@@ -107,7 +107,30 @@ def test_experiment_writes_each_trial_and_restarts_only_missing_ones(tmp_path: P
     assert copied.returncode == 0, copied.stderr
     name = "videos/flat_obstacles-astar-reverse-bundled-trial-000.mp4"
     assert (travelling / name).read_bytes() == (out / video).read_bytes()
-    assert f"[mp4]({name})" in (travelling / "summary.md").read_text()
+    travelling_summary = (travelling / "summary.md").read_text()
+    assert f"[mp4]({name})" in travelling_summary
+    # The summary names the whole report command, options included, to rebuild it exactly.
+    assert f"`tensegrity-mpc report {out} --out {travelling} --copy-videos`" in travelling_summary
+    evaluation = tmp_path / "evaluation.json"
+    errors = {"full": (0.01, 0.02), "edges": (0.03, 0.05)}  # e_pos (m), e_rot (rad)
+    evaluation.write_text(
+        json.dumps(
+            {
+                "models": {
+                    name: {"courses": {"all": {"e_pos": position, "e_rot": rotation}}}
+                    for name, (position, rotation) in errors.items()
+                }
+            }
+        )
+    )
+    with_ablation = tmp_path / "with-ablation"
+    done = run_cli("report", str(out), "--ablation", str(evaluation), "--out", str(with_ablation))
+    assert done.returncode == 0, done.stderr
+    assert (with_ablation / "figures" / "ablation.png").read_bytes()[:4] == b"\x89PNG"
+    ablation_summary = (with_ablation / "summary.md").read_text()
+    assert f"`tensegrity-mpc report {out} --ablation {evaluation} --out {with_ablation}`" in (
+        ablation_summary
+    )
 
 
 def test_two_processes_share_a_run_folder_without_running_a_trial_twice(tmp_path: Path):

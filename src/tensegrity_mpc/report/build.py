@@ -155,8 +155,11 @@ def write_report(
         writer.writerows(rows)
         write_text_atomic(report / "table1.csv", buffer.getvalue())
         written += [report / "table1.md", report / "table1.csv"]
+        # The whole command, so that the summary says how to rebuild exactly this report.
         command = " ".join(["tensegrity-mpc report", *map(str, runs)])
+        command += f" --ablation {ablation}" if ablation is not None else ""
         command += f" --out {out}" if out is not None else ""
+        command += " --copy-videos" if copy_videos else ""
         sections += [*commands, f"Report: `{command}`\n"]
         sections += [
             "## Table I\n",
