@@ -607,10 +607,11 @@ def experiment(
         TimeRemainingColumn(),
     ) as progress:
         task = progress.add_task("experiment", total=None, last="")
-        grid = {"total": 0}
+        grid_size = 0  # told by run_experiment's first progress call
 
         def report(done: int, total: int, result: dict | None) -> None:
-            grid["total"] = total
+            nonlocal grid_size
+            grid_size = total
             last = ""
             if result is not None:
                 last = (
@@ -626,7 +627,7 @@ def experiment(
             progress=report,
             command=invocation(),
         )
-    elsewhere = grid["total"] - len(results)
+    elsewhere = grid_size - len(results)
     typer.echo(
         f"{len(results)} trials in {out}"
         + (f" ({elsewhere} left to another process that held them)" if elsewhere > 0 else "")
