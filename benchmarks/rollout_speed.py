@@ -20,8 +20,8 @@ from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.model.checkpoint import load_model
 from tensegrity_mpc.model.dynamics import state_from_history
 from tensegrity_mpc.model.environment import environment_tensors
-from tensegrity_mpc.model.oracle import MujocoOracle
 from tensegrity_mpc.sim import TensegritySim
+from tensegrity_mpc.sim.oracle import MujocoOracle
 
 
 def timed(function, repeats: int) -> float:

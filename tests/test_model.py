@@ -21,10 +21,10 @@ from tensegrity_mpc.model.dynamics import GNNModel, rigid_rods, state_from_histo
 from tensegrity_mpc.model.environment import environment_tensors
 from tensegrity_mpc.model.evaluate import evaluate_models, write_evaluation
 from tensegrity_mpc.model.graph import build_graph
-from tensegrity_mpc.model.oracle import MujocoOracle
 from tensegrity_mpc.model.train import train
 from tensegrity_mpc.robot import RobotParameters
 from tensegrity_mpc.sim import TensegritySim
+from tensegrity_mpc.sim.oracle import MujocoOracle
 
 TINY_MODEL = {"latent": 8, "message_passing_steps": 2, "horizon": 5, "command_history": 3}
 

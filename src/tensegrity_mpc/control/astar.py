@@ -34,14 +34,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from tensegrity_mpc import geometry
+from tensegrity_mpc.control.base import BaseController
 from tensegrity_mpc.control.costmap import CostMap
-from tensegrity_mpc.control.navigation import Controller, Decision
 from tensegrity_mpc.courses import Course
+from tensegrity_mpc.interfaces import Decision, Observation
 from tensegrity_mpc.primitives import PrimitiveRunner
-from tensegrity_mpc.primitives.effects import EffectStatistics
-from tensegrity_mpc.sim.simulator import Observation
+from tensegrity_mpc.primitives.effect_table import EffectStatistics
+from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 
-FOOTPRINT_DEPTH = 0.22  # m along the heading (resting size, see sim.rest_poses)
+# The robot's resting size, rounded (``tensegrity-mpc robot`` prints it: 0.222 m along the
+# heading, 0.325 m along the axis, from ``sim.rest_poses.resting_dimensions``; a test
+# checks these against it). Not computed here: that needs MuJoCo, which the planners never
+# load, and the exact values would change every A* result measured so far.
+FOOTPRINT_DEPTH = 0.22  # m along the heading
 FOOTPRINT_WIDTH = 0.325  # m along the principal axis
 
 
@@ -290,7 +295,7 @@ class AStarPlanner:
         return names[::-1]
 
 
-class AStarController(Controller):
+class AStarController(BaseController):
     """Re-plans after every primitive and runs the plan's first one."""
 
     def __init__(self, planner: AStarPlanner, name: str) -> None:
@@ -311,11 +316,11 @@ class AStarController(Controller):
             self.last_plan = plan
             if not plan:
                 # Nothing reachable: hold still for a second and try again.
-                return Decision(np.zeros((100, 6)), "astar-idle", solve_time)
+                return Decision(np.zeros((100, NUM_ACTUATED_CABLES)), "astar-idle", solve_time)
             self.runner = PrimitiveRunner(plan[0])
             self.runner.start(observation)
         command = self.runner.command(observation)
         if self.runner.done:
             self.runner = None
-            return Decision(np.zeros((1, 6)), "astar-idle", solve_time)
+            return Decision(np.zeros((1, NUM_ACTUATED_CABLES)), "astar-idle", solve_time)
         return Decision(command[None], self.runner.name, solve_time)

@@ -14,15 +14,21 @@ blocked cell: paths keep away from walls and the values are no longer pure metre
 
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.errors import UserError
+
+if TYPE_CHECKING:
+    # torch is only needed by ``lookup`` (the MPPI cost); planners that use the grid alone
+    # (A*) must not pay for loading it.
+    import torch
 
 #: Footprint radius (m) by which obstacles are inflated: half the robot's resting width
 #: along its axis (0.325 m, see ``sim.rest_poses.resting_dimensions``), so that a robot
@@ -106,6 +112,8 @@ class CostMap:
         footprint: with one flat value there, a robot whose CoM is inside (it can be,
         the footprint is a bound) sees every plan cost the same and stalls.
         """
+        import torch
+
         # Built once per fill rule, dtype and device: lookup runs in every MPPI cost.
         # (So ``values`` must not be changed after the first lookup.)
         key = (blocked_offset, blocked_slope, xy.dtype, xy.device)
@@ -190,21 +198,27 @@ def _inside_inflated_footprint(points: np.ndarray, box, radius: float) -> np.nda
 def wavefront(
     blocked: np.ndarray, goal: tuple[int, int], resolution: float, step_weight: np.ndarray
 ) -> np.ndarray:
-    """Dijkstra from ``goal`` over free cells, 8-connected; ``[ny, nx]`` costs."""
+    """Dijkstra from ``goal`` over free cells, 8-connected; ``[ny, nx]`` costs.
+
+    A step from a cell to a free neighbour ``j`` costs the distance between their centres
+    times ``step_weight[j]``; the graph is directed because of that weight.
+    """
     ny, nx = blocked.shape
-    values = np.full((ny, nx), np.inf)
-    values[goal] = 0.0
-    queue = [(0.0, goal[0], goal[1])]
-    lengths = {(dy, dx): resolution * math.hypot(dy, dx) for dy, dx in NEIGHBOURS}
-    while queue:
-        cost, iy, ix = heapq.heappop(queue)
-        if cost > values[iy, ix]:
-            continue
-        for dy, dx in NEIGHBOURS:
-            jy, jx = iy + dy, ix + dx
-            if 0 <= jy < ny and 0 <= jx < nx and not blocked[jy, jx]:
-                candidate = cost + lengths[dy, dx] * step_weight[jy, jx]
-                if candidate < values[jy, jx]:
-                    values[jy, jx] = candidate
-                    heapq.heappush(queue, (candidate, jy, jx))
-    return values
+    index = np.arange(ny * nx).reshape(ny, nx)
+    sources, targets, weights = [], [], []
+    for dy, dx in NEIGHBOURS:
+        # Every pair (cell, cell + (dy, dx)) inside the grid, both free.
+        from_y = slice(max(0, -dy), ny - max(0, dy))
+        from_x = slice(max(0, -dx), nx - max(0, dx))
+        to_y = slice(max(0, dy), ny - max(0, -dy))
+        to_x = slice(max(0, dx), nx - max(0, -dx))
+        free = ~blocked[from_y, from_x] & ~blocked[to_y, to_x]
+        sources.append(index[from_y, from_x][free])
+        targets.append(index[to_y, to_x][free])
+        weights.append(resolution * math.hypot(dy, dx) * step_weight[to_y, to_x][free])
+    graph = coo_matrix(
+        (np.concatenate(weights), (np.concatenate(sources), np.concatenate(targets))),
+        shape=(ny * nx, ny * nx),
+    ).tocsr()
+    values = dijkstra(graph, directed=True, indices=int(index[goal]))
+    return values.reshape(ny, nx)

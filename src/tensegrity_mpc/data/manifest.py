@@ -15,6 +15,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from tensegrity_mpc.control.settings import prefixed_mppi_options
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.io import write_json_atomic
 from tensegrity_mpc.validation import describe_validation_error
@@ -38,8 +39,14 @@ class EpisodeEntry(BaseModel):
     bytes: int = Field(ge=0)
 
 
-class CollectionSettings(BaseModel):
-    """Everything that decides the episodes: a restart must ask for the same."""
+class CollectionSettings(prefixed_mppi_options("mppi_")):
+    """Everything that decides the episodes: a restart must ask for the same.
+
+    ``mppi_samples``, ``mppi_horizon``, ``mppi_clearance_penalty`` and
+    ``mppi_stall_recovery`` (the settings of MPPI-driven collection) are ``MPPIOptions``
+    (``control.settings``) with a prefix; their defaults are the paper's, so manifests
+    written before they existed still match.
+    """
 
     model_config = ConfigDict(extra="forbid")
 
@@ -51,12 +58,6 @@ class CollectionSettings(BaseModel):
     episode_duration: float = Field(gt=0.0, description="s")
     end_cap_noise: float = Field(ge=0.0, description="m")
     rest_length_noise: float = Field(ge=0.0, description="m")
-    mppi_samples: int = Field(128, ge=1, description="for MPPI-driven collection")
-    # The other MPPI settings of MPPI-driven collection (control.navigation.MPPISettings);
-    # the defaults are the paper's, so manifests written before these existed still match.
-    mppi_horizon: float = Field(2.0, gt=0.0, description="s, whole 0.5 s knots")
-    mppi_clearance_penalty: float = Field(0.0, ge=0.0, description="cost-map wall weight")
-    mppi_stall_recovery: float = Field(0.0, ge=0.0, description="s without progress; 0 = off")
 
 
 class DatasetManifest(BaseModel):

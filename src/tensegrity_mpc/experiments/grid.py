@@ -24,9 +24,9 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import ConfigDict, Field, field_validator, model_validator
 
-from tensegrity_mpc.control.navigation import MPPISettings, whole_knots
+from tensegrity_mpc.control.settings import MPPIOptions, MPPISettings
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
@@ -39,7 +39,10 @@ ASTAR = ("astar-wavefront", "astar-reverse")
 ASTAR_COURSES = ("flat_obstacles", "incline")  # as in the paper
 
 
-class ExperimentConfig(BaseModel):
+class ExperimentConfig(MPPIOptions):
+    """A grid of navigation trials; its ``samples``, ``horizon``, ``clearance_penalty`` and
+    ``stall_recovery`` are the ``MPPIOptions`` every MPPI-based trial runs with."""
+
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     courses: tuple[str, ...] = (
@@ -67,16 +70,6 @@ class ExperimentConfig(BaseModel):
         False, description="record trial 0 of each course and controller (last model) as MP4"
     )
     time_limit: float | None = Field(None, gt=0.0, description="s; caps every course's limit")
-    samples: int = Field(128, ge=1, description="MPPI samples")
-    clearance_penalty: float = Field(
-        0.0, ge=0.0, description="cost-map weight keeping MPPI paths off walls (0: the paper's)"
-    )
-    horizon: float = Field(
-        2.0, gt=0.0, description="s, MPPI planning horizon, whole 0.5 s knots (the paper: 2 s)"
-    )
-    stall_recovery: float = Field(
-        0.0, ge=0.0, description="s of MPPI without progress before cables are released (0: off)"
-    )
     primitive_effects: str = Field("model", description="A* deltas: model | table")
     start_faces: Literal["seeded", "cycle"] = Field(
         "seeded",
@@ -90,16 +83,9 @@ class ExperimentConfig(BaseModel):
     def _known_controllers(cls, value: tuple[str, ...]) -> tuple[str, ...]:
         return known_names(value, CONTROLLERS, "controllers")
 
-    @field_validator("horizon")
-    @classmethod
-    def _whole_knots(cls, value: float) -> float:
-        return whole_knots(value)
-
     def mppi_settings(self) -> MPPISettings:
         """The MPPI settings every MPPI-based trial of this experiment runs with."""
-        return MPPISettings.from_options(
-            self.samples, self.horizon, self.clearance_penalty, self.stall_recovery
-        )
+        return self.settings()
 
     @model_validator(mode="after")
     def _one_model_source(self) -> ExperimentConfig:

@@ -18,10 +18,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import ConfigDict, Field, field_validator
 
-from tensegrity_mpc import geometry
-from tensegrity_mpc.control.navigation import MPPISettings, whole_knots
+from tensegrity_mpc.control.settings import MPPISettings, prefixed_mppi_options
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.data.collect import EpisodeRunner, collect
 from tensegrity_mpc.data.manifest import CollectionSettings
@@ -34,7 +33,10 @@ from tensegrity_mpc.validation import known_names, parse_toml_model
 LOOP_CONTROLLERS = ("hybrid", "mppi")
 
 
-class LoopConfig(BaseModel):
+class LoopConfig(prefixed_mppi_options("mppi_")):
+    """A loop run: its ``mppi_samples``, ``mppi_horizon``, ``mppi_clearance_penalty`` and
+    ``mppi_stall_recovery`` are ``MPPIOptions`` (``control.settings``) with a prefix."""
+
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     iterations: int = Field(4, ge=1, description="the paper runs 4 (0 to 3)")
@@ -58,14 +60,6 @@ class LoopConfig(BaseModel):
     fine_tune: bool = Field(False, description="start each retraining from the last model")
     heldout: str = Field(description="held-out dataset folder, the same for every iteration")
     evaluation_starts: int = Field(10, ge=1)
-    mppi_samples: int = Field(128, ge=1)
-    mppi_horizon: float = Field(
-        2.0, gt=0.0, description="s, the controllers' planning horizon (the paper: 2 s)"
-    )
-    mppi_clearance_penalty: float = Field(0.0, ge=0.0, description="0: the paper's cost map")
-    mppi_stall_recovery: float = Field(
-        0.0, ge=0.0, description="s of MPPI without progress before cables are released"
-    )
     baselines: tuple[str, ...] = Field(
         (),
         description="model variants also trained and evaluated on each iteration's data "
@@ -84,31 +78,24 @@ class LoopConfig(BaseModel):
     def _known(cls, value: tuple[str, ...]) -> tuple[str, ...]:
         return known_names(value, LOOP_CONTROLLERS, "controllers")
 
-    @field_validator("mppi_horizon")
-    @classmethod
-    def _whole_knots(cls, value: float) -> float:
-        return whole_knots(value)
-
 
 def collection_mppi_settings(settings: CollectionSettings) -> MPPISettings:
-    """The MPPI settings of a dataset's MPPI-driven episodes (``ValueError`` on a horizon
-    that is not whole knots)."""
-    return MPPISettings.from_options(
-        settings.mppi_samples,
-        settings.mppi_horizon,
-        settings.mppi_clearance_penalty,
-        settings.mppi_stall_recovery,
-    )
+    """The MPPI settings of a dataset's MPPI-driven episodes."""
+    return settings.mppi_options().settings()
 
 
 def navigation_runners() -> dict[str, EpisodeRunner]:
-    """Episode runners that drive the robot with the navigation controllers."""
-    from tensegrity_mpc.experiments.navigate import build_controller
+    """Episode runners that drive the robot with the navigation controllers, through the
+    same episode loop as ``navigate``; each episode ends at its duration, the goal or the
+    bounds."""
 
     def make(name: str) -> EpisodeRunner:
         def run(sim, recorder, settings: CollectionSettings, rng: np.random.Generator) -> None:
+            from tensegrity_mpc.experiments import controllers
+            from tensegrity_mpc.experiments.episode import drive
+
             model = Path(settings.model) if settings.model else None
-            controller = build_controller(
+            controller = controllers.build_controller(
                 name,
                 sim.course,
                 sim,
@@ -119,21 +106,16 @@ def navigation_runners() -> dict[str, EpisodeRunner]:
             observation = sim.observation()
             controller.reset(observation)
             steps = round(settings.episode_duration / sim.params.control_period)
-            goal = np.array([sim.course.goal.x, sim.course.goal.y])
-            while recorder.steps < steps:
-                decision = controller.next_commands(observation)
-                for command in decision.commands:
-                    recorder.record_command(command, decision.mode)
-                    observation = sim.step(command)
-                    recorder.record_state()
-                    controller.observe(observation, command)
-                    com = geometry.robot_center_of_mass(observation.end_caps)[:2]
-                    if (
-                        recorder.steps >= steps
-                        or np.linalg.norm(com - goal) <= sim.course.goal.radius
-                        or not sim.course.inside_bounds(*com)
-                    ):
-                        return
+            drive(
+                sim,
+                controller,
+                observation,
+                time_up=lambda: recorder.steps >= steps,
+                before_step=lambda command, decision: recorder.record_command(
+                    command, decision.mode
+                ),
+                after_step=lambda observation, command, decision: recorder.record_state(),
+            )
 
         return run
 

@@ -17,96 +17,20 @@ import torch
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.control.costmap import CostMap
-from tensegrity_mpc.control.navigation import (
-    Controller,
-    GNNMPPIController,
-    HybridController,
-    MPPISettings,
-    OracleMPPIController,
-    StallRecovery,
-)
+from tensegrity_mpc.control.settings import MPPISettings
 from tensegrity_mpc.courses import Course, load_course
 from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.experiments.controllers import CONTROLLER_NAMES, build_controller
+from tensegrity_mpc.experiments.episode import drive
+from tensegrity_mpc.interfaces import Decision, Observation
 from tensegrity_mpc.io import atomic_output_path, write_json_atomic
 from tensegrity_mpc.sim import TensegritySim
 
-CONTROLLERS = ("hybrid", "mppi", "astar-wavefront", "astar-reverse", "oracle-mppi")
+__all__ = ["CONTROLLERS", "build_controller", "plot_path", "run_episode"]
+
+CONTROLLERS = CONTROLLER_NAMES  # the names ``--controller`` takes
 VIDEO_FRAME_PERIOD = 0.1  # s of simulated time between video frames by default
 VIDEO_FPS = 10.0  # frames per second of playback: real time at the default period
-
-
-def build_controller(
-    name: str,
-    course: Course,
-    sim: TensegritySim,
-    model_path: Path | None,
-    seed: int,
-    settings: MPPISettings,
-    primitive_effects: str = "model",
-) -> Controller:
-    if name not in CONTROLLERS:
-        raise UserError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
-    if name == "oracle-mppi":
-        # As many MuJoCo rollout threads as PyTorch has (one in a parallel worker).
-        oracle = OracleMPPIController(sim, settings, seed=seed, threads=torch.get_num_threads())
-        return with_stall_recovery(oracle, oracle.inner.mppi.reset, settings, sim)
-    if name.startswith("astar") and primitive_effects == "table":
-        return astar_controller(name, course, None, seed)
-    from tensegrity_mpc.model.bundled import bundled_model_path
-    from tensegrity_mpc.model.checkpoint import load_model
-
-    checkpoint = model_path or bundled_model_path()
-    model, _ = load_model(checkpoint)
-    if name.startswith("astar"):
-        return astar_controller(
-            name, course, model, seed, cache_key=str(Path(checkpoint).resolve())
-        )
-    mppi = GNNMPPIController(course, model, settings, seed=seed)
-    controller = mppi if name == "mppi" else HybridController(mppi, mppi.cost_map, course)
-    return with_stall_recovery(controller, mppi.inner.mppi.reset, settings, sim)
-
-
-def with_stall_recovery(
-    controller: Controller,
-    forget_plan: Callable[[], None],
-    settings: MPPISettings,
-    sim: TensegritySim,
-) -> Controller:
-    """``controller`` wrapped in ``StallRecovery`` when ``settings.stall_time`` > 0."""
-    if settings.stall_time <= 0:
-        return controller
-    return StallRecovery(controller, settings, sim.params.control_period, forget_plan)
-
-
-_MODEL_EFFECTS: dict[str, list] = {}  # checkpoint path -> its measured effects table
-MODEL_EFFECTS_KEPT = 8  # tables kept per process (an experiment alternates loop models)
-
-
-def astar_controller(
-    name: str, course: Course, model, seed: int, cache_key: str = ""
-) -> Controller:
-    """A* with primitive deltas measured with ``model`` (flat ground, every face once), as
-    the paper does, or, without a model, from the stored simulator-measured table."""
-    from tensegrity_mpc.control.astar import AStarController, AStarPlanner, deltas_from_effects
-    from tensegrity_mpc.primitives.effects import CONDITIONS, load_effects_table, measure_effects
-
-    if model is None:
-        table = load_effects_table()
-    else:
-        from tensegrity_mpc.model.stepper import gnn_factory
-
-        # Measured once per model and process: the deltas do not depend on the trial.
-        key = cache_key
-        if key not in _MODEL_EFFECTS:
-            if len(_MODEL_EFFECTS) >= MODEL_EFFECTS_KEPT:
-                _MODEL_EFFECTS.pop(next(iter(_MODEL_EFFECTS)))
-            _MODEL_EFFECTS[key] = measure_effects(
-                factory=gnn_factory(model), conditions=CONDITIONS[:1], seed=0
-            )
-        table = _MODEL_EFFECTS[key]
-    heuristic = "wavefront" if name == "astar-wavefront" else "reverse"
-    planner = AStarPlanner(course, deltas_from_effects(table), heuristic=heuristic)
-    return AStarController(planner, name)
 
 
 def run_episode(
@@ -142,8 +66,6 @@ def run_episode(
     if face is not None and not 0 <= face < len(sim.faces()):
         raise UserError(f"--face must be in [0, {len(sim.faces())}), got {face}")
     observation = sim.reset()
-    if primitive_effects not in ("model", "table"):
-        raise UserError(f"--primitive-effects must be model or table, got {primitive_effects!r}")
     controller = build_controller(
         controller_name, course, sim, model_path, seed, settings, primitive_effects
     )
@@ -153,7 +75,6 @@ def run_episode(
     path = [geometry.robot_center_of_mass(observation.end_caps)[:2]]
     modes: list[str] = []
     solve_times: list[float] = []
-    success, reason = False, "time limit"
     renderer = writer = None
     if video:
         from tensegrity_mpc.sim.render import SimRenderer, VideoWriter
@@ -163,43 +84,44 @@ def run_episode(
         writer.append(renderer.frame("follow"))
     # A longer period plays faster than real time (0.5 s: 5x) and renders fewer frames.
     frame_every = max(1, round(video_period / sim.params.control_period))
+
+    def record(observation: Observation, command: np.ndarray, decision: Decision) -> None:
+        modes.append(decision.mode)
+        path.append(geometry.robot_center_of_mass(observation.end_caps)[:2])
+        if writer is not None and len(modes) % frame_every == 0:
+            writer.append(renderer.frame("follow"))
+
+    def decided(decision: Decision) -> None:
+        if decision.solve_time is not None:
+            solve_times.append(decision.solve_time)
+
+    def report(decision: Decision) -> None:
+        if progress is not None:
+            progress(
+                {
+                    "time": sim.time,
+                    "distance": float(np.linalg.norm(path[-1] - goal)),
+                    "solve_ms": 1000 * solve_times[-1] if solve_times else None,
+                    "mode": decision.mode,
+                }
+            )
+
     begin = time.perf_counter()
     try:
-        while sim.time < limit - 1e-9 and not success:
-            decision = controller.next_commands(observation)
-            if decision.solve_time is not None:
-                solve_times.append(decision.solve_time)
-            for command in decision.commands:
-                observation = sim.step(command)
-                controller.observe(observation, command)
-                modes.append(decision.mode)
-                com = geometry.robot_center_of_mass(observation.end_caps)[:2]
-                path.append(com)
-                if writer is not None and len(modes) % frame_every == 0:
-                    writer.append(renderer.frame("follow"))
-                if np.linalg.norm(com - goal) <= course.goal.radius:
-                    success, reason = True, "goal reached"
-                    break
-                if not course.inside_bounds(*com):
-                    reason = "left the bounds"
-                    break
-                if sim.time >= limit - 1e-9:
-                    break
-            if reason == "left the bounds":
-                break
-            if progress is not None:
-                progress(
-                    {
-                        "time": sim.time,
-                        "distance": float(np.linalg.norm(path[-1] - goal)),
-                        "solve_ms": 1000 * solve_times[-1] if solve_times else None,
-                        "mode": decision.mode,
-                    }
-                )
+        end = drive(
+            sim,
+            controller,
+            observation,
+            time_up=lambda: sim.time >= limit - 1e-9,
+            on_decision=decided,
+            after_step=record,
+            after_decision=report,
+        )
     finally:
         if writer is not None:
             writer.close()
             renderer.close()
+    success, reason = end.success, end.reason
     path_array = np.array(path)
     result = {
         "course": course.name,

@@ -1,4 +1,5 @@
-"""The GNN as a dynamics model: beliefs from observations, steps, batched rollouts.
+"""The GNN as a dynamics model: beliefs from observations, steps, batched rollouts, and
+``GNNDynamics``, the GNN as the controllers' ``BatchedDynamics``.
 
 Physics post-processing lives here: decoded velocity changes are de-normalised, summed
 into velocities and positions, and the rods are kept rigid (each rod's end caps are put
@@ -13,8 +14,10 @@ import numpy as np
 import torch
 from torch import nn
 
+from tensegrity_mpc.courses import Course
+from tensegrity_mpc.interfaces import ObservationHistory, Prediction
 from tensegrity_mpc.model.config import ModelConfig
-from tensegrity_mpc.model.environment import EnvironmentTensors
+from tensegrity_mpc.model.environment import EnvironmentTensors, environment_tensors
 from tensegrity_mpc.model.graph import Graph, RobotState, build_graph, feature_sizes
 from tensegrity_mpc.model.network import EncodeProcessDecode, Normalizer
 from tensegrity_mpc.robot import RobotParameters
@@ -22,12 +25,7 @@ from tensegrity_mpc.robot import RobotParameters
 STIFFNESS_SCALE = 1000.0  # N/m: cable stiffness enters the graph divided by this
 
 
-@dataclass
-class Prediction:
-    """A batched rollout: ``end_caps`` ``[M, T, 6, 3]`` (m), ``rest_lengths`` ``[M, T, 6]`` (m)."""
-
-    end_caps: torch.Tensor
-    rest_lengths: torch.Tensor
+__all__ = ["GNNDynamics", "GNNModel", "Prediction", "StepOutput", "state_from_history"]
 
 
 @dataclass
@@ -208,3 +206,33 @@ def state_from_history(
     return RobotState(
         end_caps=caps[:, -1], velocities=velocities, rest_lengths=rest, command_history=history
     )
+
+
+class GNNDynamics:
+    """The GNN as ``BatchedDynamics`` on one course, for ``samples`` rollouts at a time.
+
+    The belief is built from observations only (the last two end-cap observations, the
+    latest encoder readings and the model's command history), repeated for every sample.
+    """
+
+    def __init__(self, model: GNNModel, course: Course, samples: int) -> None:
+        self.model = model
+        self.command_history = model.config.command_history
+        self.control_period = model.dt
+        environment = environment_tensors(course, model.config.flat_ground_only)
+        self.environment = environment.to("cpu", torch.float32).expand(samples)
+        self.samples = samples
+
+    def belief(self, history: ObservationHistory) -> RobotState:
+        """The robot state ``[samples, ...]`` the rollouts start from."""
+        observations = history.observations
+        caps = np.stack([o.end_caps for o in observations])[None].repeat(self.samples, 0)
+        rest = np.repeat(observations[-1].rest_lengths[None], self.samples, 0)
+        commands = history.command_array()[None].repeat(self.samples, 0)
+        return state_from_history(
+            caps, rest, commands, self.model.config.command_history, self.model.dt
+        )
+
+    def rollout(self, belief: RobotState, controls: torch.Tensor) -> Prediction:
+        """``controls`` ``[samples, T, 6]`` -> ``Prediction`` ``[samples, T, ...]``."""
+        return self.model.rollout(belief, controls.float(), self.environment)

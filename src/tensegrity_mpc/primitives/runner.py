@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tensegrity_mpc import geometry
+from tensegrity_mpc.interfaces import Observation
 from tensegrity_mpc.primitives.gaits import (
     CANONICAL_FACE,
     NAMES,
@@ -22,8 +23,7 @@ from tensegrity_mpc.primitives.gaits import (
 )
 from tensegrity_mpc.primitives.symmetry import ground_face, symmetry_onto
 from tensegrity_mpc.primitives.tracking import CableLengthTracker
-from tensegrity_mpc.robot import RobotParameters
-from tensegrity_mpc.sim.simulator import Observation
+from tensegrity_mpc.robot import NUM_ACTUATED_CABLES, RobotParameters
 
 SPEED_WINDOW = 0.1  # s of end-cap history over which the settling speed is measured
 
@@ -82,7 +82,7 @@ class PrimitiveRunner:
         self._targets = []
         for phase in gait.phases:
             canonical = self.params.min_rest_length + np.asarray(phase.targets) * self._span
-            actual = np.empty(6)
+            actual = np.empty(NUM_ACTUATED_CABLES)
             actual[list(symmetry.cable_map)] = canonical
             self._targets.append((actual, phase.hold))
         # The final phase: back to the resting lengths, then wait until still.
@@ -102,7 +102,7 @@ class PrimitiveRunner:
         window = max(1, round(SPEED_WINDOW / dt))
         self._history = self._history[-(window + 1) :]
         if self.done:
-            return np.zeros(6)
+            return np.zeros(NUM_ACTUATED_CABLES)
         targets, hold = self._targets[self._phase]
         last_phase = self._phase == len(self._targets) - 1
         tracking = self.library.tracking
@@ -115,7 +115,7 @@ class PrimitiveRunner:
             settled = self._held > 0 and self._still >= tracking.settle_time
             if settled or self._phase_time >= tracking.settle_timeout:
                 self.done = True
-                return np.zeros(6)
+                return np.zeros(NUM_ACTUATED_CABLES)
         elif self._held >= hold or self._phase_time >= tracking.phase_timeout:
             self._phase += 1
             self._phase_time = self._held = 0.0
@@ -208,5 +208,5 @@ def execute(
         end_pose=end_pose,
         delta=se2_delta(start_pose, end_pose),
         duration=len(commands) * sim.params.control_period,
-        commands=np.array(commands).reshape(-1, 6),
+        commands=np.array(commands).reshape(-1, NUM_ACTUATED_CABLES),
     )

@@ -124,17 +124,20 @@ def write_report(
     sections: list[str] = [f"# Report: {', '.join(run.name for run in runs)}\n"]
 
     if experiments:
-        from tensegrity_mpc.experiments.grid import ExperimentConfig
-        from tensegrity_mpc.validation import parse_toml_model
+        from tensegrity_mpc.validation import parse_toml
 
         results: list[dict] = []
         commands: list[str] = []
         owner: dict[tuple[str, str, str], Path] = {}
         for run in experiments:
             config_text = (run / "experiment.toml").read_text(encoding="utf-8")
-            config = parse_toml_model(ExperimentConfig, config_text, f"{run}/experiment.toml")
-            if config.loop and (Path(config.loop) / "loop.json").is_file():
-                loop_folders.add(Path(config.loop))
+            # The experiment validated its config when it ran; the report needs its loop
+            # folder only (and must not depend on the experiments package that wrote it).
+            loop = parse_toml(config_text, f"{run}/experiment.toml").get("loop")
+            if loop is not None and not isinstance(loop, str):
+                raise UserError(f"{run}/experiment.toml: field 'loop': not a folder name")
+            if loop and (Path(loop) / "loop.json").is_file():
+                loop_folders.add(Path(loop))
             mine = collect_results(run)
             if not mine:
                 raise UserError(f"run folder {run}: no trial results yet")

@@ -48,8 +48,8 @@ def _save(figure, out: Path) -> Path:
 def paths_over_cost_map(course_name: str, results: list[dict], out: Path) -> Path:
     """Every trial's CoM path on ``course_name`` over its cost map, coloured by controller."""
     from tensegrity_mpc.control.costmap import CostMap
-    from tensegrity_mpc.control.navigation import MPPISettings
     from tensegrity_mpc.control.picture import draw_cost_map
+    from tensegrity_mpc.control.settings import MPPISettings
     from tensegrity_mpc.courses import load_course
     from tensegrity_mpc.courses.picture import draw_course
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.courses.schema import Course
+from tensegrity_mpc.interfaces import Observation
 from tensegrity_mpc.robot import (
     ACTUATED_CABLE_END_CAPS,
     NUM_ACTUATED_CABLES,
@@ -66,20 +67,6 @@ class ObservationNoise:
     def __post_init__(self) -> None:
         if self.end_cap_std < 0 or self.rest_length_std < 0:
             raise ValueError("noise standard deviations must be >= 0")
-
-
-@dataclass(frozen=True)
-class Observation:
-    """What the robot observes at one instant.
-
-    ``end_caps`` ``[6, 3]`` (m; rows ``2i`` and ``2i+1`` are the left and right ends of
-    rod ``i``); ``rest_lengths`` ``[6]`` (m, the actuated cables' encoders); ``time`` (s
-    since the end of ``reset``).
-    """
-
-    time: float
-    end_caps: np.ndarray
-    rest_lengths: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -313,3 +300,14 @@ class TensegritySim:
         if self.data.ncon == 0:
             return 0.0
         return float(max(0.0, -np.min(self.data.contact.dist[: self.data.ncon])))
+
+
+def resting_observations(
+    course: Course, seed: int, face: int | None
+) -> tuple[Observation, Observation]:
+    """The first two observations of a robot at rest on ``face`` of ``course`` (after
+    ``reset`` and after one period of zero commands): what a model needs to start from."""
+    sim = TensegritySim(course, seed=seed, face=face)
+    first = sim.reset()
+    second = sim.step(np.zeros(NUM_ACTUATED_CABLES))
+    return first, second

@@ -1,9 +1,10 @@
 """The MuJoCo oracle: the true simulator as a batched dynamics, from full states.
 
-Implements the same ``rollout`` contract as the GNN (end caps ``[M, T, 6, 3]``, rest
-lengths ``[M, T, 6]``), with MuJoCo's multi-threaded ``rollout`` module. It needs the
-full MuJoCo state (``TensegritySim.physics_state()``), which the real robot never has:
-it is an upper bound for comparisons, not a deployable model.
+``MujocoOracle`` implements the same ``rollout`` contract as the GNN (end caps
+``[M, T, 6, 3]``, rest lengths ``[M, T, 6]``), with MuJoCo's multi-threaded ``rollout``
+module. It needs the full MuJoCo state (``TensegritySim.physics_state()``), which the real robot never has:
+it is an upper bound for comparisons, not a deployable model. ``OracleDynamics`` wraps
+it as ``BatchedDynamics`` over a running simulator: its belief is that simulator's state.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import torch
 from mujoco import rollout as mujoco_rollout
 
 from tensegrity_mpc.courses import Course
-from tensegrity_mpc.model.dynamics import Prediction
+from tensegrity_mpc.interfaces import ObservationHistory, Prediction
 from tensegrity_mpc.robot import NUM_RODS, RobotParameters
 from tensegrity_mpc.sim.simulator import PHYSICS_STATE, TensegritySim, end_caps_from_qpos
 
@@ -69,3 +70,23 @@ class MujocoOracle:
         end_caps = end_caps_from_qpos(qpos, self.params.rod_length)
         rest = sampled[..., self._act]
         return Prediction(end_caps=torch.from_numpy(end_caps), rest_lengths=torch.from_numpy(rest))
+
+
+class OracleDynamics:
+    """MuJoCo as ``BatchedDynamics`` for a controller of ``sim``: the belief is ``sim``'s
+    full physics state (the history of observations is not needed), the rollouts run on
+    ``threads`` MuJoCo threads."""
+
+    command_history = 0
+
+    def __init__(self, sim: TensegritySim, threads: int = 2) -> None:
+        self.sim = sim
+        self.oracle = MujocoOracle(sim.course, threads=threads)
+        self.control_period = sim.params.control_period
+
+    def belief(self, history: ObservationHistory) -> np.ndarray:
+        """``sim``'s physics state ``[S]`` now."""
+        return self.sim.physics_state()
+
+    def rollout(self, belief: np.ndarray, controls: torch.Tensor) -> Prediction:
+        return self.oracle.rollout(belief, controls)

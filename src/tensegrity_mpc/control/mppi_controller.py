@@ -1,0 +1,83 @@
+"""MPPI navigation over any ``BatchedDynamics``: the learned GNN, or MuJoCo as an oracle.
+
+The controller keeps the observation history, asks the dynamics for a belief from it at
+each solve, and plans with the generic ``MPPI`` under the navigation cost. It knows no
+model: which dynamics it plans with is decided where controllers are built
+(``tensegrity_mpc.experiments.controllers``).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+from tensegrity_mpc.control.base import BaseController
+from tensegrity_mpc.control.cost import NavigationCost
+from tensegrity_mpc.control.costmap import CostMap
+from tensegrity_mpc.control.mppi import MPPI
+from tensegrity_mpc.control.settings import MPPISettings
+from tensegrity_mpc.courses import Course
+from tensegrity_mpc.interfaces import BatchedDynamics, Decision, Observation, ObservationHistory
+from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
+
+
+class MPPIController(BaseController):
+    """MPPI over ``dynamics``; its decisions carry ``mode`` (``"mppi"`` by default)."""
+
+    name = "mppi"
+
+    def __init__(
+        self,
+        course: Course,
+        dynamics: BatchedDynamics,
+        settings: MPPISettings,
+        seed: int = 0,
+        cost_map: CostMap | None = None,
+        mode: str = "mppi",
+    ) -> None:
+        self.course, self.dynamics, self.settings = course, dynamics, settings
+        self.name = self.mode = mode
+        self.cost_map = cost_map or CostMap.from_course(
+            course, settings.cost_map_resolution, settings.clearance_penalty
+        )
+        self.history = ObservationHistory(dynamics.command_history)
+        control_period = dynamics.control_period
+        steps = round(settings.horizon / control_period)
+        knot = round(settings.knot / control_period)
+        self.execute_steps = round(settings.execute / control_period)
+        self.cost = NavigationCost(course, self.cost_map, settings)
+        self.mppi = MPPI(
+            dynamics=dynamics.rollout,
+            cost=self.cost,
+            nu=NUM_ACTUATED_CABLES,
+            horizon=steps,
+            num_samples=settings.samples,
+            temperature=settings.temperature,
+            noise_sigma=settings.noise_sigma,
+            u_min=-1.0,
+            u_max=1.0,
+            execute_steps=self.execute_steps,
+            knot_steps=knot,
+            control_cost_weight=settings.control_cost_weight,
+            seed=seed,
+        )
+
+    def reset(self, observation: Observation) -> None:
+        self.history.reset(observation)
+        self.mppi.reset()
+
+    def observe(self, observation: Observation, command: np.ndarray) -> None:
+        self.history.add(observation, command)
+
+    def forget_plan(self) -> None:
+        self.mppi.reset()
+
+    def next_commands(self, observation: Observation) -> Decision:
+        begin = time.perf_counter()
+        with torch.no_grad():
+            plan = self.mppi.command(self.dynamics.belief(self.history))
+        elapsed = time.perf_counter() - begin
+        commands = plan[: self.execute_steps].cpu().numpy().astype(float)
+        return Decision(commands, self.mode, elapsed)

@@ -1,0 +1,177 @@
+"""The composition root: every controller by name, and the one place where a controller
+is paired with a dynamics model (the learned GNN, or MuJoCo as the oracle).
+
+``CONTROLLERS`` maps a name to a factory that takes a ``ControllerContext`` (the course,
+the simulator the episode runs in, the MPPI settings, the seed, the GNN checkpoint) and
+returns a ``Controller``. Add a controller by registering a factory with ``register``;
+``navigate``, ``experiment``, ``collect`` and ``loop`` then know it by its name.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from tensegrity_mpc.control.hybrid import HybridController
+from tensegrity_mpc.control.mppi_controller import MPPIController
+from tensegrity_mpc.control.recovery import StallRecovery
+from tensegrity_mpc.control.settings import MPPISettings
+from tensegrity_mpc.courses import Course
+from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.interfaces import Controller
+from tensegrity_mpc.sim import TensegritySim
+
+PRIMITIVE_EFFECTS = ("model", "table")
+
+
+@dataclass(frozen=True)
+class ControllerContext:
+    """What a controller factory may use. ``model_path``: a GNN checkpoint (``None``: the
+    bundled model); ``primitive_effects``: where A* takes its primitive deltas from
+    (``model``: measured with the GNN, as the paper; ``table``: the stored simulator
+    table)."""
+
+    course: Course
+    sim: TensegritySim
+    settings: MPPISettings
+    seed: int
+    model_path: Path | None = None
+    primitive_effects: str = "model"
+
+
+ControllerFactory = Callable[[ControllerContext], Controller]
+CONTROLLERS: dict[str, ControllerFactory] = {}
+
+
+def register(name: str) -> Callable[[ControllerFactory], ControllerFactory]:
+    """Register a controller factory under ``name`` (a decorator)."""
+
+    def decorate(factory: ControllerFactory) -> ControllerFactory:
+        CONTROLLERS[name] = factory
+        return factory
+
+    return decorate
+
+
+def build_controller(
+    name: str,
+    course: Course,
+    sim: TensegritySim,
+    model_path: Path | None,
+    seed: int,
+    settings: MPPISettings,
+    primitive_effects: str = "model",
+) -> Controller:
+    """The controller ``name`` for an episode of ``sim`` on ``course``."""
+    if name not in CONTROLLERS:
+        raise UserError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+    if primitive_effects not in PRIMITIVE_EFFECTS:
+        raise UserError(f"--primitive-effects must be model or table, got {primitive_effects!r}")
+    context = ControllerContext(course, sim, settings, seed, model_path, primitive_effects)
+    return CONTROLLERS[name](context)
+
+
+def gnn_checkpoint(context: ControllerContext) -> Path:
+    from tensegrity_mpc.model.bundled import bundled_model_path
+
+    return Path(context.model_path or bundled_model_path())
+
+
+def gnn_mppi(context: ControllerContext) -> MPPIController:
+    """MPPI over the GNN of ``context`` (observations only)."""
+    from tensegrity_mpc.model.checkpoint import load_model
+    from tensegrity_mpc.model.dynamics import GNNDynamics
+
+    model, _ = load_model(gnn_checkpoint(context))
+    dynamics = GNNDynamics(model, context.course, context.settings.samples)
+    return MPPIController(context.course, dynamics, context.settings, seed=context.seed)
+
+
+def with_stall_recovery(controller: Controller, context: ControllerContext) -> Controller:
+    """``controller`` wrapped in ``StallRecovery`` when the settings' ``stall_time`` > 0."""
+    if context.settings.stall_time <= 0:
+        return controller
+    return StallRecovery(controller, context.settings, context.sim.params.control_period)
+
+
+@register("hybrid")
+def hybrid_controller(context: ControllerContext) -> Controller:
+    """Hybrid MPPI (Algorithm 1) over the GNN."""
+    mppi = gnn_mppi(context)
+    return with_stall_recovery(HybridController(mppi, mppi.cost_map, context.course), context)
+
+
+@register("mppi")
+def mppi_controller(context: ControllerContext) -> Controller:
+    """MPPI alone over the GNN."""
+    return with_stall_recovery(gnn_mppi(context), context)
+
+
+@register("astar-wavefront")
+def astar_wavefront_controller(context: ControllerContext) -> Controller:
+    """A* re-planning over primitives, grid wavefront heuristic."""
+    return astar_controller("astar-wavefront", context)
+
+
+@register("astar-reverse")
+def astar_reverse_controller(context: ControllerContext) -> Controller:
+    """A* re-planning over primitives, reverse motion-primitive heuristic."""
+    return astar_controller("astar-reverse", context)
+
+
+@register("oracle-mppi")
+def oracle_mppi_controller(context: ControllerContext) -> Controller:
+    """The same MPPI with MuJoCo as the model, from the simulator's full state."""
+    from tensegrity_mpc.sim.oracle import OracleDynamics
+
+    # As many MuJoCo rollout threads as PyTorch has (one in a parallel worker).
+    dynamics = OracleDynamics(context.sim, threads=torch.get_num_threads())
+    mppi = MPPIController(
+        context.course, dynamics, context.settings, seed=context.seed, mode="oracle-mppi"
+    )
+    return with_stall_recovery(mppi, context)
+
+
+_MODEL_EFFECTS: dict[str, list] = {}  # checkpoint path -> its measured effects table
+MODEL_EFFECTS_KEPT = 8  # tables kept per process (an experiment alternates loop models)
+
+
+def astar_controller(name: str, context: ControllerContext) -> Controller:
+    """A* with primitive deltas measured with the GNN (flat ground, every face once), as
+    the paper does, or from the stored simulator-measured table."""
+    from tensegrity_mpc.control.astar import AStarController, AStarPlanner, deltas_from_effects
+    from tensegrity_mpc.primitives.effect_table import load_effects_table
+
+    if context.primitive_effects == "table":
+        table = load_effects_table()
+    else:
+        table = gnn_effects_table(gnn_checkpoint(context))
+    heuristic = "wavefront" if name == "astar-wavefront" else "reverse"
+    planner = AStarPlanner(context.course, deltas_from_effects(table), heuristic=heuristic)
+    return AStarController(planner, name)
+
+
+def gnn_effects_table(checkpoint: Path) -> list:
+    """The primitives' flat-ground effects measured with the GNN of ``checkpoint``, once
+    per checkpoint and process (the deltas do not depend on the trial)."""
+    from tensegrity_mpc.model.checkpoint import load_model
+    from tensegrity_mpc.model.stepper import gnn_factory
+    from tensegrity_mpc.primitives.effects import CONDITIONS, measure_effects
+    from tensegrity_mpc.sim import resting_observations
+
+    key = str(checkpoint.resolve())
+    if key not in _MODEL_EFFECTS:
+        model, _ = load_model(checkpoint)
+        if len(_MODEL_EFFECTS) >= MODEL_EFFECTS_KEPT:
+            _MODEL_EFFECTS.pop(next(iter(_MODEL_EFFECTS)))
+        _MODEL_EFFECTS[key] = measure_effects(
+            factory=gnn_factory(model, resting_observations), conditions=CONDITIONS[:1], seed=0
+        )
+    return _MODEL_EFFECTS[key]
+
+
+#: The controllers' names, in the order the command line and the tables list them.
+CONTROLLER_NAMES = tuple(CONTROLLERS)
