@@ -2,9 +2,10 @@
 
 ``MujocoOracle`` implements the same ``rollout`` contract as the GNN (end caps
 ``[M, T, 6, 3]``, rest lengths ``[M, T, 6]``), with MuJoCo's multi-threaded ``rollout``
-module. It needs the full MuJoCo state (``TensegritySim.physics_state()``), which the real robot never has:
-it is an upper bound for comparisons, not a deployable model. ``OracleDynamics`` wraps
-it as ``BatchedDynamics`` over a running simulator: its belief is that simulator's state.
+module. It needs the full MuJoCo state (``TensegritySim.physics_state()``), which the
+real robot never has: it is an upper bound for comparisons, not a deployable model.
+``OracleDynamics`` wraps it as ``BatchedDynamics`` over a running simulator: its belief
+is that simulator's state.
 """
 
 from __future__ import annotations
