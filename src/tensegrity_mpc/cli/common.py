@@ -1,0 +1,122 @@
+"""What every command shares: the one-line error handling, the option types declared
+once, and the checks of output paths."""
+
+from __future__ import annotations
+
+import functools
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from tensegrity_mpc.control.settings import MPPIOptions, MPPISettings
+from tensegrity_mpc.errors import UserError
+
+EXIT_USER_ERROR = 2
+
+WorkersOption = Annotated[
+    int | None,
+    typer.Option(
+        help="Parallel Ray workers (default: every core here; no cap on a cluster). "
+        "1 runs serially in this process, without Ray.",
+        min=1,
+    ),
+]
+RayAddressOption = Annotated[
+    str | None,
+    typer.Option(help="An existing Ray cluster (e.g. auto, ray://HEAD:10001)."),
+]
+RetriesOption = Annotated[int, typer.Option(help="Re-runs of a task whose Ray worker died.", min=0)]
+CourseArgument = Annotated[str, typer.Argument(help="A bundled course name or a course TOML path.")]
+
+# The MPPI options of navigate and collect: control.settings.MPPIOptions, whose defaults
+# they take (``MPPI_DEFAULTS``).
+MPPI_DEFAULTS = MPPIOptions()
+SamplesOption = Annotated[int, typer.Option(help="MPPI samples.", min=1)]
+ClearancePenaltyOption = Annotated[
+    float,
+    typer.Option(help="Cost-map weight that keeps paths off walls (0: plain metres).", min=0.0),
+]
+HorizonOption = Annotated[
+    float, typer.Option(help="MPPI planning horizon (s), whole 0.5 s knots (the paper: 2).")
+]
+StallRecoveryOption = Annotated[
+    float,
+    typer.Option(
+        help="Release every cable after this many s of MPPI without 5 cm of progress "
+        "(0: off, as in the paper).",
+        min=0.0,
+    ),
+]
+
+
+def mppi_options(
+    samples: int, horizon: float, clearance_penalty: float, stall_recovery: float
+) -> MPPIOptions:
+    """The MPPI options of the command line, checked before any work starts."""
+    from pydantic import ValidationError
+
+    try:
+        return MPPIOptions(
+            samples=samples,
+            horizon=horizon,
+            clearance_penalty=clearance_penalty,
+            stall_recovery=stall_recovery,
+        )
+    except ValidationError as error:
+        first = error.errors()[0]
+        option = "--" + str(first["loc"][0]).replace("_", "-")
+        raise UserError(f"{option}: {first['msg'].removeprefix('Value error, ')}") from None
+
+
+def mppi_settings(
+    samples: int, horizon: float, clearance_penalty: float, stall_recovery: float
+) -> MPPISettings:
+    """The full MPPI settings from the command line's options."""
+    return mppi_options(samples, horizon, clearance_penalty, stall_recovery).settings()
+
+
+def invocation() -> str:
+    """This process's command line, as a user would type it again."""
+    import shlex
+
+    return " ".join(["tensegrity-mpc", *(shlex.quote(arg) for arg in sys.argv[1:])])
+
+
+def parallel_settings(workers: int | None, ray_address: str | None, retries: int):
+    from tensegrity_mpc.parallel import ParallelSettings
+
+    return ParallelSettings(workers=workers, ray_address=ray_address, retries=retries)
+
+
+def fail(message: str) -> None:
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(EXIT_USER_ERROR)
+
+
+def user_errors_as_one_line(function: Callable[..., Any]) -> Callable[..., Any]:
+    """Turn ``UserError`` (and bad values) raised by a command into one line and exit 2."""
+
+    @functools.wraps(function)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return function(*args, **kwargs)
+        except UserError as error:
+            fail(str(error))
+        except KeyboardInterrupt:
+            typer.echo("interrupted", err=True)
+            raise typer.Exit(130) from None
+
+    return wrapper
+
+
+def check_writable_file(path: Path) -> None:
+    if path.exists() and path.is_dir():
+        raise UserError(f"{path} is a folder, not a file")
+
+
+def check_output_folder(path: Path) -> None:
+    if path.exists() and not path.is_dir():
+        raise UserError(f"output folder {path} is a file")

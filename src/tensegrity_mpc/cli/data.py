@@ -1,0 +1,115 @@
+"""``tensegrity-mpc collect``: trajectory datasets."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from tensegrity_mpc.cli.app import app
+from tensegrity_mpc.cli.common import (
+    MPPI_DEFAULTS,
+    ClearancePenaltyOption,
+    HorizonOption,
+    RayAddressOption,
+    RetriesOption,
+    SamplesOption,
+    StallRecoveryOption,
+    mppi_options,
+    parallel_settings,
+    user_errors_as_one_line,
+)
+from tensegrity_mpc.cli.progress import progress_bar
+from tensegrity_mpc.errors import UserError
+
+
+@app.command(context_settings={"allow_extra_args": True})
+@user_errors_as_one_line
+def collect(
+    context: typer.Context,
+    out: Annotated[Path, typer.Option(help="Dataset folder (created; resumed if it exists).")],
+    courses: Annotated[
+        list[str],
+        typer.Option(help="Training courses: names or TOML paths (--courses a b c)."),
+    ],
+    controller: Annotated[
+        str, typer.Option(help="What chooses the commands: primitives, hybrid or mppi.")
+    ] = "primitives",
+    model: Annotated[
+        Path | None, typer.Option(help="GNN checkpoint for hybrid/mppi; default: bundled.")
+    ] = None,
+    samples: SamplesOption = MPPI_DEFAULTS.samples,
+    horizon: HorizonOption = MPPI_DEFAULTS.horizon,
+    clearance_penalty: ClearancePenaltyOption = MPPI_DEFAULTS.clearance_penalty,
+    stall_recovery: StallRecoveryOption = MPPI_DEFAULTS.stall_recovery,
+    episodes: Annotated[int, typer.Option(help="Number of episodes.")] = 10,
+    seed: Annotated[int, typer.Option(help="Dataset seed.")] = 0,
+    duration: Annotated[float, typer.Option(help="Seconds simulated per episode.")] = 60.0,
+    end_cap_noise: Annotated[float, typer.Option(help="Observation noise std (m).")] = 0.0,
+    rest_length_noise: Annotated[float, typer.Option(help="Encoder noise std (m).")] = 0.0,
+    skip_corrupt: Annotated[
+        bool, typer.Option(help="Re-record corrupt episodes found when resuming.")
+    ] = False,
+    workers: Annotated[
+        int,
+        typer.Option(help="Parallel Ray workers; 1 (default) runs serially, without Ray.", min=1),
+    ] = 1,
+    ray_address: RayAddressOption = None,
+    retries: RetriesOption = 2,
+) -> None:
+    """Collect a trajectory dataset; restarting the same command resumes it."""
+    from tensegrity_mpc.data.collect import collect as run_collection
+    from tensegrity_mpc.data.manifest import CollectionSettings
+
+    courses = list(courses) + [arg for arg in context.args if not arg.startswith("-")]
+    unknown = [arg for arg in context.args if arg.startswith("-")]
+    if unknown:
+        raise UserError(f"unknown option {unknown[0]}")
+    if episodes <= 0:
+        raise UserError(f"--episodes must be > 0, got {episodes}")
+    if duration <= 0:
+        raise UserError(f"--duration must be > 0, got {duration}")
+    if end_cap_noise < 0 or rest_length_noise < 0:
+        raise UserError("noise standard deviations must be >= 0")
+    options = mppi_options(samples, horizon, clearance_penalty, stall_recovery)
+    settings = CollectionSettings(
+        controller=controller,
+        model=str(model) if model else None,
+        **{f"mppi_{name}": value for name, value in options.model_dump().items()},
+        courses=courses,
+        episodes=episodes,
+        seed=seed,
+        episode_duration=duration,
+        end_cap_noise=end_cap_noise,
+        rest_length_noise=rest_length_noise,
+    )
+    from tensegrity_mpc.data.collect import validate_settings
+    from tensegrity_mpc.experiments.loop import navigation_runners
+
+    runners = navigation_runners()
+    validate_settings(settings, out, runners)
+    with progress_bar(
+        "collecting episodes",
+        episodes,
+        {"rate": ""},
+        log_every=1,
+        log_template="{completed:g} of " + str(episodes) + " episodes {rate}",
+    ) as bar:
+
+        def report(done: int, total: int, rate: float) -> None:
+            bar.update(completed=done, rate=f"{rate:.0f} sim-s/s")
+
+        manifest = run_collection(
+            settings,
+            out,
+            rerecord_corrupt=skip_corrupt,
+            progress=report,
+            runners=runners,
+            parallel=parallel_settings(workers, ray_address, retries),
+        )
+    hours = sum(entry.sim_time for entry in manifest.episodes) / 3600.0
+    size = sum(entry.bytes for entry in manifest.episodes)
+    typer.echo(
+        f"{len(manifest.episodes)} episodes, {hours:.2f} h simulated, {size / 1e6:.1f} MB in {out}"
+    )

@@ -1,0 +1,127 @@
+"""``tensegrity-mpc train``, ``evaluate-model`` and ``export-model``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from tensegrity_mpc.cli.app import app
+from tensegrity_mpc.cli.common import (
+    check_output_folder,
+    check_writable_file,
+    user_errors_as_one_line,
+)
+from tensegrity_mpc.cli.progress import progress_bar
+from tensegrity_mpc.errors import UserError
+
+
+@app.command()
+@user_errors_as_one_line
+def train(
+    datasets: Annotated[list[Path], typer.Argument(help="Dataset folders (with manifest.json).")],
+    out: Annotated[Path, typer.Option(help="Run folder: best.pt, latest.pt, history.json.")],
+    config: Annotated[Path | None, typer.Option(help="Training config TOML.")] = None,
+    variant: Annotated[
+        str | None, typer.Option(help="flat_ground, edges_only, distances_only or full.")
+    ] = None,
+    steps: Annotated[int | None, typer.Option(help="Override the config's steps.", min=1)] = None,
+    seed: Annotated[int | None, typer.Option(help="Override the config's seed.")] = None,
+    resume: Annotated[bool, typer.Option(help="Continue the run in --out.")] = False,
+    skip_corrupt: Annotated[bool, typer.Option(help="Skip corrupt episodes.")] = False,
+    initial: Annotated[
+        Path | None,
+        typer.Option(help="Fine-tune: start from this checkpoint's weights and normalisers."),
+    ] = None,
+) -> None:
+    """Train the GNN dynamics model on multi-step rollouts."""
+    from tensegrity_mpc.model.config import load_train_config
+    from tensegrity_mpc.model.train import train as run_training
+
+    train_config = load_train_config(config, variant=variant, steps=steps, seed=seed)
+    with progress_bar(
+        "training",
+        train_config.steps,
+        {"loss": "loss -", "validation": "val e_pos -"},
+        log_every=max(1, train_config.steps // 20),
+        log_template="step {completed:g} of " + f"{train_config.steps}: " + "{loss}, {validation}",
+    ) as bar:
+
+        def report(step: int, total: int, loss: float, record: dict) -> None:
+            fields = {"loss": f"loss {loss:.4f}"}
+            if "validation_e_pos" in record:
+                fields["validation"] = f"val e_pos {record['validation_e_pos']:.5f} m"
+            bar.update(completed=step, **fields)
+
+        summary = run_training(
+            datasets,
+            train_config,
+            out,
+            resume=resume,
+            skip_corrupt=skip_corrupt,
+            progress=report,
+            initial_checkpoint=initial,
+        )
+    best = summary["best"]
+    typer.echo(
+        f"best validation 2 s rollout: e_pos {best['e_pos']:.5f} m, "
+        f"e_rot {np.degrees(best['e_rot']):.2f} deg at step {best['step']}; "
+        f"model {out / 'best.pt'}"
+    )
+
+
+@app.command("evaluate-model")
+@user_errors_as_one_line
+def evaluate_model(
+    model: Annotated[
+        list[str], typer.Option(help="NAME=CHECKPOINT or CHECKPOINT; repeat for several.")
+    ],
+    data: Annotated[list[Path], typer.Option(help="Held-out dataset folder(s).")],
+    out: Annotated[Path, typer.Option(help="Folder for JSON, CSV, plot and table.")],
+    starts: Annotated[int, typer.Option(help="Start states per trajectory.", min=1)] = 10,
+    horizon: Annotated[float, typer.Option(help="Rollout horizon (s).", min=0.01)] = 2.0,
+    seed: Annotated[int, typer.Option(help="Seed of the start-state draw.")] = 0,
+    skip_corrupt: Annotated[bool, typer.Option(help="Skip corrupt episodes.")] = False,
+) -> None:
+    """The paper's e_pos / e_rot of one or more models on held-out trajectories."""
+    from tensegrity_mpc.model.evaluate import evaluate_models, write_evaluation
+
+    checkpoints: dict[str, Path] = {}
+    for item in model:
+        name, _, path = item.rpartition("=")
+        path_obj = Path(path)
+        name = name or (path_obj.parent.name if path_obj.parent.name else path_obj.stem)
+        if name in checkpoints:
+            raise UserError(f"model name {name!r} given twice; use NAME=CHECKPOINT")
+        checkpoints[name] = path_obj
+    check_output_folder(out)
+    results = evaluate_models(
+        checkpoints, data, starts=starts, horizon=horizon, seed=seed, skip_corrupt=skip_corrupt
+    )
+    paths = write_evaluation(results, out)
+    for name, values in results["models"].items():
+        overall = values["courses"]["all"]
+        typer.echo(
+            f"{name:16s} e_pos {overall['e_pos']:.5f} m  e_rot "
+            f"{np.degrees(overall['e_rot']):.2f} deg ({overall['windows']} windows)"
+        )
+    for label, path in paths.items():
+        typer.echo(f"{label}: {path}")
+
+
+@app.command("export-model")
+@user_errors_as_one_line
+def export_model(
+    checkpoint: Annotated[Path, typer.Argument(help="A training checkpoint (best.pt).")],
+    out: Annotated[Path, typer.Option(help="Where to write the slim checkpoint.")],
+) -> None:
+    """Write a checkpoint without its optimiser state (for shipping a model)."""
+    from tensegrity_mpc.model.checkpoint import read_checkpoint, save_checkpoint
+
+    payload = read_checkpoint(checkpoint)
+    payload.pop("optimizer", None)
+    check_writable_file(out)
+    save_checkpoint(out, payload)
+    typer.echo(f"{out}: {out.stat().st_size / 1e6:.2f} MB (step {payload['step']})")

@@ -1,0 +1,109 @@
+"""``tensegrity-mpc navigate``: one navigation episode."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from tensegrity_mpc.cli.app import app
+from tensegrity_mpc.cli.common import (
+    MPPI_DEFAULTS,
+    ClearancePenaltyOption,
+    HorizonOption,
+    SamplesOption,
+    StallRecoveryOption,
+    check_output_folder,
+    mppi_settings,
+    user_errors_as_one_line,
+)
+from tensegrity_mpc.cli.progress import progress_bar
+from tensegrity_mpc.errors import UserError
+
+NAVIGATION_LOG_PERIOD = 10.0  # s of simulated time between progress lines in a log file
+
+
+@app.command()
+@user_errors_as_one_line
+def navigate(
+    course: Annotated[str, typer.Option(help="Course name or TOML path.")],
+    controller: Annotated[
+        str, typer.Option(help="hybrid, mppi, astar-wavefront, astar-reverse or oracle-mppi.")
+    ],
+    out: Annotated[Path, typer.Option(help="Folder for result.json, path.png, episode.mp4.")],
+    model: Annotated[Path | None, typer.Option(help="GNN checkpoint; default: bundled.")] = None,
+    seed: Annotated[int, typer.Option(help="Episode seed.")] = 0,
+    face: Annotated[
+        int | None,
+        typer.Option(help="Side face to start on, 0-5 (default: the seed chooses)."),
+    ] = None,
+    video: Annotated[bool, typer.Option(help="Also write episode.mp4.")] = False,
+    video_period: Annotated[
+        float,
+        typer.Option(help="Simulated s between video frames (played at 10 fps: 0.5 = 5x)."),
+    ] = 0.1,
+    time_limit: Annotated[
+        float | None, typer.Option(help="Stop earlier than the course's limit (s).", min=0.01)
+    ] = None,
+    samples: SamplesOption = MPPI_DEFAULTS.samples,
+    clearance_penalty: ClearancePenaltyOption = MPPI_DEFAULTS.clearance_penalty,
+    horizon: HorizonOption = MPPI_DEFAULTS.horizon,
+    stall_recovery: StallRecoveryOption = MPPI_DEFAULTS.stall_recovery,
+    primitive_effects: Annotated[
+        str,
+        typer.Option(
+            help="A*: primitive deltas measured with the model (as the paper) or taken "
+            "from the stored simulator table: model | table."
+        ),
+    ] = "model",
+) -> None:
+    """Run one navigation episode in MuJoCo."""
+    from tensegrity_mpc.courses import load_course
+    from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
+
+    if controller not in CONTROLLERS:
+        raise UserError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")
+    settings = mppi_settings(samples, horizon, clearance_penalty, stall_recovery)
+    check_output_folder(out)
+    limit = load_course(course).time_limit
+    limit = limit if time_limit is None else min(limit, time_limit)
+    with progress_bar(
+        "simulated s",
+        limit,
+        {"status": ""},
+        show_count=False,
+        log_every=NAVIGATION_LOG_PERIOD,
+        log_template="t {completed:7.1f} s  {status}",
+    ) as bar:
+
+        def report(status: dict) -> None:
+            solve = f"{status['solve_ms']:.0f} ms/solve" if status["solve_ms"] else "-"
+            bar.update(
+                completed=status["time"],
+                status=f"distance to goal {status['distance']:5.2f} m  {solve}  "
+                f"mode {status['mode']}",
+            )
+
+        result = run_episode(
+            course,
+            controller,
+            out,
+            model_path=model,
+            seed=seed,
+            video=video,
+            video_period=video_period,
+            time_limit=time_limit,
+            settings=settings,
+            progress=report,
+            primitive_effects=primitive_effects,
+            face=face,
+        )
+    solve = result["median_solve_ms"]
+    typer.echo(
+        f"{'success' if result['success'] else 'failure'} ({result['end_reason']}) after "
+        f"{result['time']:.1f} s; path {result['path_length']:.2f} m; "
+        f"{result['final_distance_to_goal']:.2f} m from the goal; "
+        + (f"median solve {solve:.0f} ms" if solve else "no solves")
+    )
+    typer.echo(f"results in {out}")
