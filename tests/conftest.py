@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -52,8 +53,35 @@ def collection_settings(**changes):
     return CollectionSettings(**values)
 
 
-def run_cli(*arguments: str):
-    """Run ``python -m tensegrity_mpc ARGUMENTS`` and return the completed process."""
+@dataclass
+class CliResult:
+    """What a run of the command printed and returned (as ``subprocess.CompletedProcess``)."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def run_cli(*arguments: str) -> CliResult:
+    """Run ``tensegrity-mpc ARGUMENTS`` in this process (Typer's ``CliRunner``: no new
+    interpreter to start); an exception the command did not handle is returned as a
+    traceback on stderr with status 1, as a real process would show it."""
+    import traceback
+
+    from typer.testing import CliRunner
+
+    from tensegrity_mpc.cli import app
+
+    result = CliRunner().invoke(app, list(arguments))
+    stderr = result.stderr
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        stderr += "".join(traceback.format_exception(result.exception))
+    return CliResult(result.exit_code, result.stdout, stderr)
+
+
+def run_cli_process(*arguments: str):
+    """Run ``python -m tensegrity_mpc ARGUMENTS`` in a new process (for what needs one:
+    the entry point itself, signals, several processes)."""
     import subprocess
     import sys
 

@@ -71,18 +71,18 @@ def write_config(folder: Path, heldout: Path, **changes) -> Path:
 def test_collecting_with_an_mppi_controller_records_its_modes(
     tmp_path: Path, heldout: Path, monkeypatch
 ):
-    import tensegrity_mpc.experiments.navigate as navigate_module
-    from tensegrity_mpc.control.navigation import MPPISettings
+    import tensegrity_mpc.experiments.controllers as controllers_module
+    from tensegrity_mpc.control.settings import MPPISettings
     from tensegrity_mpc.data.episode import load_episode
 
     used = []
-    original = navigate_module.build_controller
+    original = controllers_module.build_controller
 
     def recording(name, course, sim, model, seed, settings, *rest):
         used.append(settings)
         return original(name, course, sim, model, seed, settings, *rest)
 
-    monkeypatch.setattr(navigate_module, "build_controller", recording)
+    monkeypatch.setattr(controllers_module, "build_controller", recording)
     out = tmp_path / "mppi-data"
     collect(
         collection_settings(

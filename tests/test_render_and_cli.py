@@ -8,7 +8,7 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from conftest import run_cli
+from conftest import run_cli, run_cli_process
 
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.sim import TensegritySim
@@ -100,7 +100,8 @@ def test_demo_refuses_an_output_path_that_is_a_file(tmp_path: Path):
 
 
 def test_robot_command_prints_parameters_with_units_and_sources():
-    result = run_cli("robot")
+    # In a process of its own: the entry point (python -m tensegrity_mpc) is tested here.
+    result = run_cli_process("robot")
     assert result.returncode == 0
     assert "rod_length" in result.stdout and "paper: three identical 33 cm rods" in result.stdout
     assert "at rest: 0.20" in result.stdout

@@ -215,9 +215,21 @@ def calls_at(config: TrainConfig, step: int) -> int:
     return config.curriculum[-1].calls
 
 
-def learning_rate_at(config: TrainConfig, step: int) -> float:
-    fraction = min(1.0, step / max(1, config.steps))
-    return config.learning_rate * (config.final_learning_rate / config.learning_rate) ** fraction
+def learning_rate_schedule(
+    optimizer: torch.optim.Optimizer, config: TrainConfig, step: int
+) -> torch.optim.lr_scheduler.LambdaLR:
+    """Exponential decay from ``learning_rate`` to ``final_learning_rate`` over
+    ``config.steps`` (flat after), as torch's ``LambdaLR``, set for training step ``step``
+    (a resumed run continues where it stopped)."""
+    ratio = config.final_learning_rate / config.learning_rate
+    for group in optimizer.param_groups:
+        # Checkpoints written before the scheduler existed lack it; the base is the config's.
+        group.setdefault("initial_lr", config.learning_rate)
+    return torch.optim.lr_scheduler.LambdaLR(
+        optimizer,
+        lambda at: ratio ** min(1.0, at / max(1, config.steps)),
+        last_epoch=step - 1,
+    )
 
 
 def train(
@@ -313,14 +325,13 @@ def train(
             ),
         )
 
+    schedule = learning_rate_schedule(optimizer, config, step)
     model.train()
     running = None
     while step < config.steps:
         rng = np.random.default_rng([config.seed, step])
         calls = calls_at(config, step)
         batch = train_sampler.random_batch(rng, calls)
-        for group in optimizer.param_groups:
-            group["lr"] = learning_rate_at(config, step)
         loss = rollout_loss(model, batch, calls, config)
         if not torch.isfinite(loss):
             names = ", ".join(batch.episodes[:4]) + (", ..." if len(batch.episodes) > 4 else "")
@@ -332,6 +343,7 @@ def train(
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
         optimizer.step()
+        schedule.step()
         step += 1
         value = loss.item()
         running = value if running is None else 0.98 * running + 0.02 * value

@@ -11,30 +11,39 @@ import math
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import binomtest, bootstrap
 
-Z95 = 1.959963984540054
+CONFIDENCE = 0.95
 BOOTSTRAP_SAMPLES = 2000
 
 
-def wilson_interval(successes: int, trials: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion."""
+def wilson_interval(
+    successes: int, trials: int, confidence: float = CONFIDENCE
+) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (``scipy.stats.binomtest``)."""
     if trials == 0:
         return (0.0, 1.0)
-    p = successes / trials
-    denominator = 1 + z * z / trials
-    centre = (p + z * z / (2 * trials)) / denominator
-    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denominator
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    interval = binomtest(successes, trials).proportion_ci(confidence, method="wilson")
+    return (max(0.0, float(interval.low)), min(1.0, float(interval.high)))
 
 
 def bootstrap_mean_interval(values: list[float], seed: int = 0) -> tuple[float, float]:
-    """95 % percentile-bootstrap interval of the mean."""
+    """95 % percentile-bootstrap interval of the mean (``scipy.stats.bootstrap``,
+    ``BOOTSTRAP_SAMPLES`` resamples drawn from ``seed``)."""
     data = np.asarray(values, dtype=float)
     if len(data) == 0:
         return (math.nan, math.nan)
-    rng = np.random.default_rng(seed)
-    means = rng.choice(data, size=(BOOTSTRAP_SAMPLES, len(data)), replace=True).mean(axis=1)
-    return (float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5)))
+    if len(data) == 1 or np.all(data == data[0]):
+        return (float(data[0]), float(data[0]))  # every resample has the same mean
+    interval = bootstrap(
+        (data,),
+        np.mean,
+        n_resamples=BOOTSTRAP_SAMPLES,
+        confidence_level=CONFIDENCE,
+        method="percentile",
+        rng=np.random.default_rng(seed),
+    ).confidence_interval
+    return (float(interval.low), float(interval.high))
 
 
 ITERATION_ORDER_LAST = ("model", "bundled", "oracle")
