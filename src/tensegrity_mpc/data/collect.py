@@ -38,7 +38,7 @@ from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.parallel import ParallelSettings, run_tasks
 from tensegrity_mpc.primitives import NAMES, PrimitiveRunner
 from tensegrity_mpc.provenance import provenance
-from tensegrity_mpc.robot import RobotParameters
+from tensegrity_mpc.robot import NUM_ACTUATED_CABLES, RobotParameters
 from tensegrity_mpc.sim import ObservationNoise, TensegritySim
 
 CONTROLLERS = ("primitives",)
@@ -113,7 +113,7 @@ def _run_primitives_controller(
             elapsed = 0.0
             while going and elapsed < stretch:
                 hold = rng.uniform(*RANDOM_HOLD)
-                command = rng.uniform(-1.0, 1.0, 6)
+                command = rng.uniform(-1.0, 1.0, NUM_ACTUATED_CABLES)
                 for _ in range(max(1, round(hold / dt))):
                     going = step(command, "random")
                     if not going:

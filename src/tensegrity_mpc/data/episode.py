@@ -35,6 +35,7 @@ import numpy as np
 
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.io import atomic_output_path
+from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 
 EPISODE_FORMAT = "tensegrity-mpc/episode"
 EPISODE_FORMAT_VERSION = 1
@@ -166,6 +167,6 @@ class EpisodeRecorder:
 
     def episode(self) -> Episode:
         arrays = {key: np.stack(values) for key, values in self._samples.items()}
-        arrays["commands"] = np.array(self._commands, dtype=float).reshape(-1, 6)
+        arrays["commands"] = np.array(self._commands, dtype=float).reshape(-1, NUM_ACTUATED_CABLES)
         arrays["modes"] = np.array(self._modes, dtype=np.int32)
         return Episode(arrays=arrays, mode_names=list(self._mode_names), metadata=self.metadata)

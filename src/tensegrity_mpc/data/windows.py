@@ -24,6 +24,7 @@ import numpy as np
 from tensegrity_mpc.data.episode import CorruptEpisodeError, load_episode
 from tensegrity_mpc.data.manifest import DatasetManifest, read_manifest
 from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 
 OBSERVED_KEYS = ("end_caps", "rest_lengths", "commands")
 
@@ -120,7 +121,7 @@ class TrajectoryDataset:
             future = slice(t + 1, t + horizon + 1)
             out["history_end_caps"].append(episode.end_caps[past])
             out["history_rest_lengths"].append(episode.rest_lengths[past])
-            commands = np.zeros((history, 6))
+            commands = np.zeros((history, NUM_ACTUATED_CABLES))
             first = max(0, t - history)
             commands[history - (t - first) :] = episode.commands[first:t]
             out["history_commands"].append(commands)

@@ -20,7 +20,7 @@ from tensegrity_mpc.model.config import ModelConfig
 from tensegrity_mpc.model.environment import EnvironmentTensors, environment_tensors
 from tensegrity_mpc.model.graph import Graph, RobotState, build_graph, feature_sizes
 from tensegrity_mpc.model.network import EncodeProcessDecode, Normalizer
-from tensegrity_mpc.robot import RobotParameters
+from tensegrity_mpc.robot import NUM_ACTUATED_CABLES, RobotParameters
 
 STIFFNESS_SCALE = 1000.0  # N/m: cable stiffness enters the graph divided by this
 
@@ -162,7 +162,7 @@ class GNNModel(nn.Module):
         calls = -(-steps // h)
         padded = steps if steps % h == 0 else calls * h
         if padded != steps:
-            pad = controls[:, -1:].expand(batch, padded - steps, 6)
+            pad = controls[:, -1:].expand(batch, padded - steps, NUM_ACTUATED_CABLES)
             controls = torch.cat([controls, pad], dim=1)
         end_caps, rest = [], []
         for call in range(calls):
@@ -201,7 +201,7 @@ def state_from_history(
     if past.shape[1] >= command_history:
         history = past[:, past.shape[1] - command_history :]
     else:
-        pad = past.new_zeros(past.shape[0], command_history - past.shape[1], 6)
+        pad = past.new_zeros(past.shape[0], command_history - past.shape[1], NUM_ACTUATED_CABLES)
         history = torch.cat([pad, past], dim=1)
     return RobotState(
         end_caps=caps[:, -1], velocities=velocities, rest_lengths=rest, command_history=history

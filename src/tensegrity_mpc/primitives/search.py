@@ -24,6 +24,7 @@ from tensegrity_mpc import __version__
 from tensegrity_mpc.courses import Course, load_course
 from tensegrity_mpc.primitives.gaits import NAMES, Gait, GaitLibrary, GaitPhase, Tracking
 from tensegrity_mpc.primitives.runner import execute
+from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 from tensegrity_mpc.sim import TensegritySim
 
 TRACKING = Tracking(
@@ -113,7 +114,7 @@ def evaluate(name: str, gait: Gait, base: dict[str, Gait], seed: int) -> float:
     sim.reset(face=SEARCH_FACES[0])
     rng = np.random.default_rng(seed)
     for _ in range(50):
-        sim.step(rng.uniform(-1.0, 1.0, 6))
+        sim.step(rng.uniform(-1.0, 1.0, NUM_ACTUATED_CABLES))
     result = execute(sim, name, library=library, max_duration=15.0)
     costs.append(objective(result.delta, result.duration))
     return float(np.mean(costs))

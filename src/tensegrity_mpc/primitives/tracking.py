@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from tensegrity_mpc.primitives.gaits import Tracking
+from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 
 
 class CableLengthTracker:
@@ -19,7 +20,7 @@ class CableLengthTracker:
     def __init__(self, gains: Tracking, control_period: float) -> None:
         self.gains = gains
         self.control_period = control_period
-        self._integral = np.zeros(6)
+        self._integral = np.zeros(NUM_ACTUATED_CABLES)
         self._previous_error: np.ndarray | None = None
 
     def reset(self) -> None:
@@ -31,7 +32,7 @@ class CableLengthTracker:
         error = np.asarray(rest_lengths) - np.asarray(targets)
         self._integral += error * self.control_period
         derivative = (
-            np.zeros(6)
+            np.zeros(NUM_ACTUATED_CABLES)
             if self._previous_error is None
             else (error - self._previous_error) / self.control_period
         )
