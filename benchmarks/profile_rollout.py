@@ -1,0 +1,131 @@
+"""Profile one GNN rollout (M samples x 2 s) with ``torch.profiler``: the share of each
+phase (contact features, graph assembly, normalisers, encoders, message passing,
+decoders, post-processing) in the CPU time, and the operators that cost the most.
+
+Run: ``.venv/bin/python benchmarks/profile_rollout.py [--samples 128] [--threads 2]
+[--reference]`` (``--reference`` profiles the reference path, ``fast=False``). The phases
+are labelled here, by wrapping the model's functions in ``record_function``; the model
+code itself carries no profiling hooks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+from collections import defaultdict
+
+import numpy as np
+import torch
+from torch.profiler import ProfilerActivity, profile, record_function
+
+from tensegrity_mpc.courses import load_course
+from tensegrity_mpc.model import dynamics, graph
+from tensegrity_mpc.model.bundled import bundled_model_path
+from tensegrity_mpc.model.checkpoint import load_model
+from tensegrity_mpc.model.dynamics import state_from_history
+from tensegrity_mpc.model.environment import environment_tensors
+from tensegrity_mpc.sim import resting_observations
+
+PHASES = (
+    "contact features",
+    "graph assembly",
+    "normalisers",
+    "encoders",
+    "message passing",
+    "decoders",
+    "post-processing",
+)
+
+
+def labelled(function, label: str):
+    @functools.wraps(function)
+    def wrapper(*args, **kwargs):
+        with record_function(label):
+            return function(*args, **kwargs)
+
+    return wrapper
+
+
+def instrument(model) -> None:
+    """Wrap the model's phases in ``record_function`` labels (this process only)."""
+    for name in ("_plane_or_box_sphere", "_plane_or_box_capsule"):
+        setattr(graph, name, labelled(getattr(graph, name), "contact features"))
+    graph.contact.capsule_capsule = labelled(graph.contact.capsule_capsule, "contact features")
+    for normalizer in model.normalizers.values():
+        normalizer.forward = labelled(normalizer.forward, "normalisers")
+        normalizer.inverse = labelled(normalizer.inverse, "normalisers")
+    core = model.network
+    for module in (core.robot_encoder, core.environment_encoder, *core.edge_encoders.values()):
+        module.forward = labelled(module.forward, "encoders")
+    for step in core.edge_updates:
+        for module in step.values():
+            module.forward = labelled(module.forward, "message passing")
+    for module in core.node_updates:
+        module.forward = labelled(module.forward, "message passing")
+    for module in (core.velocity_decoder, core.rest_decoder):
+        module.forward = labelled(module.forward, "decoders")
+    dynamics.build_graph = labelled(dynamics.build_graph, "graph assembly")
+    dynamics.rigid_rods = labelled(dynamics.rigid_rods, "post-processing")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=128)
+    parser.add_argument("--horizon", type=float, default=2.0, help="s")
+    parser.add_argument("--course", default="flat_obstacles")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--reference", action="store_true", help="profile fast=False")
+    arguments = parser.parse_args()
+    torch.set_num_threads(arguments.threads)
+    model, _ = load_model(bundled_model_path())
+    course = load_course(arguments.course)
+    first, second = resting_observations(course, seed=0, face=None)
+    m = arguments.samples
+    steps = round(arguments.horizon / model.dt)
+    state = state_from_history(
+        np.stack([first.end_caps, second.end_caps])[None].repeat(m, 0),
+        np.repeat(second.rest_lengths[None], m, 0),
+        np.zeros((m, 1, 6)),
+        model.config.command_history,
+        model.dt,
+    )
+    environment = environment_tensors(course, model.config.flat_ground_only).to("cpu", torch.float32).expand(m)
+    controls = torch.rand(m, steps, 6, generator=torch.Generator().manual_seed(0)) * 2 - 1
+    instrument(model)
+    fast = not arguments.reference
+    rollout = functools.partial(model.rollout, fast=fast) if _has_fast(model) else model.rollout
+    with torch.no_grad():
+        rollout(state, controls, environment)  # warm-up
+        with profile(activities=[ProfilerActivity.CPU]) as profiler:
+            with record_function("rollout"):
+                rollout(state, controls, environment)
+    events = profiler.key_averages()
+    total = next(e for e in events if e.key == "rollout").cpu_time_total
+    by_phase = defaultdict(float)
+    for event in events:
+        if event.key in PHASES:
+            by_phase[event.key] += event.cpu_time_total
+    # Nested labels: graph assembly contains the contact features; report it without them.
+    by_phase["graph assembly"] -= by_phase["contact features"]
+    other = total - sum(by_phase.values())
+    print(
+        f"{m} samples x {arguments.horizon:g} s on {arguments.course}, "
+        f"{arguments.threads} threads, {'reference' if not fast else 'fast'} path: "
+        f"{total / 1000:.1f} ms in the profiler"
+    )
+    print("| phase | ms | share |\n|---|---|---|")
+    for phase in PHASES:
+        print(f"| {phase} | {by_phase[phase] / 1000:.1f} | {100 * by_phase[phase] / total:.0f} % |")
+    print(f"| other (Python, allocation, glue) | {other / 1000:.1f} | {100 * other / total:.0f} % |")
+    print()
+    print(events.table(sort_by="self_cpu_time_total", row_limit=15))
+
+
+def _has_fast(model) -> bool:
+    import inspect
+
+    return "fast" in inspect.signature(model.rollout).parameters
+
+
+if __name__ == "__main__":
+    main()
