@@ -66,6 +66,35 @@ def sphere_box(
     box_half_size: torch.Tensor,
 ) -> Contact:
     """Sphere against an oriented box."""
+    box_distance, normal, surface_local = _sphere_box_core(
+        center, box_center, box_rotation, box_half_size
+    )
+    point_b = box_center + torch.einsum("...ij,...j->...i", box_rotation, surface_local)
+    point_a = center - radius.unsqueeze(-1) * normal
+    return Contact(box_distance - radius, normal, point_a, point_b)
+
+
+def sphere_box_distance_normal(
+    center: torch.Tensor,
+    radius: float,
+    box_center: torch.Tensor,
+    box_rotation: torch.Tensor,
+    box_half_size: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``sphere_box``'s signed distance and normal alone (what contact features use), for
+    one radius: the same values, without the closest points."""
+    box_distance, normal, _ = _sphere_box_core(center, box_center, box_rotation, box_half_size)
+    return box_distance - radius, normal
+
+
+def _sphere_box_core(
+    center: torch.Tensor,
+    box_center: torch.Tensor,
+    box_rotation: torch.Tensor,
+    box_half_size: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Distance of ``center`` to the box (signed), the world normal and the box-frame
+    surface point."""
     local = torch.einsum("...ji,...j->...i", box_rotation, center - box_center)
     local, half = torch.broadcast_tensors(local, box_half_size)
     excess = local.abs() - half  # > 0 outside along an axis
@@ -85,9 +114,7 @@ def sphere_box(
     surface_local = torch.where(inside.unsqueeze(-1), face_point, clamped)
     box_distance = torch.where(inside, largest, outside_length)
     normal = torch.einsum("...ij,...j->...i", box_rotation, normal_local)
-    point_b = box_center + torch.einsum("...ij,...j->...i", box_rotation, surface_local)
-    point_a = center - radius.unsqueeze(-1) * normal
-    return Contact(box_distance - radius, normal, point_a, point_b)
+    return box_distance, normal, surface_local
 
 
 def closest_points_on_segments(
@@ -175,6 +202,20 @@ def capsule_box(
     ``(2/3)^iterations`` of the length); gradients flow through the final point only
     (the envelope theorem makes that the true gradient of the minimum).
     """
+    point = capsule_box_nearest_point(a0, a1, box_center, box_rotation, box_half_size, iterations)
+    return sphere_box(point, radius, box_center, box_rotation, box_half_size)
+
+
+def capsule_box_nearest_point(
+    a0: torch.Tensor,
+    a1: torch.Tensor,
+    box_center: torch.Tensor,
+    box_rotation: torch.Tensor,
+    box_half_size: torch.Tensor,
+    iterations: int = 24,
+) -> torch.Tensor:
+    """The point of segment ``a0``-``a1`` nearest to the box ``[..., 3]`` (ternary search,
+    see ``capsule_box``)."""
     # Search in the box's frame with a bare signed-distance function (no gradients).
     with torch.no_grad():
         start = torch.einsum("...ji,...j->...i", box_rotation, a0 - box_center)
@@ -190,14 +231,15 @@ def capsule_box(
             return outside + excess.max(dim=-1).values.clamp(max=0.0)
 
         for _ in range(iterations):
-            first = low + (high - low) / 3.0
-            second = high - (high - low) / 3.0
-            move_low = box_distance(first) > box_distance(second)
-            low = torch.where(move_low, first, low)
-            high = torch.where(move_low, high, second)
+            third = (high - low) / 3.0
+            # Both trial points in one evaluation: half the operations, the same values.
+            trial = torch.stack([low + third, high - third])
+            distances = box_distance(trial)
+            move_low = distances[0] > distances[1]
+            low = torch.where(move_low, trial[0], low)
+            high = torch.where(move_low, high, trial[1])
     s = 0.5 * (low + high)
-    point = a0 + s.unsqueeze(-1) * (a1 - a0)
-    return sphere_box(point, radius, box_center, box_rotation, box_half_size)
+    return a0 + s.unsqueeze(-1) * (a1 - a0)
 
 
 def _select(condition: torch.Tensor, first: Contact, second: Contact) -> Contact:

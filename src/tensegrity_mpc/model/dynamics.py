@@ -17,8 +17,15 @@ from torch import nn
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.interfaces import ObservationHistory, Prediction
 from tensegrity_mpc.model.config import ModelConfig
-from tensegrity_mpc.model.environment import EnvironmentTensors, environment_tensors
-from tensegrity_mpc.model.graph import Graph, RobotState, build_graph, feature_sizes
+from tensegrity_mpc.model.environment import KINDS, EnvironmentTensors, environment_tensors
+from tensegrity_mpc.model.graph import (
+    Graph,
+    RobotState,
+    Surfaces,
+    build_graph,
+    build_live_graph,
+    feature_sizes,
+)
 from tensegrity_mpc.model.network import EncodeProcessDecode, Normalizer
 from tensegrity_mpc.robot import NUM_ACTUATED_CABLES, RobotParameters
 
@@ -133,9 +140,66 @@ class GNNModel(nn.Module):
     def step(
         self, state: RobotState, future_commands: torch.Tensor, environment: EnvironmentTensors
     ) -> StepOutput:
-        """Predict ``h`` control steps from ``state`` under ``future_commands`` ``[B, h, 6]``."""
+        """Predict ``h`` control steps from ``state`` under ``future_commands`` ``[B, h, 6]``
+        (the reference path: every contact edge candidate through the network; training
+        and the step-wise dynamics use it)."""
         graph = self.graph(state, future_commands, environment)
         velocity_change, rest_change = self.decode(graph)
+        return self.integrate(state, future_commands, velocity_change, rest_change)
+
+    def prepare_live(self, environment: EnvironmentTensors) -> LiveEnvironment | None:
+        """What ``step_live`` needs of ``environment`` ``[B, E, ...]``, computed once per
+        rollout (the surfaces split into plane and box rows, the encoded environment
+        nodes); ``None`` where the samples' surfaces differ in kind."""
+        surfaces = Surfaces.prepare(environment)
+        if surfaces is None:
+            return None
+        nodes = torch.nn.functional.one_hot(environment.kinds, len(KINDS))
+        encoded = self.network.environment_encoder(nodes.to(environment.centers.dtype))
+        return LiveEnvironment(surfaces, encoded)
+
+    def step_live(
+        self, state: RobotState, future_commands: torch.Tensor, live: LiveEnvironment
+    ) -> StepOutput:
+        """``step`` with the live contact edges only (``build_live_graph``,
+        ``EncodeProcessDecode.forward_live``): the same prediction within float rounding,
+        for less work. ``live`` from ``prepare_live``."""
+        graph = build_live_graph(
+            state,
+            future_commands,
+            live.surfaces,
+            self.settings,
+            rod_radius=self.params.rod_radius,
+            end_cap_radius=self.params.end_cap_radius,
+            passive_rest_lengths=self.passive_rest_lengths,
+            stiffness=self.stiffness,
+        )
+        n = self.normalizers
+        edges = {
+            "body": n["body_edges"](graph.body_edges),
+            "cable": n["cable_edges"](graph.cable_edges),
+            "contact": n["contact_edges"](graph.contact_edges),
+            "self": n["self_edges"](graph.self_edges),
+        }
+        contact_index = (graph.contact_sample, graph.contact_surface, graph.contact_node)
+        velocity_change, rest_change = self.network.forward_live(
+            n["robot_nodes"](graph.robot_nodes),
+            live.encoded_environment,
+            edges,
+            contact_index,
+            graph.self_mask,
+        )
+        return self.integrate(state, future_commands, velocity_change, rest_change)
+
+    def integrate(
+        self,
+        state: RobotState,
+        future_commands: torch.Tensor,
+        velocity_change: torch.Tensor,
+        rest_change: torch.Tensor,
+    ) -> StepOutput:
+        """Physics post-processing of the decoded, normalised changes ``[B, h, 6, 3]`` and
+        ``[B, h, 6]``: velocities, positions, rigid rods, clamped rest lengths."""
         dv = self.normalizers["velocity_change"].inverse(velocity_change)
         dl = self.normalizers["rest_change"].inverse(rest_change.unsqueeze(-1)).squeeze(-1)
         velocities = state.velocities.unsqueeze(1) + torch.cumsum(dv, dim=1)
@@ -154,9 +218,17 @@ class GNNModel(nn.Module):
         return StepOutput(end_caps, velocities, rest, new_state, velocity_change, rest_change)
 
     def rollout(
-        self, state: RobotState, controls: torch.Tensor, environment: EnvironmentTensors
+        self,
+        state: RobotState,
+        controls: torch.Tensor,
+        environment: EnvironmentTensors,
+        fast: bool = True,
     ) -> Prediction:
-        """Roll ``controls`` ``[B, T, 6]`` out from ``state``: ``ceil(T / h)`` model calls."""
+        """Roll ``controls`` ``[B, T, 6]`` out from ``state``: ``ceil(T / h)`` model calls.
+
+        ``fast`` (the default) sends only the live contact edges through the network
+        (``step_live``); ``fast=False`` is the reference path (``step``), kept to check
+        the fast one against."""
         batch, steps, _ = controls.shape
         h = self.horizon
         calls = -(-steps // h)
@@ -164,9 +236,14 @@ class GNNModel(nn.Module):
         if padded != steps:
             pad = controls[:, -1:].expand(batch, padded - steps, NUM_ACTUATED_CABLES)
             controls = torch.cat([controls, pad], dim=1)
+        live = self.prepare_live(environment) if fast else None
         end_caps, rest = [], []
         for call in range(calls):
-            output = self.step(state, controls[:, call * h : (call + 1) * h], environment)
+            commands = controls[:, call * h : (call + 1) * h]
+            if live is None:
+                output = self.step(state, commands, environment)
+            else:
+                output = self.step_live(state, commands, live)
             end_caps.append(output.end_caps)
             rest.append(output.rest_lengths)
             state = output.state
@@ -174,6 +251,14 @@ class GNNModel(nn.Module):
             end_caps=torch.cat(end_caps, dim=1)[:, :steps],
             rest_lengths=torch.cat(rest, dim=1)[:, :steps],
         )
+
+
+@dataclass
+class LiveEnvironment:
+    """A rollout's environment prepared for ``GNNModel.step_live``."""
+
+    surfaces: Surfaces
+    encoded_environment: torch.Tensor  # [B, E, D] environment node latents
 
 
 def state_from_history(

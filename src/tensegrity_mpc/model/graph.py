@@ -173,11 +173,7 @@ def build_graph(
     """
     batch = state.end_caps.shape[0]
     dtype, device = state.end_caps.dtype, state.end_caps.device
-    positions = node_positions(state.end_caps)
-    left_velocity, right_velocity = state.velocities[:, 0::2], state.velocities[:, 1::2]
-    velocities = torch.stack(
-        [left_velocity, 0.5 * (left_velocity + right_velocity), right_velocity], dim=2
-    ).reshape(batch, 9, 3)
+    velocities = node_velocities(state.velocities)
 
     # Contacts: end caps as spheres, rods as capsules, against every surface.
     caps = _plane_or_box_sphere(state.end_caps, end_cap_radius, environment)  # [B, 6, E]
@@ -204,8 +200,35 @@ def build_graph(
     contact_mask = live.permute(0, 2, 1).reshape(batch, -1)
     if not settings.contact_edges:
         contact_mask = torch.zeros_like(contact_mask)
+    self_edges, self_mask, pair_distance = _self_contacts(state, velocities, settings, rod_radius)
+    return Graph(
+        robot_nodes=_robot_nodes(velocities, node_distance, pair_distance, settings),
+        environment_nodes=_environment_nodes(environment, dtype),
+        body_edges=_body_edges(state.end_caps),
+        cable_edges=_cable_edges(
+            state, velocities, future_commands, passive_rest_lengths, stiffness
+        ),
+        contact_edges=contact_edges,
+        contact_mask=contact_mask,
+        self_edges=self_edges,
+        self_mask=self_mask,
+    )
 
-    # Self-collision between rods (capsules).
+
+def node_velocities(end_cap_velocities: torch.Tensor) -> torch.Tensor:
+    """Robot node velocities ``[B, 9, 3]`` from the end caps' ``[B, 6, 3]``."""
+    left, right = end_cap_velocities[:, 0::2], end_cap_velocities[:, 1::2]
+    batch = end_cap_velocities.shape[0]
+    return torch.stack([left, 0.5 * (left + right), right], dim=2).reshape(batch, 9, 3)
+
+
+def _self_contacts(
+    state: RobotState, velocities: torch.Tensor, settings: GraphSettings, rod_radius: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Self-collision between rods (capsules): edges ``[B, 6, 8]``, their mask ``[B, 6]``
+    and the pair distances ``[B, 3]``."""
+    batch = state.end_caps.shape[0]
+    dtype, device = state.end_caps.dtype, state.end_caps.device
     radius = torch.full((batch,), rod_radius, dtype=dtype, device=device)
     pair_contacts = []
     for a, b in ROD_PAIRS:
@@ -237,14 +260,23 @@ def build_graph(
     self_mask = (pair_distance < settings.contact_threshold).repeat(1, 2)
     if not settings.contact_edges:
         self_mask = torch.zeros_like(self_mask)
+    return self_edges, self_mask, pair_distance
 
-    # Robot node features: velocity, node type, and the distance features.
+
+def _robot_nodes(
+    velocities: torch.Tensor,
+    node_distance: torch.Tensor,
+    pair_distance: torch.Tensor,
+    settings: GraphSettings,
+) -> torch.Tensor:
+    """Robot node features ``[B, 9, F]``: velocity, node type, and the distance features."""
+    batch, dtype, device = velocities.shape[0], velocities.dtype, velocities.device
     node_type = torch.eye(3, dtype=dtype, device=device).repeat(3, 1).expand(batch, 9, 3)
     robot_parts = [velocities, node_type]
     if settings.distance_features:
         nearest = torch.topk(
             node_distance.clamp(max=settings.distance_clamp),
-            k=min(settings.nearest_surfaces, environment.count),
+            k=min(settings.nearest_surfaces, node_distance.shape[-1]),
             dim=-1,
             largest=False,
         ).values
@@ -262,14 +294,30 @@ def build_graph(
             dim=1,
         ).clamp(max=settings.distance_clamp)
         robot_parts += [nearest, rod_self.repeat_interleave(3, dim=1).unsqueeze(-1)]
-    robot_nodes = torch.cat(robot_parts, dim=-1)
-    environment_nodes = torch.nn.functional.one_hot(environment.kinds, len(KINDS)).to(dtype)
+    return torch.cat(robot_parts, dim=-1)
 
-    # Body edges: rigid offsets within each rod.
+
+def _environment_nodes(environment: EnvironmentTensors, dtype: torch.dtype) -> torch.Tensor:
+    return torch.nn.functional.one_hot(environment.kinds, len(KINDS)).to(dtype)
+
+
+def _body_edges(end_caps: torch.Tensor) -> torch.Tensor:
+    """Body edges ``[B, 18, 4]``: rigid offsets within each rod and their lengths."""
+    positions = node_positions(end_caps)
     body_offset = positions[:, BODY_RECEIVERS] - positions[:, BODY_SENDERS]
-    body_edges = torch.cat([body_offset, contact.safe_norm(body_offset, keepdim=True)], dim=-1)
+    return torch.cat([body_offset, contact.safe_norm(body_offset, keepdim=True)], dim=-1)
 
-    # Cable edges.
+
+def _cable_edges(
+    state: RobotState,
+    velocities: torch.Tensor,
+    future_commands: torch.Tensor,
+    passive_rest_lengths: torch.Tensor,
+    stiffness: torch.Tensor,
+) -> torch.Tensor:
+    """Cable edges ``[B, 18, 8 + C + h]``."""
+    batch, dtype, device = velocities.shape[0], velocities.dtype, velocities.device
+    positions = node_positions(state.end_caps)
     offset = positions[:, CABLE_RECEIVERS] - positions[:, CABLE_SENDERS]  # [B, 18, 3]
     length = contact.safe_norm(offset, keepdim=True)
     direction = offset / length
@@ -284,7 +332,7 @@ def build_graph(
     commands = torch.cat([state.command_history, future_commands], dim=1)  # [B, C + h, 6]
     per_cable = torch.zeros(batch, NUM_CABLES, commands.shape[1], dtype=dtype, device=device)
     per_cable[:, :NUM_ACTUATED] = commands.transpose(1, 2)
-    cable_edges = torch.cat(
+    return torch.cat(
         [
             direction,
             length,
@@ -296,13 +344,164 @@ def build_graph(
         ],
         dim=-1,
     )
-    return Graph(
-        robot_nodes=robot_nodes,
-        environment_nodes=environment_nodes,
-        body_edges=body_edges,
-        cable_edges=cable_edges,
-        contact_edges=contact_edges,
-        contact_mask=contact_mask,
+
+
+def build_live_graph(
+    state: RobotState,
+    future_commands: torch.Tensor,
+    surfaces: Surfaces,
+    settings: GraphSettings,
+    rod_radius: float,
+    end_cap_radius: float,
+    passive_rest_lengths: torch.Tensor,
+    stiffness: torch.Tensor,
+) -> LiveGraph:
+    """``build_graph``'s features, with the contact edges that are live only (most of the
+    ``9 E`` candidates are beyond the threshold and carry no message): the same values,
+    less work for the network. ``surfaces`` from ``Surfaces.prepare``."""
+    dtype = state.end_caps.dtype
+    velocities = node_velocities(state.velocities)
+    node_distance, contact_features = _surface_contacts(
+        state, surfaces, settings, rod_radius, end_cap_radius, velocities
+    )
+    node_distance = torch.where(
+        surfaces.live_surfaces,
+        node_distance,
+        torch.full_like(node_distance, settings.distance_clamp),
+    )
+    if settings.contact_edges:
+        live = (node_distance < settings.contact_threshold) & surfaces.live_surfaces
+        # Sample, then surface, then node: the reference graph's edge order.
+        sample, surface, node = live.permute(0, 2, 1).nonzero(as_tuple=True)
+    else:
+        sample = surface = node = torch.zeros(0, dtype=torch.long, device=velocities.device)
+    self_edges, self_mask, pair_distance = _self_contacts(state, velocities, settings, rod_radius)
+    return LiveGraph(
+        robot_nodes=_robot_nodes(velocities, node_distance, pair_distance, settings),
+        environment_nodes=_environment_nodes(surfaces.environment, dtype),
+        body_edges=_body_edges(state.end_caps),
+        cable_edges=_cable_edges(
+            state, velocities, future_commands, passive_rest_lengths, stiffness
+        ),
+        contact_edges=contact_features[sample, node, surface],
+        contact_sample=sample,
+        contact_surface=surface,
+        contact_node=node,
         self_edges=self_edges,
         self_mask=self_mask,
     )
+
+
+# The fast path: live contact edges only ------------------------------------------------
+
+
+@dataclass
+class Surfaces:
+    """A rollout's environment, prepared once for ``build_live_graph``: the plane rows and
+    the box rows (the same for every sample, as in MPPI, where one course is expanded over
+    the batch) and the boxes' geometry ``[1, Eb, ...]``."""
+
+    environment: EnvironmentTensors  # [B, E, ...]
+    plane_rows: torch.Tensor  # [Ep] long
+    box_rows: torch.Tensor  # [Eb] long
+    box_centers: torch.Tensor  # [1, 1, Eb, 3] m (broadcast over samples and robot nodes)
+    box_rotations: torch.Tensor  # [1, 1, Eb, 3, 3]
+    box_half_sizes: torch.Tensor  # [1, 1, Eb, 3] m
+    live_surfaces: torch.Tensor  # [B, 1, E] bool: real surfaces (not padding)
+
+    @classmethod
+    def prepare(cls, environment: EnvironmentTensors) -> Surfaces | None:
+        """``None`` when the samples' surfaces differ in kind (then the reference graph
+        is used)."""
+        kinds = environment.kinds
+        if kinds.dim() != 2 or not bool((kinds == kinds[:1]).all()):
+            return None
+        plane = kinds[0] == 0
+        plane_rows = plane.nonzero().squeeze(-1)
+        box_rows = (~plane).nonzero().squeeze(-1)
+        first = (slice(0, 1),)
+        return cls(
+            environment=environment,
+            plane_rows=plane_rows,
+            box_rows=box_rows,
+            box_centers=environment.centers[first][:, box_rows].unsqueeze(1),
+            box_rotations=environment.rotations[first][:, box_rows].unsqueeze(1),
+            box_half_sizes=environment.half_sizes[first][:, box_rows].unsqueeze(1),
+            live_surfaces=environment.mask.unsqueeze(1),
+        )
+
+
+@dataclass
+class LiveGraph:
+    """``Graph`` with the contact edges that are live only, as a flat list over the batch:
+    ``contact_edges`` ``[L, F_contact]`` from surface ``contact_surface`` ``[L]`` to robot
+    node ``contact_node`` ``[L]`` of sample ``contact_sample`` ``[L]``, in the reference
+    graph's edge order (sample, then surface, then node)."""
+
+    robot_nodes: torch.Tensor  # [B, 9, F_robot]
+    environment_nodes: torch.Tensor  # [B, E, F_env]
+    body_edges: torch.Tensor  # [B, 18, F_body]
+    cable_edges: torch.Tensor  # [B, 18, F_cable]
+    contact_edges: torch.Tensor  # [L, F_contact]
+    contact_sample: torch.Tensor  # [L] long
+    contact_surface: torch.Tensor  # [L] long
+    contact_node: torch.Tensor  # [L] long
+    self_edges: torch.Tensor  # [B, 6, F_contact]
+    self_mask: torch.Tensor  # [B, 6]
+
+
+def _surface_contacts(
+    state: RobotState,
+    surfaces: Surfaces,
+    settings: GraphSettings,
+    rod_radius: float,
+    end_cap_radius: float,
+    velocities: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Distances ``[B, 9, E]`` and contact features ``[B, 9, E, 8]`` of every robot node to
+    every surface, the same values as ``build_graph``'s: spheres and capsules against the
+    plane rows by the plane rule and against the box rows by the box rule only."""
+    batch = state.end_caps.shape[0]
+    dtype, device = state.end_caps.dtype, state.end_caps.device
+    count = surfaces.environment.count
+    distance = torch.empty(batch, 9, count, dtype=dtype, device=device)
+    normal = torch.empty(batch, 9, count, 3, dtype=dtype, device=device)
+    caps, centres = list(END_CAP_NODES), list(CENTRE_NODES)
+    left, right = state.end_caps[:, 0::2], state.end_caps[:, 1::2]
+    if len(surfaces.plane_rows):
+        # The plane z = 0 with normal +z: the height of the centre minus the radius.
+        rows = surfaces.plane_rows
+        cap_height = state.end_caps[..., 2:3] - end_cap_radius  # [B, 6, 1]
+        rod_height = torch.minimum(left[..., 2:3], right[..., 2:3]) - rod_radius  # [B, 3, 1]
+        distance[:, caps, :] = distance[:, caps, :].index_copy(
+            -1, rows, cap_height.expand(-1, -1, len(rows))
+        )
+        distance[:, centres, :] = distance[:, centres, :].index_copy(
+            -1, rows, rod_height.expand(-1, -1, len(rows))
+        )
+        up = torch.zeros(3, dtype=dtype, device=device)
+        up[2] = 1.0
+        normal[:, :, rows] = up
+    if len(surfaces.box_rows):
+        rows = surfaces.box_rows
+        box = (surfaces.box_centers, surfaces.box_rotations, surfaces.box_half_sizes)
+        cap_distance, cap_normal = contact.sphere_box_distance_normal(
+            state.end_caps.unsqueeze(2), end_cap_radius, *box
+        )
+        nearest = contact.capsule_box_nearest_point(
+            left.unsqueeze(2), right.unsqueeze(2), *box, iterations=CAPSULE_BOX_ITERATIONS
+        )
+        rod_distance, rod_normal = contact.sphere_box_distance_normal(nearest, rod_radius, *box)
+        distance[:, caps] = distance[:, caps].index_copy(-1, rows, cap_distance)
+        distance[:, centres] = distance[:, centres].index_copy(-1, rows, rod_distance)
+        normal[:, caps] = normal[:, caps].index_copy(-2, rows, cap_normal)
+        normal[:, centres] = normal[:, centres].index_copy(-2, rows, rod_normal)
+    node_velocity = velocities.unsqueeze(2)  # [B, 9, 1, 3]
+    normal_speed = (node_velocity * normal).sum(-1, keepdim=True)
+    tangential = node_velocity - normal_speed * normal
+    clamped = distance.clamp(max=settings.contact_threshold).unsqueeze(-1)
+    features = torch.cat([clamped, normal, normal_speed, tangential], dim=-1)
+    return distance, features
+
+
+CAPSULE_BOX_ITERATIONS = 16  # ternary-search steps of the rods against boxes (both paths)

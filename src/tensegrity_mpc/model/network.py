@@ -182,11 +182,62 @@ class EncodeProcessDecode(nn.Module):
             robot = robot + self.node_updates[step](torch.cat([robot, *aggregates], dim=-1))
             if trace is not None:
                 trace.append({"nodes": robot.clone(), **{k: v.clone() for k, v in latents.items()}})
+        return self.decode(robot, latents["cable"])
+
+    def decode(self, robot: torch.Tensor, cable: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Robot node latents ``[B, 9, D]`` and cable edge latents ``[B, 18, D]`` to the
+        normalised ``(velocity changes [B, h, 6, 3], rest changes [B, h, 6])``."""
+        batch = robot.shape[0]
         velocity = self.velocity_decoder(robot[:, self.end_cap_nodes])  # [B, 6, 3h]
         velocity = velocity.reshape(batch, 6, self.horizon, 3).transpose(1, 2)
-        cable = latents["cable"]
         pair = torch.cat(
             [cable[:, :NUM_ACTUATED], cable[:, NUM_CABLES : NUM_CABLES + NUM_ACTUATED]], -1
         )
         rest = self.rest_decoder(pair).transpose(1, 2)  # [B, h, 6]
         return velocity, rest
+
+    def forward_live(
+        self,
+        robot_nodes: torch.Tensor,
+        environment: torch.Tensor,
+        edges: dict[str, torch.Tensor],
+        contact_index: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+        self_mask: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``forward`` over the live contact edges only (the same result: masked edges
+        carry no message). ``environment``: the encoded environment nodes ``[B, E, D]``
+        (static over a rollout, so encoded once); ``edges["contact"]`` ``[L, F]`` with
+        ``contact_index = (sample, surface, node)`` ``[L]`` each; the other edge types
+        dense as in ``forward``."""
+        batch = robot_nodes.shape[0]
+        robot = self.robot_encoder(robot_nodes)  # [B, 9, D]
+        latents = {kind: self.edge_encoders[kind](edges[kind]) for kind in self.EDGE_TYPES}
+        sample, surface, node = contact_index
+        contact_receivers = sample * NUM_ROBOT_NODES + node  # rows of robot [B * 9, D]
+        contact_senders = environment[sample, surface]  # [L, D], static over the steps
+        self_weight = self_mask.unsqueeze(-1).to(robot.dtype)
+        for step in range(self.steps):
+            aggregates = []
+            for kind in self.EDGE_TYPES:
+                if kind == "contact":
+                    flat = robot.reshape(batch * NUM_ROBOT_NODES, self.latent)
+                    update = self.edge_updates[step][kind](
+                        torch.cat([latents[kind], contact_senders, flat[contact_receivers]], -1)
+                    )
+                    latents[kind] = latents[kind] + update
+                    aggregate = robot.new_zeros(batch * NUM_ROBOT_NODES, self.latent)
+                    aggregate.index_add_(0, contact_receivers, latents[kind])
+                    aggregates.append(aggregate.reshape(batch, NUM_ROBOT_NODES, self.latent))
+                    continue
+                senders = getattr(self, f"{kind}_senders")
+                receivers = getattr(self, f"{kind}_receivers")
+                update = self.edge_updates[step][kind](
+                    torch.cat([latents[kind], robot[:, senders], robot[:, receivers]], dim=-1)
+                )
+                latents[kind] = latents[kind] + update
+                message = latents[kind] * self_weight if kind == "self" else latents[kind]
+                aggregate = robot.new_zeros(batch, NUM_ROBOT_NODES, self.latent)
+                aggregate.index_add_(1, receivers, message)
+                aggregates.append(aggregate)
+            robot = robot + self.node_updates[step](torch.cat([robot, *aggregates], dim=-1))
+        return self.decode(robot, latents["cable"])
