@@ -48,7 +48,7 @@ def labelled(function, label: str):
 
 def instrument(model) -> None:
     """Wrap the model's phases in ``record_function`` labels (this process only)."""
-    for name in ("_plane_or_box_sphere", "_plane_or_box_capsule"):
+    for name in ("_plane_or_box_sphere", "_plane_or_box_capsule", "_surface_contacts"):
         setattr(graph, name, labelled(getattr(graph, name), "contact features"))
     graph.contact.capsule_capsule = labelled(graph.contact.capsule_capsule, "contact features")
     for normalizer in model.normalizers.values():
@@ -57,14 +57,13 @@ def instrument(model) -> None:
     core = model.network
     for module in (core.robot_encoder, core.environment_encoder, *core.edge_encoders.values()):
         module.forward = labelled(module.forward, "encoders")
-    for step in core.edge_updates:
-        for module in step.values():
-            module.forward = labelled(module.forward, "message passing")
-    for module in core.node_updates:
-        module.forward = labelled(module.forward, "message passing")
+    # The whole network is "message passing" less its encoders and decoders (nested).
+    core.forward = labelled(core.forward, "message passing")
+    core.forward_live = labelled(core.forward_live, "message passing")
     for module in (core.velocity_decoder, core.rest_decoder):
         module.forward = labelled(module.forward, "decoders")
     dynamics.build_graph = labelled(dynamics.build_graph, "graph assembly")
+    dynamics.build_live_graph = labelled(dynamics.build_live_graph, "graph assembly")
     dynamics.rigid_rods = labelled(dynamics.rigid_rods, "post-processing")
 
 
@@ -105,8 +104,10 @@ def main() -> None:
     for event in events:
         if event.key in PHASES:
             by_phase[event.key] += event.cpu_time_total
-    # Nested labels: graph assembly contains the contact features; report it without them.
+    # Nested labels: graph assembly contains the contact features, the network its
+    # encoders and decoders; each is reported without what it contains.
     by_phase["graph assembly"] -= by_phase["contact features"]
+    by_phase["message passing"] -= by_phase["encoders"] + by_phase["decoders"]
     other = total - sum(by_phase.values())
     print(
         f"{m} samples x {arguments.horizon:g} s on {arguments.course}, "

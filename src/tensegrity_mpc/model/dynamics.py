@@ -187,7 +187,7 @@ class GNNModel(nn.Module):
             live.encoded_environment,
             edges,
             contact_index,
-            graph.self_mask,
+            (graph.self_sample, graph.self_edge),
         )
         return self.integrate(state, future_commands, velocity_change, rest_change)
 

@@ -376,6 +376,7 @@ def build_live_graph(
     else:
         sample = surface = node = torch.zeros(0, dtype=torch.long, device=velocities.device)
     self_edges, self_mask, pair_distance = _self_contacts(state, velocities, settings, rod_radius)
+    self_sample, self_edge = self_mask.nonzero(as_tuple=True)
     return LiveGraph(
         robot_nodes=_robot_nodes(velocities, node_distance, pair_distance, settings),
         environment_nodes=_environment_nodes(surfaces.environment, dtype),
@@ -387,8 +388,9 @@ def build_live_graph(
         contact_sample=sample,
         contact_surface=surface,
         contact_node=node,
-        self_edges=self_edges,
-        self_mask=self_mask,
+        self_edges=self_edges[self_sample, self_edge],
+        self_sample=self_sample,
+        self_edge=self_edge,
     )
 
 
@@ -433,10 +435,11 @@ class Surfaces:
 
 @dataclass
 class LiveGraph:
-    """``Graph`` with the contact edges that are live only, as a flat list over the batch:
-    ``contact_edges`` ``[L, F_contact]`` from surface ``contact_surface`` ``[L]`` to robot
-    node ``contact_node`` ``[L]`` of sample ``contact_sample`` ``[L]``, in the reference
-    graph's edge order (sample, then surface, then node)."""
+    """``Graph`` with the contact and self-collision edges that are live only, as flat
+    lists over the batch: ``contact_edges`` ``[L, F_contact]`` from surface
+    ``contact_surface`` ``[L]`` to robot node ``contact_node`` ``[L]`` of sample
+    ``contact_sample`` ``[L]``, in the reference graph's edge order (sample, then surface,
+    then node); ``self_edges`` ``[S, F_contact]``, edge ``self_edge`` of ``self_sample``."""
 
     robot_nodes: torch.Tensor  # [B, 9, F_robot]
     environment_nodes: torch.Tensor  # [B, E, F_env]
@@ -446,8 +449,9 @@ class LiveGraph:
     contact_sample: torch.Tensor  # [L] long
     contact_surface: torch.Tensor  # [L] long
     contact_node: torch.Tensor  # [L] long
-    self_edges: torch.Tensor  # [B, 6, F_contact]
-    self_mask: torch.Tensor  # [B, 6]
+    self_edges: torch.Tensor  # [S, F_contact] the live self-collision edges
+    self_sample: torch.Tensor  # [S] long
+    self_edge: torch.Tensor  # [S] long, which of the 6 (SELF_SENDERS / SELF_RECEIVERS)
 
 
 def _surface_contacts(

@@ -188,7 +188,7 @@ class EncodeProcessDecode(nn.Module):
         """Robot node latents ``[B, 9, D]`` and cable edge latents ``[B, 18, D]`` to the
         normalised ``(velocity changes [B, h, 6, 3], rest changes [B, h, 6])``."""
         batch = robot.shape[0]
-        velocity = self.velocity_decoder(robot[:, self.end_cap_nodes])  # [B, 6, 3h]
+        velocity = self.velocity_decoder(robot.index_select(1, self.end_cap_nodes))  # [B, 6, 3h]
         velocity = velocity.reshape(batch, 6, self.horizon, 3).transpose(1, 2)
         pair = torch.cat(
             [cable[:, :NUM_ACTUATED], cable[:, NUM_CABLES : NUM_CABLES + NUM_ACTUATED]], -1
@@ -202,42 +202,56 @@ class EncodeProcessDecode(nn.Module):
         environment: torch.Tensor,
         edges: dict[str, torch.Tensor],
         contact_index: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
-        self_mask: torch.Tensor,
+        self_index: tuple[torch.Tensor, torch.Tensor],
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """``forward`` over the live contact edges only (the same result: masked edges
-        carry no message). ``environment``: the encoded environment nodes ``[B, E, D]``
-        (static over a rollout, so encoded once); ``edges["contact"]`` ``[L, F]`` with
-        ``contact_index = (sample, surface, node)`` ``[L]`` each; the other edge types
-        dense as in ``forward``."""
+        """``forward`` over the live contact and self-collision edges only (the same
+        result: masked edges carry no message, and nothing else reads their latents).
+
+        ``environment``: the encoded environment nodes ``[B, E, D]`` (static over a
+        rollout, so encoded once); ``edges["contact"]`` ``[L, F]`` with ``contact_index =
+        (sample, surface, node)`` ``[L]`` each; ``edges["self"]`` ``[S, F]`` with
+        ``self_index = (sample, edge)`` ``[S]`` each (``edge`` in ``0..5``); body and cable
+        edges dense as in ``forward``.
+        """
         batch = robot_nodes.shape[0]
         robot = self.robot_encoder(robot_nodes)  # [B, 9, D]
         latents = {kind: self.edge_encoders[kind](edges[kind]) for kind in self.EDGE_TYPES}
+        # Sparse edge types: rows of the flat robot latents [B * 9, D] they connect.
         sample, surface, node = contact_index
-        contact_receivers = sample * NUM_ROBOT_NODES + node  # rows of robot [B * 9, D]
+        contact_receivers = sample * NUM_ROBOT_NODES + node
         contact_senders = environment[sample, surface]  # [L, D], static over the steps
-        self_weight = self_mask.unsqueeze(-1).to(robot.dtype)
+        self_sample, self_edge = self_index
+        self_base = self_sample * NUM_ROBOT_NODES
+        self_senders = self_base + self.self_senders.index_select(0, self_edge)
+        self_receivers = self_base + self.self_receivers.index_select(0, self_edge)
         for step in range(self.steps):
+            flat = robot.reshape(batch * NUM_ROBOT_NODES, self.latent)
             aggregates = []
             for kind in self.EDGE_TYPES:
-                if kind == "contact":
-                    flat = robot.reshape(batch * NUM_ROBOT_NODES, self.latent)
+                if kind in ("contact", "self"):
+                    if kind == "contact":
+                        senders, receivers = contact_senders, contact_receivers
+                    else:
+                        senders, receivers = flat.index_select(0, self_senders), self_receivers
                     update = self.edge_updates[step][kind](
-                        torch.cat([latents[kind], contact_senders, flat[contact_receivers]], -1)
+                        torch.cat([latents[kind], senders, flat.index_select(0, receivers)], -1)
                     )
                     latents[kind] = latents[kind] + update
                     aggregate = robot.new_zeros(batch * NUM_ROBOT_NODES, self.latent)
-                    aggregate.index_add_(0, contact_receivers, latents[kind])
+                    aggregate.index_add_(0, receivers, latents[kind])
                     aggregates.append(aggregate.reshape(batch, NUM_ROBOT_NODES, self.latent))
                     continue
                 senders = getattr(self, f"{kind}_senders")
                 receivers = getattr(self, f"{kind}_receivers")
+                # index_select: the same values as robot[:, senders], several times faster.
+                sender_latent = robot.index_select(1, senders)
+                receiver_latent = robot.index_select(1, receivers)
                 update = self.edge_updates[step][kind](
-                    torch.cat([latents[kind], robot[:, senders], robot[:, receivers]], dim=-1)
+                    torch.cat([latents[kind], sender_latent, receiver_latent], dim=-1)
                 )
                 latents[kind] = latents[kind] + update
-                message = latents[kind] * self_weight if kind == "self" else latents[kind]
                 aggregate = robot.new_zeros(batch, NUM_ROBOT_NODES, self.latent)
-                aggregate.index_add_(1, receivers, message)
+                aggregate.index_add_(1, receivers, latents[kind])
                 aggregates.append(aggregate)
             robot = robot + self.node_updates[step](torch.cat([robot, *aggregates], dim=-1))
         return self.decode(robot, latents["cable"])
