@@ -88,16 +88,16 @@ def main() -> None:
         model.config.command_history,
         model.dt,
     )
-    environment = environment_tensors(course, model.config.flat_ground_only).to("cpu", torch.float32).expand(m)
+    environment = environment_tensors(course, model.config.flat_ground_only)
+    environment = environment.to("cpu", torch.float32).expand(m)
     controls = torch.rand(m, steps, 6, generator=torch.Generator().manual_seed(0)) * 2 - 1
     instrument(model)
     fast = not arguments.reference
-    rollout = functools.partial(model.rollout, fast=fast) if _has_fast(model) else model.rollout
+    rollout = functools.partial(model.rollout, fast=fast)
     with torch.no_grad():
         rollout(state, controls, environment)  # warm-up
-        with profile(activities=[ProfilerActivity.CPU]) as profiler:
-            with record_function("rollout"):
-                rollout(state, controls, environment)
+        with profile(activities=[ProfilerActivity.CPU]) as profiler, record_function("rollout"):
+            rollout(state, controls, environment)
     events = profiler.key_averages()
     total = next(e for e in events if e.key == "rollout").cpu_time_total
     by_phase = defaultdict(float)
@@ -117,15 +117,11 @@ def main() -> None:
     print("| phase | ms | share |\n|---|---|---|")
     for phase in PHASES:
         print(f"| {phase} | {by_phase[phase] / 1000:.1f} | {100 * by_phase[phase] / total:.0f} % |")
-    print(f"| other (Python, allocation, glue) | {other / 1000:.1f} | {100 * other / total:.0f} % |")
+    print(
+        f"| other (Python, allocation, glue) | {other / 1000:.1f} | {100 * other / total:.0f} % |"
+    )
     print()
     print(events.table(sort_by="self_cpu_time_total", row_limit=15))
-
-
-def _has_fast(model) -> bool:
-    import inspect
-
-    return "fast" in inspect.signature(model.rollout).parameters
 
 
 if __name__ == "__main__":
