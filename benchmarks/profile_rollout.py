@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import inspect
 from collections import defaultdict
 
 import numpy as np
@@ -24,7 +25,7 @@ from tensegrity_mpc.model.bundled import bundled_model_path
 from tensegrity_mpc.model.checkpoint import load_model
 from tensegrity_mpc.model.dynamics import state_from_history
 from tensegrity_mpc.model.environment import environment_tensors
-from tensegrity_mpc.sim import resting_observations
+from tensegrity_mpc.sim import TensegritySim
 
 PHASES = (
     "contact features",
@@ -49,7 +50,8 @@ def labelled(function, label: str):
 def instrument(model) -> None:
     """Wrap the model's phases in ``record_function`` labels (this process only)."""
     for name in ("_plane_or_box_sphere", "_plane_or_box_capsule", "_surface_contacts"):
-        setattr(graph, name, labelled(getattr(graph, name), "contact features"))
+        if hasattr(graph, name):
+            setattr(graph, name, labelled(getattr(graph, name), "contact features"))
     graph.contact.capsule_capsule = labelled(graph.contact.capsule_capsule, "contact features")
     for normalizer in model.normalizers.values():
         normalizer.forward = labelled(normalizer.forward, "normalisers")
@@ -59,11 +61,13 @@ def instrument(model) -> None:
         module.forward = labelled(module.forward, "encoders")
     # The whole network is "message passing" less its encoders and decoders (nested).
     core.forward = labelled(core.forward, "message passing")
-    core.forward_live = labelled(core.forward_live, "message passing")
+    if hasattr(core, "forward_live"):
+        core.forward_live = labelled(core.forward_live, "message passing")
     for module in (core.velocity_decoder, core.rest_decoder):
         module.forward = labelled(module.forward, "decoders")
     dynamics.build_graph = labelled(dynamics.build_graph, "graph assembly")
-    dynamics.build_live_graph = labelled(dynamics.build_live_graph, "graph assembly")
+    if hasattr(dynamics, "build_live_graph"):
+        dynamics.build_live_graph = labelled(dynamics.build_live_graph, "graph assembly")
     dynamics.rigid_rods = labelled(dynamics.rigid_rods, "post-processing")
 
 
@@ -78,7 +82,9 @@ def main() -> None:
     torch.set_num_threads(arguments.threads)
     model, _ = load_model(bundled_model_path())
     course = load_course(arguments.course)
-    first, second = resting_observations(course, seed=0, face=None)
+    sim = TensegritySim(course, seed=0)
+    first = sim.reset()
+    second = sim.step(np.zeros(6))
     m = arguments.samples
     steps = round(arguments.horizon / model.dt)
     state = state_from_history(
@@ -93,7 +99,9 @@ def main() -> None:
     controls = torch.rand(m, steps, 6, generator=torch.Generator().manual_seed(0)) * 2 - 1
     instrument(model)
     fast = not arguments.reference
-    rollout = functools.partial(model.rollout, fast=fast)
+    # A model without the fast path (code before it existed) is profiled as it is.
+    has_fast = "fast" in inspect.signature(model.rollout).parameters
+    rollout = functools.partial(model.rollout, fast=fast) if has_fast else model.rollout
     with torch.no_grad():
         rollout(state, controls, environment)  # warm-up
         with profile(activities=[ProfilerActivity.CPU]) as profiler, record_function("rollout"):
@@ -109,10 +117,10 @@ def main() -> None:
     by_phase["graph assembly"] -= by_phase["contact features"]
     by_phase["message passing"] -= by_phase["encoders"] + by_phase["decoders"]
     other = total - sum(by_phase.values())
+    path = ("fast" if fast else "reference") if has_fast else "the only (no fast path here)"
     print(
         f"{m} samples x {arguments.horizon:g} s on {arguments.course}, "
-        f"{arguments.threads} threads, {'reference' if not fast else 'fast'} path: "
-        f"{total / 1000:.1f} ms in the profiler"
+        f"{arguments.threads} threads, {path} path: {total / 1000:.1f} ms in the profiler"
     )
     print("| phase | ms | share |\n|---|---|---|")
     for phase in PHASES:

@@ -3,7 +3,8 @@ path side by side, the MuJoCo oracle, the floating-point operations and the frac
 this CPU's peak they reach.
 
 Run: ``.venv/bin/python benchmarks/rollout_speed.py [--model CHECKPOINT] [--samples 128]
-[--threads 2] [--repeats 10] [--course flat_obstacles]`` (default: the bundled model).
+[--threads 2] [--repeats 10] [--course flat_obstacles] [--device cpu|cuda]`` (default:
+the bundled model; on ``cuda`` the GNN runs on the GPU, the oracle stays on the CPU).
 All paths use the same start state, course and random controls. The two GNN paths are
 timed interleaved (reference, fast, reference, ...) so that a machine whose speed drifts
 affects both alike; each figure is the median of ``--repeats``. The FLOPs are those of
@@ -78,13 +79,18 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=10)
     parser.add_argument("--oracle-repeats", type=int, default=3)
+    parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
     arguments = parser.parse_args()
     torch.set_num_threads(arguments.threads)
     if arguments.model is None:
         from tensegrity_mpc.model.bundled import bundled_model_path
 
         arguments.model = bundled_model_path()
+    device = torch.device(arguments.device)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        parser.error("--device cuda: no CUDA device here")
     model, _ = load_model(arguments.model)
+    model = model.to(device)
     course = load_course(arguments.course)
     sim = TensegritySim(course, seed=0)
     previous = sim.reset()
@@ -98,17 +104,22 @@ def main() -> None:
         np.zeros((m, 1, NUM_ACTUATED_CABLES)),
         model.config.command_history,
         sim.params.control_period,
+        device=device,
     )
     environment = environment_tensors(course, model.config.flat_ground_only).to(
-        "cpu", torch.float32
+        device, torch.float32
     )
     environment = environment.expand(m)
     generator = torch.Generator().manual_seed(0)
     controls = torch.rand(m, steps, NUM_ACTUATED_CABLES, generator=generator) * 2 - 1
+    gnn_controls = controls.to(device)
 
     def gnn(fast: bool):
         with torch.inference_mode():
-            return model.rollout(state, controls, environment, fast=fast)
+            prediction = model.rollout(state, gnn_controls, environment, fast=fast)
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+        return prediction
 
     reference_caps, fast_caps = gnn(False).end_caps, gnn(True).end_caps
     times: dict[bool, list[float]] = {False: [], True: []}
@@ -118,7 +129,7 @@ def main() -> None:
     reference_seconds = statistics.median(times[False])
     fast_seconds = statistics.median(times[True])
     flops = {fast: counted_flops(lambda fast=fast: gnn(fast)) for fast in (False, True)}
-    peak, formula = peak_flops(arguments.threads)
+    peak, formula = peak_flops(arguments.threads)  # of the CPU (meaningless for cuda)
 
     oracle = MujocoOracle(course, threads=arguments.threads)
     physics = sim.physics_state()
@@ -135,7 +146,8 @@ def main() -> None:
     )
     print(
         f"{m} samples x {arguments.horizon:g} s ({steps} steps) on {arguments.course}, "
-        f"{arguments.threads} threads, median of {arguments.repeats} ({os.cpu_count()} cores)"
+        f"{arguments.threads} threads, median of {arguments.repeats} ({os.cpu_count()} cores), "
+        f"GNN on {device}"
     )
     difference = float((reference_caps - fast_caps).abs().max())
     print(f"GNN reference path:   {1000 * reference_seconds:8.1f} ms")

@@ -87,7 +87,8 @@ class BatchedDynamics(Protocol):
     ``belief(history)`` turns what was observed into the model's starting state (the GNN:
     end caps, finite-difference velocities, encoders and past commands; the MuJoCo oracle:
     the simulator's full state, by design); ``rollout(belief, controls)`` predicts
-    ``controls`` ``[M, T, 6]`` (one row per control period, in [-1, 1]) from it.
+    ``controls`` ``[M, T, 6]`` (one row per control period, in [-1, 1]) from it. An
+    optional ``device`` attribute says where the controls should be made (default: CPU).
     """
 
     #: Past commands the belief needs (0: none).

@@ -57,14 +57,19 @@ def navigate(
             "from the stored simulator table: model | table."
         ),
     ] = "model",
+    device: Annotated[
+        str, typer.Option(help="Where the GNN runs: cpu or cuda (MuJoCo is on the CPU).")
+    ] = "cpu",
 ) -> None:
     """Run one navigation episode in MuJoCo."""
     from tensegrity_mpc.courses import load_course
+    from tensegrity_mpc.experiments.controllers import check_device
     from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
 
     if controller not in CONTROLLERS:
         raise UserError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")
     settings = mppi_settings(samples, horizon, clearance_penalty, stall_recovery)
+    check_device(device)
     check_output_folder(out)
     limit = load_course(course).time_limit
     limit = limit if time_limit is None else min(limit, time_limit)
@@ -98,6 +103,7 @@ def navigate(
             progress=report,
             primitive_effects=primitive_effects,
             face=face,
+            device=device,
         )
     solve = result["median_solve_ms"]
     typer.echo(

@@ -42,7 +42,9 @@ class NavigationCost:
 
     def reached_goal(self, com: torch.Tensor) -> torch.Tensor:
         """Whether each rollout's CoM ``[M, T, 2]`` comes within the goal radius ``[M]``."""
-        goal = torch.tensor([self.course.goal.x, self.course.goal.y], dtype=com.dtype)
+        goal = torch.tensor(
+            [self.course.goal.x, self.course.goal.y], dtype=com.dtype, device=com.device
+        )
         return ((com - goal).norm(dim=-1) < self.course.goal.radius).any(dim=1)
 
     def left_bounds(self, com: torch.Tensor) -> torch.Tensor:

@@ -62,6 +62,9 @@ class MPPIController(BaseController):
             knot_steps=knot,
             control_cost_weight=settings.control_cost_weight,
             seed=seed,
+            # The samples are drawn where the dynamics runs (a GPU's random stream differs
+            # from the CPU's: the same seed gives another episode there).
+            device=getattr(dynamics, "device", "cpu"),
         )
 
     def reset(self, observation: Observation) -> None:

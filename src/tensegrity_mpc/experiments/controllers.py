@@ -40,6 +40,7 @@ class ControllerContext:
     seed: int
     model_path: Path | None = None
     primitive_effects: str = "model"
+    device: str = "cpu"  # where the GNN runs: cpu or cuda
 
 
 ControllerFactory = Callable[[ControllerContext], Controller]
@@ -64,14 +65,28 @@ def build_controller(
     seed: int,
     settings: MPPISettings,
     primitive_effects: str = "model",
+    device: str = "cpu",
 ) -> Controller:
-    """The controller ``name`` for an episode of ``sim`` on ``course``."""
+    """The controller ``name`` for an episode of ``sim`` on ``course``; the GNN runs on
+    ``device`` (``cpu`` or ``cuda``)."""
     if name not in CONTROLLERS:
         raise UserError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
     if primitive_effects not in PRIMITIVE_EFFECTS:
         raise UserError(f"--primitive-effects must be model or table, got {primitive_effects!r}")
-    context = ControllerContext(course, sim, settings, seed, model_path, primitive_effects)
+    check_device(device)
+    context = ControllerContext(course, sim, settings, seed, model_path, primitive_effects, device)
     return CONTROLLERS[name](context)
+
+
+DEVICES = ("cpu", "cuda")
+
+
+def check_device(device: str) -> None:
+    """``UserError`` unless ``device`` is one of ``DEVICES`` and present here."""
+    if device not in DEVICES:
+        raise UserError(f"--device must be cpu or cuda, got {device!r}")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise UserError("--device cuda: this machine has no CUDA device PyTorch can use")
 
 
 def gnn_checkpoint(context: ControllerContext) -> Path:
@@ -86,7 +101,7 @@ def gnn_mppi(context: ControllerContext) -> MPPIController:
     from tensegrity_mpc.model.dynamics import GNNDynamics
 
     model, _ = load_model(gnn_checkpoint(context))
-    dynamics = GNNDynamics(model, context.course, context.settings.samples)
+    dynamics = GNNDynamics(model, context.course, context.settings.samples, context.device)
     return MPPIController(context.course, dynamics, context.settings, seed=context.seed)
 
 

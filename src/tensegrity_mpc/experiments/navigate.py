@@ -20,7 +20,11 @@ from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.control.settings import MPPISettings
 from tensegrity_mpc.courses import Course, load_course
 from tensegrity_mpc.errors import UserError
-from tensegrity_mpc.experiments.controllers import CONTROLLER_NAMES, build_controller
+from tensegrity_mpc.experiments.controllers import (
+    CONTROLLER_NAMES,
+    build_controller,
+    check_device,
+)
 from tensegrity_mpc.experiments.episode import drive
 from tensegrity_mpc.interfaces import Decision, Observation
 from tensegrity_mpc.io import atomic_output_path, write_json_atomic
@@ -47,14 +51,16 @@ def run_episode(
     primitive_effects: str = "model",
     extra: dict | None = None,
     face: int | None = None,
+    device: str = "cpu",
 ) -> dict:
     """Run one episode; write its results into ``out``; return ``result.json``'s contents
     (``extra`` is added to them). ``result.json`` is written last: it marks a finished run.
     ``face``: the side face the robot starts on (index into ``TensegritySim.faces()``);
-    ``None`` lets the seed choose it."""
+    ``None`` lets the seed choose it. ``device``: where the GNN runs (``cpu``, ``cuda``)."""
     torch.set_num_threads(max(1, torch.get_num_threads()))
     if video_period <= 0:
         raise UserError(f"--video-period must be > 0, got {video_period}")
+    check_device(device)
     course = load_course(course_name)
     settings = settings or MPPISettings()
     cost_map = CostMap.from_course(course, settings.cost_map_resolution, settings.clearance_penalty)
@@ -67,7 +73,7 @@ def run_episode(
         raise UserError(f"--face must be in [0, {len(sim.faces())}), got {face}")
     observation = sim.reset()
     controller = build_controller(
-        controller_name, course, sim, model_path, seed, settings, primitive_effects
+        controller_name, course, sim, model_path, seed, settings, primitive_effects, device
     )
     controller.reset(observation)
     limit = course.time_limit if time_limit is None else min(time_limit, course.time_limit)
@@ -146,6 +152,7 @@ def run_episode(
         "mppi_settings": settings.__dict__,
         "stall_releases": getattr(controller, "releases", 0),
         "primitive_effects": primitive_effects if controller_name.startswith("astar") else None,
+        "device": device,
         "path": path_array[:: max(1, len(path_array) // 2000)].tolist(),
         **(extra or {}),
     }

@@ -298,14 +298,16 @@ class GNNDynamics:
 
     The belief is built from observations only (the last two end-cap observations, the
     latest encoder readings and the model's command history), repeated for every sample.
+    ``device``: where the model runs (``"cpu"`` or ``"cuda"``); predictions stay there.
     """
 
-    def __init__(self, model: GNNModel, course: Course, samples: int) -> None:
-        self.model = model
+    def __init__(self, model: GNNModel, course: Course, samples: int, device: str = "cpu") -> None:
+        self.device = torch.device(device)
+        self.model = model.to(self.device)
         self.command_history = model.config.command_history
         self.control_period = model.dt
         environment = environment_tensors(course, model.config.flat_ground_only)
-        self.environment = environment.to("cpu", torch.float32).expand(samples)
+        self.environment = environment.to(self.device, torch.float32).expand(samples)
         self.samples = samples
 
     def belief(self, history: ObservationHistory) -> RobotState:
@@ -315,7 +317,12 @@ class GNNDynamics:
         rest = np.repeat(observations[-1].rest_lengths[None], self.samples, 0)
         commands = history.command_array()[None].repeat(self.samples, 0)
         return state_from_history(
-            caps, rest, commands, self.model.config.command_history, self.model.dt
+            caps,
+            rest,
+            commands,
+            self.model.config.command_history,
+            self.model.dt,
+            device=self.device,
         )
 
     def rollout(self, belief: RobotState, controls: torch.Tensor) -> Prediction:
