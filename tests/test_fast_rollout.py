@@ -127,3 +127,35 @@ def test_the_oracle_returns_nothing_that_its_next_rollout_overwrites():
     kept = (first.end_caps.clone(), first.rest_lengths.clone())
     oracle.rollout(start, -np.ones((2, 20, 6)))  # the same shape: the buffer is reused
     assert torch.equal(first.end_caps, kept[0]) and torch.equal(first.rest_lengths, kept[1])
+
+
+def test_navigate_refuses_a_device_it_cannot_use(tmp_path):
+    from conftest import run_cli
+
+    bogus = run_cli(
+        "navigate", "--course", "flat", "--controller", "mppi", "--device", "tpu",
+        "--out", str(tmp_path / "a"),
+    )  # fmt: skip
+    assert bogus.returncode == 2 and "--device must be cpu or cuda, got 'tpu'" in bogus.stderr
+    assert not (tmp_path / "a").exists()
+    if not torch.cuda.is_available():
+        cuda = run_cli(
+            "navigate", "--course", "flat", "--controller", "mppi", "--device", "cuda",
+            "--out", str(tmp_path / "b"),
+        )  # fmt: skip
+        assert cuda.returncode == 2 and "no CUDA device" in cuda.stderr
+        assert len(cuda.stderr.strip().splitlines()) == 1
+
+
+def test_the_gnn_dynamics_runs_where_it_is_told(model):
+    from tensegrity_mpc.interfaces import Observation, ObservationHistory
+    from tensegrity_mpc.model.dynamics import GNNDynamics
+
+    course = load_course("flat")
+    dynamics = GNNDynamics(model, course, samples=2, device="cpu")
+    first, _ = resting_observations(course, 0, 0)
+    history = ObservationHistory(dynamics.command_history)
+    history.reset(Observation(0.0, first.end_caps, first.rest_lengths))
+    with torch.no_grad():
+        prediction = dynamics.rollout(dynamics.belief(history), torch.zeros(2, 20, 6))
+    assert prediction.end_caps.device.type == "cpu" == dynamics.device.type
