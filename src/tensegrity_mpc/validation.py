@@ -7,13 +7,18 @@ and the problem, and is raised as ``UserError`` without the pydantic traceback.
 from __future__ import annotations
 
 import tomllib
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, Field, ValidationError
 
 from tensegrity_mpc.errors import UserError
 
 ModelType = TypeVar("ModelType", bound=BaseModel)
+
+#: Seeds are 32-bit: what numpy, torch and MuJoCo all take (negative or larger ones crashed
+#: deep inside them).
+SEED_LIMIT = 2**32
+Seed = Annotated[int, Field(ge=0, lt=SEED_LIMIT, description="0 <= seed < 2**32")]
 
 
 def describe_validation_error(error: ValidationError) -> str:
@@ -55,3 +60,15 @@ def known_names(values: tuple[str, ...], known, what: str) -> tuple[str, ...]:
     if unknown:
         raise ValueError(f"unknown {what} {', '.join(unknown)}; known: {', '.join(known)}")
     return values
+
+
+def require_file(path, label: str) -> None:
+    """``UserError`` naming ``label`` (e.g. ``training config cfg.toml``) unless ``path``
+    is a file: a folder is called a folder, not a missing file."""
+    from pathlib import Path
+
+    path = Path(path)
+    if path.is_dir():
+        raise UserError(f"{label}: a folder, not a file")
+    if not path.is_file():
+        raise UserError(f"{label}: no such file")

@@ -29,6 +29,7 @@ RayAddressOption = Annotated[
     typer.Option(help="An existing Ray cluster (e.g. auto, ray://HEAD:10001)."),
 ]
 RetriesOption = Annotated[int, typer.Option(help="Re-runs of a task whose Ray worker died.", min=0)]
+SEED_MAX = 2**32 - 1  # seeds are 32-bit (validation.SEED_LIMIT)
 CourseArgument = Annotated[str, typer.Argument(help="A bundled course name or a course TOML path.")]
 
 # The MPPI options of navigate and collect: control.settings.MPPIOptions, whose defaults
@@ -113,10 +114,23 @@ def user_errors_as_one_line(function: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def check_writable_file(path: Path) -> None:
+    """Refuse, before any work, an output file that could not be written."""
     if path.exists() and path.is_dir():
         raise UserError(f"{path} is a folder, not a file")
+    check_output_folder(path.parent if str(path.parent) else Path("."))
 
 
 def check_output_folder(path: Path) -> None:
+    """Refuse, before any work, an output folder that could not be created or written:
+    a file in its place or on its way, or a folder this process may not write in."""
+    import os
+
     if path.exists() and not path.is_dir():
         raise UserError(f"output folder {path} is a file")
+    existing = path
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UserError(f"output folder {path} cannot be created: {existing} is a file")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise UserError(f"output folder {path} cannot be written: no permission in {existing}")

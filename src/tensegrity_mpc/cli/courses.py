@@ -8,7 +8,12 @@ from typing import Annotated
 import typer
 
 from tensegrity_mpc.cli.app import courses_app
-from tensegrity_mpc.cli.common import CourseArgument, check_writable_file, user_errors_as_one_line
+from tensegrity_mpc.cli.common import (
+    SEED_MAX,
+    CourseArgument,
+    check_writable_file,
+    user_errors_as_one_line,
+)
 
 
 @courses_app.command("list")
@@ -30,7 +35,9 @@ def courses_show(
     out: Annotated[
         Path | None, typer.Option(help="PNG to write; default: COURSE-NAME.png here.")
     ] = None,
-    variant_seed: Annotated[int, typer.Option(help="Seed of a NAME_random variant.")] = 0,
+    variant_seed: Annotated[
+        int, typer.Option(help="Seed of a NAME_random variant.", min=0, max=SEED_MAX)
+    ] = 0,
 ) -> None:
     """Summarise a course and write a top-down picture of it."""
     from tensegrity_mpc.courses import load_course
@@ -40,6 +47,9 @@ def courses_show(
     from tensegrity_mpc.sim.rest_poses import resting_dimensions
 
     loaded = load_course(course, variant_seed=variant_seed)
+    # The course name is a plain word (courses.schema.NAME_PATTERN): the file stays here.
+    path = out if out is not None else Path(f"{loaded.name}.png")
+    check_writable_file(path)
     _, width, height = resting_dimensions(RobotParameters())
     for line in summarize_course(loaded).lines(robot_width=width, robot_height=height):
         typer.echo(line)
@@ -48,7 +58,5 @@ def courses_show(
             f"  box {box.name} ({box.kind}): centre {tuple(round(v, 3) for v in box.center)} m,"
             f" half size {tuple(round(v, 3) for v in box.half_size)} m, euler {box.euler} deg"
         )
-    path = out if out is not None else Path(f"{loaded.name}.png")
-    check_writable_file(path)
     save_course_picture(loaded, path)
     typer.echo(f"picture written to {path}")

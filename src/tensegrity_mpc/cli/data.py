@@ -10,12 +10,14 @@ import typer
 from tensegrity_mpc.cli.app import app
 from tensegrity_mpc.cli.common import (
     MPPI_DEFAULTS,
+    SEED_MAX,
     ClearancePenaltyOption,
     HorizonOption,
     RayAddressOption,
     RetriesOption,
     SamplesOption,
     StallRecoveryOption,
+    check_output_folder,
     mppi_options,
     parallel_settings,
     user_errors_as_one_line,
@@ -44,7 +46,7 @@ def collect(
     clearance_penalty: ClearancePenaltyOption = MPPI_DEFAULTS.clearance_penalty,
     stall_recovery: StallRecoveryOption = MPPI_DEFAULTS.stall_recovery,
     episodes: Annotated[int, typer.Option(help="Number of episodes.")] = 10,
-    seed: Annotated[int, typer.Option(help="Dataset seed.")] = 0,
+    seed: Annotated[int, typer.Option(help="Dataset seed.", min=0, max=SEED_MAX)] = 0,
     duration: Annotated[float, typer.Option(help="Seconds simulated per episode.")] = 60.0,
     end_cap_noise: Annotated[float, typer.Option(help="Observation noise std (m).")] = 0.0,
     rest_length_noise: Annotated[float, typer.Option(help="Encoder noise std (m).")] = 0.0,
@@ -73,6 +75,7 @@ def collect(
     if end_cap_noise < 0 or rest_length_noise < 0:
         raise UserError("noise standard deviations must be >= 0")
     options = mppi_options(samples, horizon, clearance_penalty, stall_recovery)
+    check_output_folder(out)
     settings = CollectionSettings(
         controller=controller,
         model=str(model) if model else None,

@@ -13,6 +13,7 @@ from tensegrity_mpc.cli.common import (
     RayAddressOption,
     RetriesOption,
     WorkersOption,
+    check_output_folder,
     invocation,
     parallel_settings,
     user_errors_as_one_line,
@@ -39,6 +40,7 @@ def experiment(
     from tensegrity_mpc.experiments.grid import load_experiment_config, run_experiment
 
     load_experiment_config(config)  # refuse a bad config before anything starts
+    check_output_folder(out)
     with progress_bar(
         "trials", None, {"last": ""}, log_every=1, log_template="{completed:g} done {last}"
     ) as bar:
@@ -93,6 +95,8 @@ def report(
     """Write Table I (Markdown, CSV; 95 % intervals), the figures and a summary page."""
     from tensegrity_mpc.report.build import write_report
 
+    if out is not None:
+        check_output_folder(out)
     written = write_report(runs, ablation, out, copy_videos)
     folder = out if out is not None else runs[0] / "report"
     table = folder / "table1.md"
@@ -115,6 +119,7 @@ def loop(
     from tensegrity_mpc.experiments.loop import load_loop_config, run_loop
 
     load_loop_config(config)
+    check_output_folder(out)
     status = run_loop(
         config,
         out,

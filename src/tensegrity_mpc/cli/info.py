@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from tensegrity_mpc.cli.app import app
-from tensegrity_mpc.cli.common import check_output_folder, user_errors_as_one_line
+from tensegrity_mpc.cli.common import SEED_MAX, check_output_folder, user_errors_as_one_line
 
 
 @app.command()
@@ -16,7 +16,9 @@ from tensegrity_mpc.cli.common import check_output_folder, user_errors_as_one_li
 def demo(
     course: Annotated[str, typer.Option(help="Course name or TOML path.")] = "flat_obstacles",
     seconds: Annotated[float, typer.Option(help="Simulated time (s).", min=0.1)] = 12.0,
-    seed: Annotated[int, typer.Option(help="Seed: resting face and commands.")] = 0,
+    seed: Annotated[
+        int, typer.Option(help="Seed: resting face and commands.", min=0, max=SEED_MAX)
+    ] = 0,
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("outputs/demo"),
     fps: Annotated[int, typer.Option(help="Video frames per second.", min=1, max=100)] = 25,
 ) -> None:

@@ -10,6 +10,7 @@ import typer
 
 from tensegrity_mpc.cli.app import app
 from tensegrity_mpc.cli.common import (
+    SEED_MAX,
     check_output_folder,
     check_writable_file,
     user_errors_as_one_line,
@@ -28,7 +29,9 @@ def train(
         str | None, typer.Option(help="flat_ground, edges_only, distances_only or full.")
     ] = None,
     steps: Annotated[int | None, typer.Option(help="Override the config's steps.", min=1)] = None,
-    seed: Annotated[int | None, typer.Option(help="Override the config's seed.")] = None,
+    seed: Annotated[
+        int | None, typer.Option(help="Override the config's seed.", min=0, max=SEED_MAX)
+    ] = None,
     resume: Annotated[bool, typer.Option(help="Continue the run in --out.")] = False,
     skip_corrupt: Annotated[bool, typer.Option(help="Skip corrupt episodes.")] = False,
     initial: Annotated[
@@ -41,6 +44,7 @@ def train(
     from tensegrity_mpc.model.train import train as run_training
 
     train_config = load_train_config(config, variant=variant, steps=steps, seed=seed)
+    check_output_folder(out)
     with progress_bar(
         "training",
         train_config.steps,
@@ -82,7 +86,9 @@ def evaluate_model(
     out: Annotated[Path, typer.Option(help="Folder for JSON, CSV, plot and table.")],
     starts: Annotated[int, typer.Option(help="Start states per trajectory.", min=1)] = 10,
     horizon: Annotated[float, typer.Option(help="Rollout horizon (s).", min=0.01)] = 2.0,
-    seed: Annotated[int, typer.Option(help="Seed of the start-state draw.")] = 0,
+    seed: Annotated[
+        int, typer.Option(help="Seed of the start-state draw.", min=0, max=SEED_MAX)
+    ] = 0,
     skip_corrupt: Annotated[bool, typer.Option(help="Skip corrupt episodes.")] = False,
 ) -> None:
     """The paper's e_pos / e_rot of one or more models on held-out trajectories."""

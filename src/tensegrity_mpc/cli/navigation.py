@@ -10,6 +10,7 @@ import typer
 from tensegrity_mpc.cli.app import app
 from tensegrity_mpc.cli.common import (
     MPPI_DEFAULTS,
+    SEED_MAX,
     ClearancePenaltyOption,
     HorizonOption,
     SamplesOption,
@@ -33,7 +34,7 @@ def navigate(
     ],
     out: Annotated[Path, typer.Option(help="Folder for result.json, path.png, episode.mp4.")],
     model: Annotated[Path | None, typer.Option(help="GNN checkpoint; default: bundled.")] = None,
-    seed: Annotated[int, typer.Option(help="Episode seed.")] = 0,
+    seed: Annotated[int, typer.Option(help="Episode seed.", min=0, max=SEED_MAX)] = 0,
     face: Annotated[
         int | None,
         typer.Option(help="Side face to start on, 0-5 (default: the seed chooses)."),

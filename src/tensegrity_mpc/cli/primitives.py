@@ -9,7 +9,7 @@ import numpy as np
 import typer
 
 from tensegrity_mpc.cli.app import primitives_app
-from tensegrity_mpc.cli.common import check_writable_file, user_errors_as_one_line
+from tensegrity_mpc.cli.common import SEED_MAX, check_writable_file, user_errors_as_one_line
 from tensegrity_mpc.cli.progress import progress_bar
 from tensegrity_mpc.errors import UserError
 
@@ -58,7 +58,7 @@ def primitives_video(
     course: Annotated[str, typer.Option(help="Course name or TOML path.")] = "flat",
     face: Annotated[int, typer.Option(help="Resting face index (0-5).", min=0, max=5)] = 0,
     repeat: Annotated[int, typer.Option(help="Times to run it in a row.", min=1)] = 3,
-    seed: Annotated[int, typer.Option(help="Simulation seed.")] = 0,
+    seed: Annotated[int, typer.Option(help="Simulation seed.", min=0, max=SEED_MAX)] = 0,
     out: Annotated[Path | None, typer.Option(help="MP4 to write; default: NAME.mp4.")] = None,
 ) -> None:
     """Render a primitive, run a few times in a row from a resting face, to MP4."""
@@ -82,7 +82,7 @@ def primitives_video(
 @primitives_app.command("search")
 @user_errors_as_one_line
 def primitives_search(
-    seed: Annotated[int, typer.Option(help="Search seed.")] = 0,
+    seed: Annotated[int, typer.Option(help="Search seed.", min=0, max=SEED_MAX)] = 0,
     generations: Annotated[int, typer.Option(help="CMA-ES generations.", min=1)] = 20,
     population: Annotated[int, typer.Option(help="CMA-ES population.", min=2)] = 10,
     out: Annotated[Path, typer.Option(help="Gait TOML file to write.")] = Path("gaits.toml"),

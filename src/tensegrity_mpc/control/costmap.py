@@ -35,6 +35,10 @@ if TYPE_CHECKING:
 #: whose CoM is on a free cell does not overlap a wall when its axis is across it.
 FOOTPRINT_RADIUS = 0.16
 CLEARANCE_SCALE = 0.1  # m
+#: The largest grid built: 2,000,000 cells (28 m x 28 m at 2 cm) peaked at about 0.7 GB
+#: while building (measured); a larger one is refused with its size rather than risk
+#: exhausting memory (bounds of +-1000 m at 2 cm would need 10^10 cells).
+MAX_CELLS = 2_000_000
 NEIGHBOURS = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dy, dx) != (0, 0)]
 
 
@@ -61,6 +65,12 @@ class CostMap:
         xmin, xmax, ymin, ymax = course.bounds
         nx = math.floor((xmax - xmin) / resolution) + 1
         ny = math.floor((ymax - ymin) / resolution) + 1
+        if nx * ny > MAX_CELLS:
+            raise UserError(
+                f"course {course.name}: its cost map would have {nx * ny:,} cells ({nx} x {ny} "
+                f"at {resolution:g} m), more than the {MAX_CELLS:,} allowed (about 0.7 GB); "
+                "shrink the bounds"
+            )
         xs = xmin + resolution * np.arange(nx)
         ys = ymin + resolution * np.arange(ny)
         blocked = np.zeros((ny, nx), dtype=bool)

@@ -8,7 +8,7 @@ from pathlib import Path
 from tensegrity_mpc.courses.schema import Course
 from tensegrity_mpc.courses.variants import RANDOMIZED_BASES, VARIANT_SUFFIX, randomize_course
 from tensegrity_mpc.errors import UserError
-from tensegrity_mpc.validation import describe_validation_error, parse_toml_model
+from tensegrity_mpc.validation import describe_validation_error, parse_toml_model, require_file
 
 __all__ = ["describe_validation_error", "known_course_names", "load_course", "parse_course"]
 
@@ -51,8 +51,7 @@ def load_course(name_or_path: str | Path, variant_seed: int = 0) -> Course:
         raise UserError(
             f"unknown course {text_name!r}; known courses: {', '.join(known_course_names())}"
         )
-    if not path.is_file():
-        raise UserError(f"course file {path}: no such file")
+    require_file(path, f"course file {path}")
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as error:

@@ -2,40 +2,64 @@
 
 Lengths in metres; ``start.heading`` in radians; box ``euler`` angles in degrees (the
 unit people write), MuJoCo's default ``xyz`` intrinsic convention.
+
+Limits (each refused with the limit named; ``tensegrity-mpc`` states them in its README):
+every number finite; names a plain word (``NAME_PATTERN``: letters, digits, ``_ . -``, at
+most 64 characters), since names become file and MJCF names; coordinates within
+``COORDINATE_LIMIT`` of the origin; box half sizes within (0, ``COORDINATE_LIMIT``];
+``time_limit`` within (0, ``TIME_LIMIT_MAX``]; at most ``MAX_BOXES`` boxes.
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 BoxKind = Literal["wall", "ramp", "ceiling", "floor"]
 
+#: Names become file names (pictures, run folders) and MJCF names: a plain word only, so
+#: that no name can climb out of a folder (no ``/``, ``\``, leading dot) or break the XML.
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$"
+COORDINATE_LIMIT = 100.0  # m: every coordinate and half size (a course is a few metres)
+TIME_LIMIT_MAX = 86400.0  # s: one day of simulated time
+GOAL_RADIUS_MAX = 10.0  # m
+MAX_BOXES = 100  # the GNN tests every robot node against every box at every step
+HEADING_LIMIT = 2 * np.pi  # rad
+EULER_LIMIT = 360.0  # degrees
+
+Coordinate = Annotated[float, Field(ge=-COORDINATE_LIMIT, le=COORDINATE_LIMIT)]
+Name = Annotated[str, Field(pattern=NAME_PATTERN)]
+
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan=False: NaN and infinities are refused wherever a number is read.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Start(_Strict):
-    x: float
-    y: float
-    heading: float = Field(description="rad, direction the robot rolls towards")
+    x: Coordinate
+    y: Coordinate
+    heading: float = Field(
+        ge=-HEADING_LIMIT, le=HEADING_LIMIT, description="rad, direction the robot rolls towards"
+    )
 
 
 class Goal(_Strict):
-    x: float
-    y: float
-    radius: float = Field(gt=0.0, description="m; success when the CoM is within it")
+    x: Coordinate
+    y: Coordinate
+    radius: float = Field(
+        gt=0.0, le=GOAL_RADIUS_MAX, description="m; success when the CoM is within it"
+    )
 
 
 class Box(_Strict):
     """A static box obstacle or surface."""
 
-    name: str = Field(min_length=1)
+    name: Name
     kind: BoxKind
-    center: tuple[float, float, float]
+    center: tuple[Coordinate, Coordinate, Coordinate]
     half_size: tuple[float, float, float]
     euler: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
@@ -44,6 +68,15 @@ class Box(_Strict):
     def _positive_half_size(cls, value: tuple[float, float, float]) -> tuple[float, ...]:
         if any(v <= 0.0 for v in value):
             raise ValueError("every half_size must be > 0")
+        if any(v > COORDINATE_LIMIT for v in value):
+            raise ValueError(f"every half_size must be <= {COORDINATE_LIMIT:g} m")
+        return value
+
+    @field_validator("euler")
+    @classmethod
+    def _sane_angles(cls, value: tuple[float, float, float]) -> tuple[float, ...]:
+        if any(abs(v) > EULER_LIMIT for v in value):
+            raise ValueError(f"every euler angle must be within +-{EULER_LIMIT:g} degrees")
         return value
 
     def rotation(self) -> np.ndarray:
@@ -97,13 +130,15 @@ def euler_xyz_to_matrix(angles: np.ndarray) -> np.ndarray:
 class Course(_Strict):
     """A navigation course: bounds, start pose, goal and static boxes."""
 
-    name: str = Field(min_length=1)
-    description: str = ""
-    time_limit: float = Field(gt=0.0, description="s")
-    bounds: tuple[float, float, float, float] = Field(description="xmin, xmax, ymin, ymax (m)")
+    name: Name
+    description: str = Field("", max_length=1000)
+    time_limit: float = Field(gt=0.0, le=TIME_LIMIT_MAX, description="s")
+    bounds: tuple[Coordinate, Coordinate, Coordinate, Coordinate] = Field(
+        description="xmin, xmax, ymin, ymax (m)"
+    )
     start: Start
     goal: Goal
-    boxes: tuple[Box, ...] = ()
+    boxes: tuple[Box, ...] = Field((), max_length=MAX_BOXES)
     training: bool = Field(default=True, description="may be used to collect training data")
 
     @field_validator("bounds")

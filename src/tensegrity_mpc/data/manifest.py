@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from tensegrity_mpc.control.settings import prefixed_mppi_options
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.io import write_json_atomic
-from tensegrity_mpc.validation import describe_validation_error
+from tensegrity_mpc.validation import Seed, describe_validation_error
 
 MANIFEST_NAME = "manifest.json"
 DATASET_FORMAT = "tensegrity-mpc/trajectories"
@@ -54,7 +54,7 @@ class CollectionSettings(prefixed_mppi_options("mppi_")):
     model: str | None = None
     courses: list[str]
     episodes: int = Field(gt=0)
-    seed: int
+    seed: Seed
     episode_duration: float = Field(gt=0.0, description="s")
     end_cap_noise: float = Field(ge=0.0, description="m")
     rest_length_noise: float = Field(ge=0.0, description="m")

@@ -33,7 +33,7 @@ from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
 from tensegrity_mpc.io import write_text_atomic
 from tensegrity_mpc.parallel import ParallelSettings, run_tasks
 from tensegrity_mpc.robot import RobotParameters
-from tensegrity_mpc.validation import known_names, parse_toml_model
+from tensegrity_mpc.validation import SEED_LIMIT, Seed, known_names, parse_toml_model, require_file
 
 ASTAR = ("astar-wavefront", "astar-reverse")
 ASTAR_COURSES = ("flat_obstacles", "incline")  # as in the paper
@@ -65,7 +65,7 @@ class ExperimentConfig(MPPIOptions):
     iterations: tuple[int, ...] | None = Field(
         None, description="which loop iterations (default: every trained one)"
     )
-    seed: int = Field(0, description="trial k runs with seed + k")
+    seed: Seed = Field(0, description="trial k runs with seed + k")
     videos: bool = Field(
         False, description="record trial 0 of each course and controller (last model) as MP4"
     )
@@ -93,6 +93,8 @@ class ExperimentConfig(MPPIOptions):
             raise ValueError("give either model or loop, not both")
         if self.iterations is not None and self.loop is None:
             raise ValueError("iterations needs a loop run folder (loop = ...)")
+        if self.seed + self.trials > SEED_LIMIT:
+            raise ValueError("seed + trials must be <= 2**32 (trial k runs with seed + k)")
         return self
 
     def cells(self) -> list[tuple[str, str]]:
@@ -105,8 +107,7 @@ class ExperimentConfig(MPPIOptions):
 
 
 def load_experiment_config(path: Path) -> tuple[ExperimentConfig, str]:
-    if not path.is_file():
-        raise UserError(f"experiment config {path}: no such file")
+    require_file(path, f"experiment config {path}")
     text = path.read_text(encoding="utf-8")
     config = parse_toml_model(ExperimentConfig, text, f"experiment config {path}")
     for course in config.courses:
@@ -120,8 +121,7 @@ def model_iterations(config: ExperimentConfig, path: Path) -> dict[str, Path | N
     if config.loop is None:
         if config.model is None:
             return {"bundled": None}
-        if not Path(config.model).is_file():
-            raise UserError(f"experiment config {path}: model {config.model}: no such file")
+        require_file(config.model, f"experiment config {path}: model {config.model}")
         return {"model": Path(config.model).resolve()}
     loop = Path(config.loop)
     status_path = loop / "loop.json"

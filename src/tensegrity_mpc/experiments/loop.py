@@ -28,7 +28,7 @@ from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.io import write_json_atomic, write_text_atomic
 from tensegrity_mpc.model.config import TrainConfig, load_train_config
 from tensegrity_mpc.parallel import ParallelSettings, parallel_session
-from tensegrity_mpc.validation import known_names, parse_toml_model
+from tensegrity_mpc.validation import Seed, known_names, parse_toml_model, require_file
 
 LOOP_CONTROLLERS = ("hybrid", "mppi")
 
@@ -55,7 +55,7 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
     controller_episodes: int = Field(20, ge=1, description="per controller, iterations >= 1")
     controllers: tuple[str, ...] = LOOP_CONTROLLERS
     duration: float = Field(60.0, gt=0.0, description="s per episode")
-    seed: int = 0
+    seed: Seed = 0
     training_config: str = Field(description="training config TOML (path)")
     fine_tune: bool = Field(False, description="start each retraining from the last model")
     heldout: str = Field(description="held-out dataset folder, the same for every iteration")
@@ -123,8 +123,7 @@ def navigation_runners() -> dict[str, EpisodeRunner]:
 
 
 def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
-    if not path.is_file():
-        raise UserError(f"loop config {path}: no such file")
+    require_file(path, f"loop config {path}")
     text = path.read_text(encoding="utf-8")
     config = parse_toml_model(LoopConfig, text, f"loop config {path}")
     for course in config.courses:

@@ -6,11 +6,17 @@ A checkpoint (``torch.save`` of a dict, written atomically) holds ``format``,
 (its state), ``step``, ``best`` (validation metric and step), ``history`` (logged
 metrics), ``datasets`` (each dataset folder's manifest: provenance) and ``provenance``
 (package version, git commit).
+
+Trust model: a checkpoint is data, not code. It is read with ``torch.load(...,
+weights_only=True)``, which unpickles tensors and plain containers (dict, list, str,
+numbers) only; a file that asks for any other Python object is refused before anything in
+it runs.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import pickle
 from pathlib import Path
 from typing import Any
 
@@ -36,10 +42,18 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
 def read_checkpoint(path: Path | str) -> dict[str, Any]:
     """The checkpoint's contents; one-line ``UserError`` when missing or corrupt."""
     path = Path(path)
+    if path.is_dir():
+        raise UserError(f"checkpoint {path}: a folder, not a checkpoint file")
     if not path.is_file():
         raise UserError(f"checkpoint {path}: no such file")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
+        # weights_only: tensors and plain data only; a pickled object is refused unrun.
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError:
+        raise UserError(
+            f"checkpoint {path}: refused: it holds Python objects other than tensors and "
+            "plain data (a checkpoint is never run as code)"
+        ) from None
     except Exception as error:  # torch raises many kinds for a damaged file
         raise UserError(f"checkpoint {path}: unreadable ({type(error).__name__})") from None
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:

@@ -6,9 +6,8 @@ from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.model.graph import GraphSettings
-from tensegrity_mpc.validation import parse_toml, validate
+from tensegrity_mpc.validation import Seed, parse_toml, require_file, validate
 
 
 class _Strict(BaseModel):
@@ -66,7 +65,7 @@ class TrainConfig(_Strict):
 
     model: ModelConfig = ModelConfig()
     variant: str | None = Field(None, description="one of VARIANTS; sets the contact flags")
-    seed: int = 0
+    seed: Seed = 0
     steps: int = Field(3000, ge=1, description="optimiser steps")
     batch_size: int = Field(32, ge=1)
     learning_rate: float = Field(1e-3, gt=0.0)
@@ -108,8 +107,7 @@ def load_train_config(path: Path | str | None, **overrides) -> TrainConfig:
     label = f"training config {path or '(defaults)'}"
     if path is not None:
         path = Path(path)
-        if not path.is_file():
-            raise UserError(f"training config {path}: no such file")
+        require_file(path, f"training config {path}")
         data = parse_toml(path.read_text(encoding="utf-8"), label)
     data.update({key: value for key, value in overrides.items() if value is not None})
     return validate(TrainConfig, data, label)

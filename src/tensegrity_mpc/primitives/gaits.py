@@ -18,7 +18,7 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, Field
 
 from tensegrity_mpc.errors import UserError
-from tensegrity_mpc.validation import parse_toml_model
+from tensegrity_mpc.validation import parse_toml_model, require_file
 
 #: Names of the primitives, in a fixed order.
 NAMES: tuple[str, ...] = ("roll_forward", "roll_backward", "cw", "ccw")
@@ -84,8 +84,7 @@ def load_gait_library(path: Path | str | None = None) -> GaitLibrary:
         text = resources.files("tensegrity_mpc.primitives.data").joinpath("gaits.toml").read_text()
         return parse_gait_library(text, "<bundled gaits.toml>")
     path = Path(path)
-    if not path.is_file():
-        raise UserError(f"gait file {path}: no such file")
+    require_file(path, f"gait file {path}")
     return parse_gait_library(path.read_text(encoding="utf-8"), str(path))
 
 

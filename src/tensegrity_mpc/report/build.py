@@ -35,6 +35,7 @@ from tensegrity_mpc.report.table import (
     result_iteration,
     table_rows,
 )
+from tensegrity_mpc.validation import require_file
 
 
 def _read_json(path: Path, what: str) -> dict:
@@ -115,8 +116,8 @@ def write_report(
         loops = [run for run in runs if run not in experiments]
         if loops:
             raise UserError(f"run folder {loops[0]}: a loop run is reported alone")
-    if ablation is not None and not ablation.is_file():
-        raise UserError(f"ablation evaluation {ablation}: no such file")
+    if ablation is not None:
+        require_file(ablation, f"ablation evaluation {ablation}")
     report = out if out is not None else runs[0] / "report"
     if report.exists() and not report.is_dir():
         raise UserError(f"report folder {report} is a file")
