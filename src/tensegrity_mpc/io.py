@@ -51,3 +51,21 @@ def write_text_atomic(path: Path | str, text: str) -> None:
 def write_json_atomic(path: Path | str, data: Any) -> None:
     """Write ``data`` as indented JSON to ``path`` atomically."""
     write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def read_json_record(path: Path) -> dict | None:
+    """The JSON object in ``path``, or ``None`` when the file is damaged (truncated, not
+    UTF-8, not JSON, not an object): for files a crash may have left half-written."""
+    try:
+        value = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    return value if isinstance(value, dict) else None
+
+
+def set_aside(path: Path) -> Path:
+    """Rename a damaged file to ``NAME.damaged`` (kept for inspection, out of the way);
+    returns the new path."""
+    target = Path(path).with_name(Path(path).name + ".damaged")
+    os.replace(path, target)
+    return target

@@ -63,6 +63,7 @@ def experiment(
             parallel_settings(workers, ray_address, retries),
             progress=report,
             command=invocation(),
+            warn=lambda message: typer.echo(f"warning: {message}", err=True),
         )
     elsewhere = grid_size - len(results)
     typer.echo(
@@ -97,7 +98,9 @@ def report(
 
     if out is not None:
         check_output_folder(out)
-    written = write_report(runs, ablation, out, copy_videos)
+    written = write_report(
+        runs, ablation, out, copy_videos, warn=lambda line: typer.echo(f"warning: {line}", err=True)
+    )
     folder = out if out is not None else runs[0] / "report"
     table = folder / "table1.md"
     if table.exists():

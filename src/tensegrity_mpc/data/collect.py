@@ -95,6 +95,10 @@ def _run_primitives_controller(
         sim.step(command)
         recorder.record_state()
         x, y = sim.true_end_caps().mean(axis=0)[:2]
+        # A diverged simulation (MuJoCo reset it) ends the episode: what follows is not it.
+        if sim.unstable:
+            recorder.drop_unfinished_step()
+            return False
         return recorder.steps < steps and sim.course.inside_bounds(x, y)
 
     going = True
@@ -176,7 +180,9 @@ def validate_settings(
         raise UserError(f"output {out} is a file, not a dataset folder")
     if out.is_dir() and (out / MANIFEST_NAME).exists():
         manifest = read_manifest(out)
-        if manifest.settings != settings:
+        # A manifest that lists no episode (a collection stopped before its first) holds
+        # nothing: the folder is free for any settings.
+        if manifest.settings != settings and manifest.episodes:
             old, new = manifest.settings.model_dump(), settings.model_dump()
             differing = [key for key in new if old.get(key) != new[key]]
             raise UserError(
@@ -189,7 +195,9 @@ def validate_settings(
 
 def _prepare_folder(out: Path, settings: CollectionSettings) -> DatasetManifest:
     if (out / MANIFEST_NAME).exists():
-        return read_manifest(out)
+        manifest = read_manifest(out)
+        if manifest.episodes or manifest.settings == settings:
+            return manifest
     out.mkdir(parents=True, exist_ok=True)
     manifest = DatasetManifest(settings=settings, provenance=provenance(RobotParameters()))
     write_manifest(out, manifest)

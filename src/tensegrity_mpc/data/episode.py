@@ -165,6 +165,18 @@ class EpisodeRecorder:
     def steps(self) -> int:
         return len(self._commands)
 
+    def drop_unfinished_step(self) -> None:
+        """Forget the last command if no state was recorded after it, and else the last
+        command and its state: for a step whose simulation diverged."""
+        if not self._commands:
+            return
+        samples = len(next(iter(self._samples.values())))
+        if samples > len(self._commands):  # the state after the last command is recorded
+            for values in self._samples.values():
+                values.pop()
+        self._commands.pop()
+        self._modes.pop()
+
     def episode(self) -> Episode:
         arrays = {key: np.stack(values) for key, values in self._samples.items()}
         arrays["commands"] = np.array(self._commands, dtype=float).reshape(-1, NUM_ACTUATED_CABLES)

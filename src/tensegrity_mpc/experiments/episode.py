@@ -15,12 +15,13 @@ from tensegrity_mpc.interfaces import Controller, Decision, Observation
 from tensegrity_mpc.sim import TensegritySim
 
 GOAL_REACHED, LEFT_BOUNDS, TIME_LIMIT = "goal reached", "left the bounds", "time limit"
+UNSTABLE = "simulation unstable"  # MuJoCo diverged (and reset itself): not a real failure
 
 
 @dataclass(frozen=True)
 class EpisodeEnd:
-    """How an episode ended: ``reason`` is ``GOAL_REACHED``, ``LEFT_BOUNDS`` or
-    ``TIME_LIMIT``; ``observation`` is the last one."""
+    """How an episode ended: ``reason`` is ``GOAL_REACHED``, ``LEFT_BOUNDS``,
+    ``TIME_LIMIT`` or ``UNSTABLE``; ``observation`` is the last one."""
 
     success: bool
     reason: str
@@ -41,14 +42,16 @@ def drive(
 
     Each decision's commands are executed one control period at a time; after each, the
     controller observes, then the episode ends if the CoM is within the goal radius, or
-    outside the course's bounds, or ``time_up()``. ``on_decision(decision)`` runs as soon
-    as a decision is made, ``before_step(command, decision)`` and
-    ``after_step(observation, command, decision)`` run around every period (recording),
-    ``after_decision(decision)`` once its commands are spent (progress), except when the
-    robot left the bounds.
+    outside the course's bounds, or ``time_up()``; at once if the simulation diverged.
+    ``on_decision(decision)`` runs as soon as a decision is made,
+    ``before_step(command, decision)`` and ``after_step(observation, command, decision)``
+    around every period (recording), ``after_decision(decision)`` once its commands are
+    spent (progress), except when the robot left the bounds.
     """
     course = sim.course
     goal = np.array([course.goal.x, course.goal.y])
+    if sim.unstable:  # diverged while settling at the start
+        return EpisodeEnd(False, UNSTABLE, observation)
     while not time_up():
         decision = controller.next_commands(observation)
         if on_decision is not None:
@@ -58,6 +61,8 @@ def drive(
             if before_step is not None:
                 before_step(command, decision)
             observation = sim.step(command)
+            if sim.unstable:
+                return EpisodeEnd(False, UNSTABLE, observation)
             controller.observe(observation, command)
             if after_step is not None:
                 after_step(observation, command, decision)

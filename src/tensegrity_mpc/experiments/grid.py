@@ -30,7 +30,7 @@ from tensegrity_mpc.control.settings import MPPIOptions, MPPISettings
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
-from tensegrity_mpc.io import write_text_atomic
+from tensegrity_mpc.io import read_json_record, set_aside, write_text_atomic
 from tensegrity_mpc.parallel import ParallelSettings, run_tasks
 from tensegrity_mpc.robot import RobotParameters
 from tensegrity_mpc.validation import SEED_LIMIT, Seed, known_names, parse_toml_model, require_file
@@ -127,11 +127,10 @@ def model_iterations(config: ExperimentConfig, path: Path) -> dict[str, Path | N
     status_path = loop / "loop.json"
     if not status_path.is_file():
         raise UserError(f"experiment config {path}: {loop} is not a loop run (no loop.json)")
-    trained = sorted(
-        int(k)
-        for k, v in json.loads(status_path.read_text())["iterations"].items()
-        if v.get("trained")
-    )
+    status = read_json_record(status_path)
+    if status is None or not isinstance(status.get("iterations"), dict):
+        raise UserError(f"experiment config {path}: {status_path} is damaged (not a loop status)")
+    trained = sorted(int(k) for k, v in status["iterations"].items() if v.get("trained"))
     wanted = list(config.iterations) if config.iterations is not None else trained
     missing = [k for k in wanted if k not in trained]
     if missing:
@@ -188,7 +187,10 @@ def run_trial(
             return None
         finished = folder / "result.json"
         if finished.exists():
-            return json.loads(finished.read_text())
+            result = read_json_record(finished)
+            if result is not None:
+                return result
+            set_aside(finished)  # damaged (a crash mid-write elsewhere): run it again
         if video:
             os.environ.setdefault("MUJOCO_GL", "egl")  # headless workers
         return run_episode(
@@ -212,11 +214,14 @@ def run_experiment(
     parallel: ParallelSettings | None = None,
     progress: Callable[[int, int, dict | None], None] | None = None,
     command: str | None = None,
+    warn: Callable[[str], None] | None = None,
 ) -> list[dict]:
     """Run every missing trial; return all results (finished ones read back), less the
     trials another process is running (``progress`` is told the grid's total, so a caller
     sees how many those are). Each call is logged in ``out/invocations.jsonl``
-    (``command``, versions, commit) for the report."""
+    (``command``, versions, commit) for the report. A damaged trial ``result.json``
+    (truncated by a crash) is moved aside to ``result.json.damaged``, named to ``warn``
+    and run again."""
     parallel = parallel or ParallelSettings(workers=1)
     config, text = load_experiment_config(config_path)
     models = model_iterations(config, config_path)
@@ -255,12 +260,20 @@ def run_experiment(
                     )
                 )
     total = len(tasks)
-    result_paths = [task[2] / "result.json" for task in tasks]
-    done = [path.exists() for path in result_paths]
-    results = [
-        json.loads(path.read_text()) for path, d in zip(result_paths, done, strict=True) if d
-    ]
-    missing = [task for task, d in zip(tasks, done, strict=True) if not d]
+    results, missing = [], []
+    for task in tasks:
+        path = task[2] / "result.json"
+        result = read_json_record(path) if path.exists() else None
+        if result is None and path.exists():
+            aside = set_aside(path)
+            if warn is not None:
+                warn(
+                    f"trial {task[2]}: damaged result.json moved to {aside.name}; running it again"
+                )
+        if result is None:
+            missing.append(task)
+        else:
+            results.append(result)
     if progress is not None:
         progress(len(results), total, None)
 

@@ -13,7 +13,6 @@ continues a finished run with more iterations.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 
@@ -25,7 +24,7 @@ from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.data.collect import EpisodeRunner, collect
 from tensegrity_mpc.data.manifest import CollectionSettings
 from tensegrity_mpc.errors import UserError
-from tensegrity_mpc.io import write_json_atomic, write_text_atomic
+from tensegrity_mpc.io import read_json_record, write_json_atomic, write_text_atomic
 from tensegrity_mpc.model.config import TrainConfig, load_train_config
 from tensegrity_mpc.parallel import ParallelSettings, parallel_session
 from tensegrity_mpc.validation import Seed, known_names, parse_toml_model, require_file
@@ -92,7 +91,7 @@ def navigation_runners() -> dict[str, EpisodeRunner]:
     def make(name: str) -> EpisodeRunner:
         def run(sim, recorder, settings: CollectionSettings, rng: np.random.Generator) -> None:
             from tensegrity_mpc.experiments import controllers
-            from tensegrity_mpc.experiments.episode import drive
+            from tensegrity_mpc.experiments.episode import UNSTABLE, drive
 
             model = Path(settings.model) if settings.model else None
             controller = controllers.build_controller(
@@ -106,7 +105,7 @@ def navigation_runners() -> dict[str, EpisodeRunner]:
             observation = sim.observation()
             controller.reset(observation)
             steps = round(settings.episode_duration / sim.params.control_period)
-            drive(
+            end = drive(
                 sim,
                 controller,
                 observation,
@@ -116,6 +115,8 @@ def navigation_runners() -> dict[str, EpisodeRunner]:
                 ),
                 after_step=lambda observation, command, decision: recorder.record_state(),
             )
+            if end.reason == UNSTABLE:
+                recorder.drop_unfinished_step()  # its command has no valid state after it
 
         return run
 
@@ -167,7 +168,12 @@ def run_loop(
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(stored, text)
     status_path = out / "loop.json"
-    status = json.loads(status_path.read_text()) if status_path.exists() else {"iterations": {}}
+    status = read_json_record(status_path) if status_path.exists() else {"iterations": {}}
+    if status is None or not isinstance(status.get("iterations"), dict):
+        raise UserError(
+            f"loop status {status_path}: damaged (not the JSON a loop writes); move it away "
+            "and restart: every step resumes from its own files"
+        )
     training = load_train_config(Path(config.training_config))
 
     def say(message: str) -> None:

@@ -157,6 +157,9 @@ def run_episode(
         **(extra or {}),
     }
     out.mkdir(parents=True, exist_ok=True)
+    stale_video = out / "episode.mp4"
+    if not video and stale_video.exists():
+        stale_video.unlink()  # an earlier run's, not this one's: it must not sit beside it
     plot_path(course, cost_map, path_array, out / "path.png", success)
     write_json_atomic(out / "result.json", result)
     return result

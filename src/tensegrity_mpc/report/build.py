@@ -22,7 +22,7 @@ import io
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from tensegrity_mpc.errors import UserError
@@ -89,6 +89,7 @@ def write_report(
     ablation: Path | None = None,
     out: Path | None = None,
     copy_videos: bool = False,
+    warn: Callable[[str], None] | None = None,
 ) -> list[Path]:
     """Write the report of one run folder, or of several experiment run folders merged into
     one Table I, into ``out`` (default ``RUN/report``; required for several runs); returns
@@ -124,6 +125,7 @@ def write_report(
     written: list[Path] = []
     sections: list[str] = [f"# Report: {', '.join(run.name for run in runs)}\n"]
 
+    damaged_trials: list[Path] = []
     if experiments:
         from tensegrity_mpc.validation import parse_toml
 
@@ -139,7 +141,12 @@ def write_report(
                 raise UserError(f"{run}/experiment.toml: field 'loop': not a folder name")
             if loop and (Path(loop) / "loop.json").is_file():
                 loop_folders.add(Path(loop))
-            mine = collect_results(run)
+            damaged: list[Path] = []
+            mine = collect_results(run, damaged)
+            for path in damaged:
+                damaged_trials.append(path)
+                if warn is not None:
+                    warn(f"{path}: damaged (left out of the report; `experiment` re-runs it)")
             if not mine:
                 raise UserError(f"run folder {run}: no trial results yet")
             for result in mine:
@@ -165,6 +172,14 @@ def write_report(
         command += f" --out {out}" if out is not None else ""
         command += " --copy-videos" if copy_videos else ""
         sections += [*commands, f"Report: `{command}`\n"]
+        if damaged_trials:
+            sections += [
+                "## Damaged trials\n",
+                "Left out of every table: their `result.json` is damaged (a crash while "
+                "writing it). Running the experiment again re-runs them.\n",
+                *[f"- `{path}`" for path in damaged_trials],
+                "",
+            ]
         sections += [
             "## Table I\n",
             "Success rate (%) and mean completion time (s; a failed trial counts with the "

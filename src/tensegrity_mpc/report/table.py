@@ -6,7 +6,6 @@ As in the paper, a failed trial counts with the course's time limit in the mean 
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -78,6 +77,7 @@ def table_rows(results: list[dict]) -> list[dict]:
         low, high = wilson_interval(successes, len(trials))
         time_low, time_high = bootstrap_mean_interval(times)
         solves = [t["median_solve_ms"] for t in trials if t.get("median_solve_ms")]
+        unstable = sum(t.get("end_reason") == "simulation unstable" for t in trials)
         rows.append(
             {
                 "course": course,
@@ -98,6 +98,7 @@ def table_rows(results: list[dict]) -> list[dict]:
                 "median_solve_ms": float(np.median(solves)) if solves else None,
                 "mean_wall_time": float(np.mean([t.get("wall_time", math.nan) for t in trials])),
                 "settings": settings_label(trials[0]),
+                "unstable": unstable,
             }
         )
     return rows
@@ -176,8 +177,8 @@ def details_table(rows: list[dict]) -> str:
     lines = [
         "| course | controller | model | trials | success | mean time, s | time limit, s "
         "| mean final distance to goal, m | median ms per solve | wall time per trial, s "
-        "| MPPI settings |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| MPPI settings | simulation unstable |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         solve = f"{row['median_solve_ms']:.0f}" if row["median_solve_ms"] else "-"
@@ -185,11 +186,22 @@ def details_table(rows: list[dict]) -> str:
             f"| {row['course']} | {row['controller']} | {row['model_iteration']} | "
             f"{row['trials']} | {row['successes']} | {row['mean_time']:.0f} | "
             f"{row['time_limit']:.0f} | {row['mean_final_distance']:.2f} | {solve} | "
-            f"{row['mean_wall_time']:.0f} | {row['settings']} |"
+            f"{row['mean_wall_time']:.0f} | {row['settings']} | {row.get('unstable', 0)} |"
         )
     return "\n".join(lines) + "\n"
 
 
-def collect_results(run: Path) -> list[dict]:
-    """Every trial result of an experiment run folder."""
-    return [json.loads(p.read_text()) for p in sorted(run.glob("trials/*/*/*/trial-*/result.json"))]
+def collect_results(run: Path, damaged: list[Path] | None = None) -> list[dict]:
+    """Every readable trial result of an experiment run folder; the paths of damaged ones
+    (truncated by a crash) are added to ``damaged`` when given, and left out."""
+    from tensegrity_mpc.io import read_json_record
+
+    results = []
+    for path in sorted(run.glob("trials/*/*/*/trial-*/result.json")):
+        result = read_json_record(path)
+        if result is None:
+            if damaged is not None:
+                damaged.append(path)
+            continue
+        results.append(result)
+    return results

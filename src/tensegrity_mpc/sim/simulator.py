@@ -39,6 +39,13 @@ PHYSICS_STATE = (
     | mujoco.mjtState.mjSTATE_WARMSTART
 )
 PLACEMENT_CLEARANCE = 0.002  # m, gap left under the lowest end cap when placing the robot
+#: MuJoCo's warnings of a diverged state; on each it resets the data to the model's
+#: default pose (so an episode would go on from a teleported robot, with its clock at 0).
+UNSTABLE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
 
 
 def end_caps_from_qpos(qpos: np.ndarray, rod_length: float) -> np.ndarray:
@@ -124,6 +131,7 @@ class TensegritySim:
         self._cable_end_caps = (pairs[:, 0], pairs[:, 1])
         self._rng = np.random.default_rng(self._seed)
         self._observation: Observation | None = None
+        self.unstable = False  # see ``step``
         self.face: int = 0
         self._place_goal_marker()
 
@@ -182,7 +190,11 @@ class TensegritySim:
             mujoco.mj_step(self.model, self.data, nstep=settle_steps)
         self.data.time = 0.0
         mujoco.mj_forward(self.model, self.data)
+        self.unstable = self._diverged()
         return self._observe()
+
+    def _diverged(self) -> bool:
+        return any(self.data.warning[int(w)].number > 0 for w in UNSTABLE_WARNINGS)
 
     # Stepping ----------------------------------------------------------------------------
     def step(self, u: np.ndarray) -> Observation:
@@ -199,6 +211,9 @@ class TensegritySim:
         np.clip(command, -1.0, 1.0, out=self.data.ctrl)
         self.data.ctrl *= -self._cable_speed
         mujoco.mj_step(self.model, self.data, nstep=self.params.substeps)
+        # ``unstable``: the simulation diverged since ``reset`` (MuJoCo reset the state);
+        # what follows is not this episode any more and must not be used as one.
+        self.unstable = self.unstable or self._diverged()
         return self._observe()
 
     @property
