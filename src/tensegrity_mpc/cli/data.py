@@ -63,6 +63,7 @@ def collect(
     """Collect a trajectory dataset; restarting the same command resumes it."""
     from tensegrity_mpc.data.collect import collect as run_collection
     from tensegrity_mpc.data.manifest import CollectionSettings
+    from tensegrity_mpc.validation import validate
 
     courses = list(courses) + [arg for arg in context.args if not arg.startswith("-")]
     unknown = [arg for arg in context.args if arg.startswith("-")]
@@ -76,7 +77,7 @@ def collect(
         raise UserError("noise standard deviations must be >= 0")
     options = mppi_options(samples, horizon, clearance_penalty, stall_recovery)
     check_output_folder(out)
-    settings = CollectionSettings(
+    values = dict(
         controller=controller,
         model=str(model) if model else None,
         **{f"mppi_{name}": value for name, value in options.model_dump().items()},
@@ -87,6 +88,7 @@ def collect(
         end_cap_noise=end_cap_noise,
         rest_length_noise=rest_length_noise,
     )
+    settings = validate(CollectionSettings, values, "collect")
     from tensegrity_mpc.data.collect import validate_settings
     from tensegrity_mpc.experiments.loop import navigation_runners
 

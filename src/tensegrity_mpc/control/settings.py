@@ -11,16 +11,21 @@ controller.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Annotated
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, create_model
 
 KNOT = 0.5  # s, controls are piecewise constant over knots (the prior work's timing)
+HORIZON_MAX = 30.0  # s: far beyond any horizon that plans well (2-6 s), still a bound
+SAMPLES_MAX = 65536  # MPPI samples: 512 x 2 s already takes seconds per solve here
 
 
 def whole_knots(horizon: float, knot: float = KNOT) -> float:
     """``horizon`` (s) if it is a positive whole number of ``knot`` s, else ``ValueError``."""
+    if not math.isfinite(horizon) or not math.isfinite(knot) or knot <= 0:
+        raise ValueError(f"horizon {horizon:g} s is not a whole number of {knot:g} s knots")
     knots = round(horizon / knot)
     if knots < 1 or abs(knots * knot - horizon) > 1e-9:
         raise ValueError(f"horizon {horizon:g} s is not a whole number of {knot:g} s knots")
@@ -72,17 +77,26 @@ class MPPISettings:
 class MPPIOptions(BaseModel):
     """The MPPI settings users choose; the defaults are the paper's."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    samples: int = Field(128, ge=1, description="MPPI samples")
+    samples: int = Field(128, ge=1, le=SAMPLES_MAX, description="MPPI samples")
     horizon: Annotated[float, AfterValidator(whole_knots)] = Field(
-        2.0, gt=0.0, description="s, MPPI planning horizon, whole 0.5 s knots (the paper: 2 s)"
+        2.0,
+        gt=0.0,
+        le=HORIZON_MAX,
+        description="s, MPPI planning horizon, whole 0.5 s knots (the paper: 2 s)",
     )
     clearance_penalty: float = Field(
-        0.0, ge=0.0, description="cost-map weight keeping MPPI paths off walls (0: the paper's)"
+        0.0,
+        ge=0.0,
+        le=1000.0,
+        description="cost-map weight keeping MPPI paths off walls (0: the paper's)",
     )
     stall_recovery: float = Field(
-        0.0, ge=0.0, description="s of MPPI without progress before cables are released (0: off)"
+        0.0,
+        ge=0.0,
+        le=86400.0,
+        description="s of MPPI without progress before cables are released (0: off)",
     )
 
     def settings(self) -> MPPISettings:
@@ -106,6 +120,10 @@ def prefixed_mppi_options(prefix: str) -> type[BaseModel]:
     fields = {
         prefix + name: (field.annotation, field) for name, field in MPPIOptions.model_fields.items()
     }
-    base = create_model(f"Prefixed{prefix.title()}MPPIOptions", **fields)
+    base = create_model(
+        f"Prefixed{prefix.title()}MPPIOptions",
+        __config__=ConfigDict(allow_inf_nan=False),
+        **fields,
+    )
     base.mppi_options = mppi_options
     return base

@@ -26,7 +26,7 @@ DATASET_FORMAT_VERSION = 1
 
 
 class EpisodeEntry(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     index: int = Field(ge=0)
     file: str
@@ -48,20 +48,20 @@ class CollectionSettings(prefixed_mppi_options("mppi_")):
     written before they existed still match.
     """
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     controller: str
     model: str | None = None
     courses: list[str]
-    episodes: int = Field(gt=0)
+    episodes: int = Field(gt=0, le=1_000_000)
     seed: Seed
-    episode_duration: float = Field(gt=0.0, description="s")
+    episode_duration: float = Field(gt=0.0, le=86400.0, description="s")
     end_cap_noise: float = Field(ge=0.0, description="m")
     rest_length_noise: float = Field(ge=0.0, description="m")
 
 
 class DatasetManifest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     format: str = DATASET_FORMAT
     format_version: int = DATASET_FORMAT_VERSION

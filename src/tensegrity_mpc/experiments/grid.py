@@ -43,7 +43,7 @@ class ExperimentConfig(MPPIOptions):
     """A grid of navigation trials; its ``samples``, ``horizon``, ``clearance_penalty`` and
     ``stall_recovery`` are the ``MPPIOptions`` every MPPI-based trial runs with."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     courses: tuple[str, ...] = (
         "flat_obstacles",
@@ -59,7 +59,7 @@ class ExperimentConfig(MPPIOptions):
         "astar-reverse",
         "oracle-mppi",
     )
-    trials: int = Field(30, ge=1, description="trials per cell (the paper: 30)")
+    trials: int = Field(30, ge=1, le=10_000, description="trials per cell (the paper: 30)")
     model: str | None = Field(None, description="one GNN checkpoint; default: the bundled one")
     loop: str | None = Field(None, description="a loop run folder: its iterations' models")
     iterations: tuple[int, ...] | None = Field(

@@ -36,9 +36,9 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
     """A loop run: its ``mppi_samples``, ``mppi_horizon``, ``mppi_clearance_penalty`` and
     ``mppi_stall_recovery`` are ``MPPIOptions`` (``control.settings``) with a prefix."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    iterations: int = Field(4, ge=1, description="the paper runs 4 (0 to 3)")
+    iterations: int = Field(4, ge=1, le=100, description="the paper runs 4 (0 to 3)")
     courses: tuple[str, ...] = (
         "flat",
         "incline",
@@ -50,8 +50,10 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
         "narrow_passage_random",
         "low_clearance_random",
     )
-    primitive_episodes: int = Field(90, ge=1, description="iteration 0")
-    controller_episodes: int = Field(20, ge=1, description="per controller, iterations >= 1")
+    primitive_episodes: int = Field(90, ge=1, le=1_000_000, description="iteration 0")
+    controller_episodes: int = Field(
+        20, ge=1, le=1_000_000, description="per controller, iterations >= 1"
+    )
     controllers: tuple[str, ...] = LOOP_CONTROLLERS
     duration: float = Field(60.0, gt=0.0, description="s per episode")
     seed: Seed = 0

@@ -29,7 +29,7 @@ ON_REVERSED_FACE = {"roll_forward": "roll_backward", "roll_backward": "roll_forw
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class GaitPhase(_Strict):
