@@ -89,6 +89,10 @@ def collect(
         rest_length_noise=rest_length_noise,
     )
     settings = validate(CollectionSettings, values, "collect")
+    if controller != "primitives" and model is not None:
+        from tensegrity_mpc.model.checkpoint import load_model
+
+        load_model(model)  # a checkpoint that cannot drive the episodes, refused before any
     from tensegrity_mpc.data.collect import validate_settings
     from tensegrity_mpc.experiments.loop import navigation_runners
 

@@ -84,8 +84,10 @@ def evaluate_model(
     ],
     data: Annotated[list[Path], typer.Option(help="Held-out dataset folder(s).")],
     out: Annotated[Path, typer.Option(help="Folder for JSON, CSV, plot and table.")],
-    starts: Annotated[int, typer.Option(help="Start states per trajectory.", min=1)] = 10,
-    horizon: Annotated[float, typer.Option(help="Rollout horizon (s).", min=0.01)] = 2.0,
+    starts: Annotated[
+        int, typer.Option(help="Start states per trajectory.", min=1, max=10_000)
+    ] = 10,
+    horizon: Annotated[float, typer.Option(help="Rollout horizon (s).", min=0.01, max=60.0)] = 2.0,
     seed: Annotated[
         int, typer.Option(help="Seed of the start-state draw.", min=0, max=SEED_MAX)
     ] = 0,

@@ -122,6 +122,9 @@ def model_iterations(config: ExperimentConfig, path: Path) -> dict[str, Path | N
         if config.model is None:
             return {"bundled": None}
         require_file(config.model, f"experiment config {path}: model {config.model}")
+        from tensegrity_mpc.model.checkpoint import load_model
+
+        load_model(config.model)  # refused here (damaged, pickled, other robot) if it must be
         return {"model": Path(config.model).resolve()}
     loop = Path(config.loop)
     status_path = loop / "loop.json"

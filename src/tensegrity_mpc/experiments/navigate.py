@@ -35,6 +35,7 @@ __all__ = ["CONTROLLERS", "build_controller", "plot_path", "run_episode"]
 CONTROLLERS = CONTROLLER_NAMES  # the names ``--controller`` takes
 VIDEO_FRAME_PERIOD = 0.1  # s of simulated time between video frames by default
 VIDEO_FPS = 10.0  # frames per second of playback: real time at the default period
+VIDEO_PERIOD_MAX = 60.0  # s of simulated time between frames (600 x real time)
 
 
 def run_episode(
@@ -58,8 +59,10 @@ def run_episode(
     ``face``: the side face the robot starts on (index into ``TensegritySim.faces()``);
     ``None`` lets the seed choose it. ``device``: where the GNN runs (``cpu``, ``cuda``)."""
     torch.set_num_threads(max(1, torch.get_num_threads()))
-    if video_period <= 0:
-        raise UserError(f"--video-period must be > 0, got {video_period}")
+    if not 0 < video_period <= VIDEO_PERIOD_MAX:
+        raise UserError(
+            f"--video-period must be in (0, {VIDEO_PERIOD_MAX:g}] s, got {video_period}"
+        )
     check_device(device)
     course = load_course(course_name)
     settings = settings or MPPISettings()

@@ -49,7 +49,11 @@ def read_checkpoint(path: Path | str) -> dict[str, Any]:
     try:
         # weights_only: tensors and plain data only; a pickled object is refused unrun.
         payload = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError:
+    except pickle.UnpicklingError as error:
+        # torch names the Python object a file asks for ("unsupported GLOBAL ..."); any
+        # other unpickling error is a damaged or foreign file.
+        if "unsupported global" not in str(error).lower():
+            raise UserError(f"checkpoint {path}: unreadable (not a PyTorch checkpoint)") from None
         raise UserError(
             f"checkpoint {path}: refused: it holds Python objects other than tensors and "
             "plain data (a checkpoint is never run as code)"
