@@ -113,7 +113,7 @@ def test_navigate_refuses_bad_input(tmp_path: Path):
         "--out",
         str(tmp_path / "d"),
     )
-    assert period.returncode == 2 and "--video-period must be > 0" in period.stderr
+    assert period.returncode == 2 and "--video-period must be in (0, 60] s" in period.stderr
     assert not (tmp_path / "d").exists()
     horizon = run(
         "--course", "flat", "--controller", "mppi", "--horizon", "0.7", "--out", str(tmp_path / "e")
