@@ -20,6 +20,7 @@ from tensegrity_mpc.model.config import ModelConfig
 from tensegrity_mpc.model.environment import KINDS, EnvironmentTensors, environment_tensors
 from tensegrity_mpc.model.graph import (
     Graph,
+    LiveGraph,
     RobotState,
     Surfaces,
     build_graph,
@@ -102,16 +103,17 @@ class GNNModel(nn.Module):
     def graph(
         self, state: RobotState, future_commands: torch.Tensor, environment: EnvironmentTensors
     ) -> Graph:
-        return build_graph(
-            state,
-            future_commands,
-            environment,
-            self.settings,
-            rod_radius=self.params.rod_radius,
-            end_cap_radius=self.params.end_cap_radius,
-            passive_rest_lengths=self.passive_rest_lengths,
-            stiffness=self.stiffness,
-        )
+        return build_graph(state, future_commands, environment, **self.graph_constants())
+
+    def graph_constants(self) -> dict:
+        """The graph builders' arguments that the model fixes: settings and robot sizes."""
+        return {
+            "settings": self.settings,
+            "rod_radius": self.params.rod_radius,
+            "end_cap_radius": self.params.end_cap_radius,
+            "passive_rest_lengths": self.passive_rest_lengths,
+            "stiffness": self.stiffness,
+        }
 
     def accumulate_statistics(self, graph: Graph) -> None:
         """Add a graph's features to the input normalisers' statistics."""
@@ -123,15 +125,20 @@ class GNNModel(nn.Module):
         if graph.self_mask.any():
             self.normalizers["self_edges"].accumulate(graph.self_edges, graph.self_mask)
 
-    def decode(self, graph: Graph) -> tuple[torch.Tensor, torch.Tensor]:
-        """Normalised ``(velocity changes [B, h, 6, 3], rest changes [B, h, 6])``."""
+    def normalized_edges(self, graph: Graph | LiveGraph) -> dict[str, torch.Tensor]:
+        """Every edge type's features, normalised (dense or live-only alike)."""
         n = self.normalizers
-        edges = {
+        return {
             "body": n["body_edges"](graph.body_edges),
             "cable": n["cable_edges"](graph.cable_edges),
             "contact": n["contact_edges"](graph.contact_edges),
             "self": n["self_edges"](graph.self_edges),
         }
+
+    def decode(self, graph: Graph) -> tuple[torch.Tensor, torch.Tensor]:
+        """Normalised ``(velocity changes [B, h, 6, 3], rest changes [B, h, 6])``."""
+        n = self.normalizers
+        edges = self.normalized_edges(graph)
         masks = {"contact": graph.contact_mask, "self": graph.self_mask}
         return self.network(
             n["robot_nodes"](graph.robot_nodes), graph.environment_nodes, edges, masks
@@ -164,26 +171,11 @@ class GNNModel(nn.Module):
         """``step`` with the live contact edges only (``build_live_graph``,
         ``EncodeProcessDecode.forward_live``): the same prediction within float rounding,
         for less work. ``live`` from ``prepare_live``."""
-        graph = build_live_graph(
-            state,
-            future_commands,
-            live.surfaces,
-            self.settings,
-            rod_radius=self.params.rod_radius,
-            end_cap_radius=self.params.end_cap_radius,
-            passive_rest_lengths=self.passive_rest_lengths,
-            stiffness=self.stiffness,
-        )
-        n = self.normalizers
-        edges = {
-            "body": n["body_edges"](graph.body_edges),
-            "cable": n["cable_edges"](graph.cable_edges),
-            "contact": n["contact_edges"](graph.contact_edges),
-            "self": n["self_edges"](graph.self_edges),
-        }
+        graph = build_live_graph(state, future_commands, live.surfaces, **self.graph_constants())
+        edges = self.normalized_edges(graph)
         contact_index = (graph.contact_sample, graph.contact_surface, graph.contact_node)
         velocity_change, rest_change = self.network.forward_live(
-            n["robot_nodes"](graph.robot_nodes),
+            self.normalizers["robot_nodes"](graph.robot_nodes),
             live.encoded_environment,
             edges,
             contact_index,
