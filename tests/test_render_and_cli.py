@@ -105,3 +105,40 @@ def test_robot_command_prints_parameters_with_units_and_sources():
     assert result.returncode == 0
     assert "rod_length" in result.stdout and "paper: three identical 33 cm rods" in result.stdout
     assert "at rest: 0.20" in result.stdout
+
+
+def test_plan_traces_are_drawn_over_a_frame(renderer):
+    """``frame(traces=...)`` draws predicted CoM paths (MuJoCo MPC style) over the scene."""
+    plain = renderer.frame("follow")
+    centre = renderer.sim.true_end_caps().mean(axis=0)
+    along = np.linspace(0.0, 1.0, 50)[:, None]
+    traces = np.stack(
+        [centre + along * [0.5 * np.cos(a), 0.5 * np.sin(a), 0.0] for a in (0.0, 1.0, 2.0)]
+    )
+    drawn = renderer.frame("follow", traces=traces)
+    assert drawn.shape == plain.shape
+    assert (drawn != plain).any(axis=-1).sum() > 200, "the lines show"
+    assert np.array_equal(renderer.frame("follow"), plain), "and leave the next frame alone"
+
+
+def test_an_mppi_decision_carries_its_best_predicted_paths():
+    from tensegrity_mpc.control.mppi_controller import TRACE_PLANS, MPPIController
+    from tensegrity_mpc.control.settings import MPPISettings
+    from tensegrity_mpc.model.bundled import bundled_model_path
+    from tensegrity_mpc.model.checkpoint import load_model
+    from tensegrity_mpc.model.dynamics import GNNDynamics
+    from tensegrity_mpc.sim import TensegritySim
+
+    course = load_course("flat")
+    sim = TensegritySim(course, seed=0, face=0)
+    observation = sim.reset()
+    model, _ = load_model(bundled_model_path())
+    settings = MPPISettings(samples=16, horizon=1.0)
+    controller = MPPIController(course, GNNDynamics(model, course, 16), settings)
+    controller.reset(observation)
+    decision = controller.next_commands(observation)
+    assert decision.plans.shape == (TRACE_PLANS, 100, 3)
+    weights = controller.mppi.last.weights
+    best = int(weights.argmax())
+    expected = controller.mppi.last.states.end_caps[best].mean(dim=-2).numpy()
+    np.testing.assert_allclose(decision.plans[0], expected, atol=1e-6)

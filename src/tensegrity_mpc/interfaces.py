@@ -45,12 +45,15 @@ class Prediction:
 @dataclass
 class Decision:
     """A controller's choice: ``commands`` ``[n, 6]`` in [-1, 1] for the next ``n`` control
-    periods, the ``mode`` that chose them (``"mppi"``, ``"cw"``, ``"release"``, ...) and the
-    time spent planning (s; ``None`` when nothing was planned)."""
+    periods, the ``mode`` that chose them (``"mppi"``, ``"cw"``, ``"release"``, ...), the
+    time spent planning (s; ``None`` when nothing was planned) and, from a planner that
+    predicts, ``plans``: the predicted CoM paths ``[k, T, 3]`` (m, world frame) of its
+    best-weighted candidates, best first (drawn over videos)."""
 
     commands: np.ndarray
     mode: str
     solve_time: float | None = None
+    plans: np.ndarray | None = None
 
 
 class ObservationHistory:

@@ -40,6 +40,13 @@ def navigate(
         typer.Option(help="Side face to start on, 0-5 (default: the seed chooses)."),
     ] = None,
     video: Annotated[bool, typer.Option(help="Also write episode.mp4.")] = False,
+    traces: Annotated[
+        bool,
+        typer.Option(
+            help="Draw MPPI's 8 best candidates' predicted CoM paths over the video "
+            "(the best green)."
+        ),
+    ] = True,
     video_period: Annotated[
         float,
         typer.Option(help="Simulated s between video frames (played at 10 fps: 0.5 = 5x)."),
@@ -105,6 +112,7 @@ def navigate(
             primitive_effects=primitive_effects,
             face=face,
             device=device,
+            traces=traces,
         )
     solve = result["median_solve_ms"]
     typer.echo(

@@ -43,6 +43,7 @@ class SolveInfo:
     nominal_cost: float
     diverged: int  # samples with NaN or inf cost
     timings: dict[str, float] = field(default_factory=dict)
+    states: object = None  # the dynamics' output for the M samples (as ``dynamics`` returns)
 
 
 def _as_vector(value: float | torch.Tensor, nu: int, device, dtype) -> torch.Tensor:
@@ -171,6 +172,7 @@ class MPPI:
             nominal_cost=float(costs[0]),
             diverged=int((~finite).sum()),
             timings=timings,
+            states=states,
         )
         plan = self.knots_to_steps(self.nominal)
         shift = self.execute_steps // self.knot_steps

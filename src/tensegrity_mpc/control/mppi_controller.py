@@ -22,6 +22,8 @@ from tensegrity_mpc.courses import Course
 from tensegrity_mpc.interfaces import BatchedDynamics, Decision, Observation, ObservationHistory
 from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 
+TRACE_PLANS = 8  # candidates whose predicted paths a decision carries (for videos)
+
 
 class MPPIController(BaseController):
     """MPPI over ``dynamics``; its decisions carry ``mode`` (``"mppi"`` by default)."""
@@ -83,4 +85,14 @@ class MPPIController(BaseController):
             plan = self.mppi.command(self.dynamics.belief(self.history))
         elapsed = time.perf_counter() - begin
         commands = plan[: self.execute_steps].cpu().numpy().astype(float)
-        return Decision(commands, self.mode, elapsed)
+        return Decision(commands, self.mode, elapsed, plans=self.best_plans())
+
+    def best_plans(self, count: int = TRACE_PLANS) -> np.ndarray | None:
+        """The predicted CoM paths ``[k, T, 3]`` (m) of the last solve's ``count``
+        best-weighted samples, best first (``None`` before the first solve)."""
+        info = self.mppi.last
+        if info is None or info.states is None:
+            return None
+        best = torch.argsort(info.weights, descending=True)[:count]
+        end_caps = info.states.end_caps.index_select(0, best.to(info.states.end_caps.device))
+        return end_caps.mean(dim=-2).detach().cpu().numpy().astype(float)

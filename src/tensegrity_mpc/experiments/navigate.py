@@ -53,11 +53,13 @@ def run_episode(
     extra: dict | None = None,
     face: int | None = None,
     device: str = "cpu",
+    traces: bool = True,
 ) -> dict:
     """Run one episode; write its results into ``out``; return ``result.json``'s contents
     (``extra`` is added to them). ``result.json`` is written last: it marks a finished run.
     ``face``: the side face the robot starts on (index into ``TensegritySim.faces()``);
-    ``None`` lets the seed choose it. ``device``: where the GNN runs (``cpu``, ``cuda``)."""
+    ``None`` lets the seed choose it. ``device``: where the GNN runs (``cpu``, ``cuda``).
+    ``traces``: draw the MPPI candidates' predicted CoM paths over the video."""
     torch.set_num_threads(max(1, torch.get_num_threads()))
     if not 0 < video_period <= VIDEO_PERIOD_MAX:
         raise UserError(
@@ -98,7 +100,8 @@ def run_episode(
         modes.append(decision.mode)
         path.append(geometry.robot_center_of_mass(observation.end_caps)[:2])
         if writer is not None and len(modes) % frame_every == 0:
-            writer.append(renderer.frame("follow"))
+            plans = decision.plans if traces else None  # the plan being executed, if any
+            writer.append(renderer.frame("follow", traces=plans))
 
     def decided(decision: Decision) -> None:
         if decision.solve_time is not None:

@@ -6,6 +6,7 @@ imported; the ``tensegrity-mpc`` command sets it when it is not set.
 
 from __future__ import annotations
 
+import itertools
 import os
 from pathlib import Path
 from typing import Literal
@@ -21,6 +22,11 @@ CameraName = Literal["follow", "top"]
 FOLLOW_DISTANCE = 1.3  # m from the robot's CoM
 FOLLOW_ELEVATION = -25.0  # degrees
 FOLLOW_AZIMUTH = 135.0  # degrees, fixed so that the ground's motion shows the robot's
+TRACE_SEGMENTS = 25  # line segments per drawn plan
+TRACE_WIDTH = 3.0  # pixels
+TRACE_LIFT = 0.15  # m: traces are drawn this far above the predicted CoM
+BEST_TRACE_COLOUR = np.array([0.1, 0.9, 0.2, 1.0], dtype=np.float32)  # RGBA
+OTHER_TRACE_COLOUR = np.array([1.0, 0.75, 0.1, 0.6], dtype=np.float32)
 
 
 class SimRenderer:
@@ -55,11 +61,33 @@ class SimRenderer:
         else:
             raise ValueError(f"unknown camera {camera!r}; use 'follow' or 'top'")
 
-    def frame(self, camera: CameraName = "follow") -> np.ndarray:
-        """The current scene as an RGB image ``[height, width, 3]`` (uint8)."""
+    def frame(self, camera: CameraName = "follow", traces: np.ndarray | None = None) -> np.ndarray:
+        """The current scene as an RGB image ``[height, width, 3]`` (uint8); ``traces``
+        ``[k, T, 3]`` (m, world frame), if given, are drawn as lines over it, the first
+        (the best plan) green, the others amber, ``TRACE_LIFT`` above the robot (as MuJoCo
+        MPC draws its planner's traces)."""
         self._place_camera(camera)
         self._renderer.update_scene(self.sim.data, camera=self._camera, scene_option=self._options)
+        if traces is not None:
+            self._draw_traces(np.asarray(traces, dtype=float))
         return self._renderer.render().copy()
+
+    def _draw_traces(self, traces: np.ndarray) -> None:
+        scene = self._renderer.scene
+        # Lifted above the robot: a 2 s plan moves the CoM a few centimetres, inside the body.
+        points = traces[:, :: max(1, traces.shape[1] // TRACE_SEGMENTS)] + [0.0, 0.0, TRACE_LIFT]
+        for rank, path in enumerate(points):
+            colour = BEST_TRACE_COLOUR if rank == 0 else OTHER_TRACE_COLOUR
+            for start, end in itertools.pairwise(path):
+                if scene.ngeom >= scene.maxgeom:
+                    return
+                geom = scene.geoms[scene.ngeom]
+                mujoco.mjv_initGeom(
+                    geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.zeros(9),
+                    colour,
+                )  # fmt: skip
+                mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, TRACE_WIDTH, start, end)
+                scene.ngeom += 1
 
     def close(self) -> None:
         self._renderer.close()
