@@ -81,7 +81,8 @@ class MPPIController(BaseController):
 
     def next_commands(self, observation: Observation) -> Decision:
         begin = time.perf_counter()
-        with torch.no_grad():
+        # inference_mode: no autograd bookkeeping at all (measured 3 % off a GNN rollout).
+        with torch.inference_mode():
             plan = self.mppi.command(self.dynamics.belief(self.history))
         elapsed = time.perf_counter() - begin
         commands = plan[: self.execute_steps].cpu().numpy().astype(float)

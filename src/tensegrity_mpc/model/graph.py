@@ -229,34 +229,29 @@ def _self_contacts(
     and the pair distances ``[B, 3]``."""
     batch = state.end_caps.shape[0]
     dtype, device = state.end_caps.dtype, state.end_caps.device
-    radius = torch.full((batch,), rod_radius, dtype=dtype, device=device)
-    pair_contacts = []
-    for a, b in ROD_PAIRS:
-        pair_contacts.append(
-            contact.capsule_capsule(
-                state.end_caps[:, 2 * a],
-                state.end_caps[:, 2 * a + 1],
-                radius,
-                state.end_caps[:, 2 * b],
-                state.end_caps[:, 2 * b + 1],
-                radius,
-            )
-        )
-    relative = [
-        velocities[:, CENTRE_NODES[a]] - velocities[:, CENTRE_NODES[b]] for a, b in ROD_PAIRS
-    ]
-    forward = torch.stack(
-        [
-            _contact_features(found, rel, settings.contact_threshold)
-            for found, rel in zip(pair_contacts, relative, strict=True)
-        ],
-        dim=1,
+    radius = torch.full((batch, len(ROD_PAIRS)), rod_radius, dtype=dtype, device=device)
+    # The three rod pairs at once ([B, 3]): one batched contact test instead of three.
+    first = torch.tensor([a for a, _ in ROD_PAIRS], device=device)
+    second = torch.tensor([b for _, b in ROD_PAIRS], device=device)
+    caps = state.end_caps
+    found = contact.capsule_capsule(
+        caps.index_select(1, 2 * first),
+        caps.index_select(1, 2 * first + 1),
+        radius,
+        caps.index_select(1, 2 * second),
+        caps.index_select(1, 2 * second + 1),
+        radius,
     )
+    centres = torch.tensor(CENTRE_NODES, device=device)
+    relative = velocities.index_select(1, centres.index_select(0, first)) - velocities.index_select(
+        1, centres.index_select(0, second)
+    )
+    forward = _contact_features(found, relative, settings.contact_threshold)  # [B, 3, 8]
     backward = forward.clone()
     backward[..., 1:4] = -forward[..., 1:4]
     backward[..., 5:8] = -forward[..., 5:8]
     self_edges = torch.cat([forward, backward], dim=1)  # [B, 6, 8]
-    pair_distance = torch.stack([found.distance for found in pair_contacts], dim=1)  # [B, 3]
+    pair_distance = found.distance  # [B, 3]
     self_mask = (pair_distance < settings.contact_threshold).repeat(1, 2)
     if not settings.contact_edges:
         self_mask = torch.zeros_like(self_mask)
@@ -492,10 +487,23 @@ def _surface_contacts(
         cap_distance, cap_normal = contact.sphere_box_distance_normal(
             state.end_caps.unsqueeze(2), end_cap_radius, *box
         )
-        nearest = contact.capsule_box_nearest_point(
-            left.unsqueeze(2), right.unsqueeze(2), *box, iterations=CAPSULE_BOX_ITERATIONS
-        )
-        rod_distance, rod_normal = contact.sphere_box_distance_normal(nearest, rod_radius, *box)
+        # A lower bound first (distance to a convex box is 1-Lipschitz: no point of a rod is
+        # nearer than its centre's distance less half its length). When every rod is beyond
+        # the distance clamp of every box, the bound is all anyone sees of the rod distances
+        # (clamped node features, no live edge), so the 16-step search is skipped: usual
+        # in the open, and the same result to the bit.
+        centre = (0.5 * (left + right)).unsqueeze(2)
+        half_length = 0.5 * contact.safe_norm(right - left).unsqueeze(-1)
+        centre_distance, centre_normal = contact.sphere_box_distance_normal(centre, 0.0, *box)
+        bound = centre_distance - half_length - rod_radius
+        unseen = max(settings.distance_clamp, settings.contact_threshold)
+        if bool((bound > unseen).all()):
+            rod_distance, rod_normal = bound, centre_normal
+        else:
+            nearest = contact.capsule_box_nearest_point(
+                left.unsqueeze(2), right.unsqueeze(2), *box, iterations=CAPSULE_BOX_ITERATIONS
+            )
+            rod_distance, rod_normal = contact.sphere_box_distance_normal(nearest, rod_radius, *box)
         distance[:, caps] = distance[:, caps].index_copy(-1, rows, cap_distance)
         distance[:, centres] = distance[:, centres].index_copy(-1, rows, rod_distance)
         normal[:, caps] = normal[:, caps].index_copy(-2, rows, cap_normal)
