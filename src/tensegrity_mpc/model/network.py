@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.nn import functional
 
 from tensegrity_mpc.model.graph import (
     BODY_RECEIVERS,
@@ -21,6 +22,20 @@ from tensegrity_mpc.model.graph import (
     SELF_RECEIVERS,
     SELF_SENDERS,
 )
+
+
+def apply_mlp(module: nn.Sequential, values: torch.Tensor) -> torch.Tensor:
+    """``module(values)`` for an ``mlp``, by direct functional calls: the same kernels and
+    values without the per-module call machinery (the fast path calls 22 MLPs per step)."""
+    first, _, second, *norm = module
+    hidden = torch.relu(functional.linear(values, first.weight, first.bias))
+    out = functional.linear(hidden, second.weight, second.bias)
+    if norm:
+        layer = norm[0]
+        out = functional.layer_norm(
+            out, layer.normalized_shape, layer.weight, layer.bias, layer.eps
+        )
+    return out
 
 
 def mlp(inputs: int, width: int, outputs: int, layer_norm: bool = True) -> nn.Sequential:
@@ -214,8 +229,10 @@ class EncodeProcessDecode(nn.Module):
         edges dense as in ``forward``.
         """
         batch = robot_nodes.shape[0]
-        robot = self.robot_encoder(robot_nodes)  # [B, 9, D]
-        latents = {kind: self.edge_encoders[kind](edges[kind]) for kind in self.EDGE_TYPES}
+        robot = apply_mlp(self.robot_encoder, robot_nodes)  # [B, 9, D]
+        latents = {
+            kind: apply_mlp(self.edge_encoders[kind], edges[kind]) for kind in self.EDGE_TYPES
+        }
         # Sparse edge types: rows of the flat robot latents [B * 9, D] they connect.
         sample, surface, node = contact_index
         contact_receivers = sample * NUM_ROBOT_NODES + node
@@ -233,8 +250,9 @@ class EncodeProcessDecode(nn.Module):
                         senders, receivers = contact_senders, contact_receivers
                     else:
                         senders, receivers = flat.index_select(0, self_senders), self_receivers
-                    update = self.edge_updates[step][kind](
-                        torch.cat([latents[kind], senders, flat.index_select(0, receivers)], -1)
+                    update = apply_mlp(
+                        self.edge_updates[step][kind],
+                        torch.cat([latents[kind], senders, flat.index_select(0, receivers)], -1),
                     )
                     latents[kind] = latents[kind] + update
                     aggregate = robot.new_zeros(batch * NUM_ROBOT_NODES, self.latent)
@@ -246,12 +264,15 @@ class EncodeProcessDecode(nn.Module):
                 # index_select: the same values as robot[:, senders], several times faster.
                 sender_latent = robot.index_select(1, senders)
                 receiver_latent = robot.index_select(1, receivers)
-                update = self.edge_updates[step][kind](
-                    torch.cat([latents[kind], sender_latent, receiver_latent], dim=-1)
+                update = apply_mlp(
+                    self.edge_updates[step][kind],
+                    torch.cat([latents[kind], sender_latent, receiver_latent], dim=-1),
                 )
                 latents[kind] = latents[kind] + update
                 aggregate = robot.new_zeros(batch, NUM_ROBOT_NODES, self.latent)
                 aggregate.index_add_(1, receivers, latents[kind])
                 aggregates.append(aggregate)
-            robot = robot + self.node_updates[step](torch.cat([robot, *aggregates], dim=-1))
+            robot = robot + apply_mlp(
+                self.node_updates[step], torch.cat([robot, *aggregates], dim=-1)
+            )
         return self.decode(robot, latents["cable"])
