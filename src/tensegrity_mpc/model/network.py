@@ -241,6 +241,11 @@ class EncodeProcessDecode(nn.Module):
         self_base = self_sample * NUM_ROBOT_NODES
         self_senders = self_base + self.self_senders.index_select(0, self_edge)
         self_receivers = self_base + self.self_receivers.index_select(0, self_edge)
+        dense = {}
+        for kind in ("body", "cable"):
+            encoded = latents[kind]  # [B, E, D]
+            dense[kind] = encoded.new_empty(*encoded.shape[:-1], 3 * self.latent)
+            dense[kind][..., : self.latent] = encoded
         for step in range(self.steps):
             flat = robot.reshape(batch * NUM_ROBOT_NODES, self.latent)
             aggregates = []
@@ -261,18 +266,20 @@ class EncodeProcessDecode(nn.Module):
                     continue
                 senders = getattr(self, f"{kind}_senders")
                 receivers = getattr(self, f"{kind}_receivers")
-                # index_select: the same values as robot[:, senders], several times faster.
-                sender_latent = robot.index_select(1, senders)
-                receiver_latent = robot.index_select(1, receivers)
-                update = apply_mlp(
-                    self.edge_updates[step][kind],
-                    torch.cat([latents[kind], sender_latent, receiver_latent], dim=-1),
-                )
-                latents[kind] = latents[kind] + update
+                # The MLP's input [B, E, 3 D] is one buffer: the latent lives in its first
+                # third (updated in place), the gathers fill the others (index_select: the
+                # values of robot[:, senders], faster), with no concatenation per step.
+                buffer = dense[kind]
+                d = self.latent
+                torch.index_select(robot, 1, senders, out=buffer[..., d : 2 * d])
+                torch.index_select(robot, 1, receivers, out=buffer[..., 2 * d :])
+                update = apply_mlp(self.edge_updates[step][kind], buffer)
+                latent = buffer[..., :d]
+                latent.add_(update)
                 aggregate = robot.new_zeros(batch, NUM_ROBOT_NODES, self.latent)
-                aggregate.index_add_(1, receivers, latents[kind])
+                aggregate.index_add_(1, receivers, latent)
                 aggregates.append(aggregate)
             robot = robot + apply_mlp(
                 self.node_updates[step], torch.cat([robot, *aggregates], dim=-1)
             )
-        return self.decode(robot, latents["cable"])
+        return self.decode(robot, dense["cable"][..., : self.latent])
