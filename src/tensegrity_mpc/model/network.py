@@ -241,11 +241,7 @@ class EncodeProcessDecode(nn.Module):
         self_base = self_sample * NUM_ROBOT_NODES
         self_senders = self_base + self.self_senders.index_select(0, self_edge)
         self_receivers = self_base + self.self_receivers.index_select(0, self_edge)
-        dense = {}
-        for kind in ("body", "cable"):
-            encoded = latents[kind]  # [B, E, D]
-            dense[kind] = encoded.new_empty(*encoded.shape[:-1], 3 * self.latent)
-            dense[kind][..., : self.latent] = encoded
+        dense: dict[str, torch.Tensor] = {}  # body and cable MLP inputs, made at step 0
         for step in range(self.steps):
             flat = robot.reshape(batch * NUM_ROBOT_NODES, self.latent)
             aggregates = []
@@ -266,13 +262,24 @@ class EncodeProcessDecode(nn.Module):
                     continue
                 senders = getattr(self, f"{kind}_senders")
                 receivers = getattr(self, f"{kind}_receivers")
-                # The MLP's input [B, E, 3 D] is one buffer: the latent lives in its first
-                # third (updated in place), the gathers fill the others (index_select: the
-                # values of robot[:, senders], faster), with no concatenation per step.
-                buffer = dense[kind]
+                # The MLP's input [B, E, 3 D] is one buffer, made by the first step: the
+                # latent lives in its first third (updated in place), the gathers fill the
+                # others (index_select: robot[:, senders]'s values, faster) at later steps.
                 d = self.latent
-                torch.index_select(robot, 1, senders, out=buffer[..., d : 2 * d])
-                torch.index_select(robot, 1, receivers, out=buffer[..., 2 * d :])
+                buffer = dense.get(kind)
+                if buffer is None:  # the first step makes it
+                    buffer = torch.cat(
+                        [
+                            latents[kind],
+                            robot.index_select(1, senders),
+                            robot.index_select(1, receivers),
+                        ],
+                        dim=-1,
+                    )
+                    dense[kind] = buffer
+                else:
+                    torch.index_select(robot, 1, senders, out=buffer[..., d : 2 * d])
+                    torch.index_select(robot, 1, receivers, out=buffer[..., 2 * d :])
                 update = apply_mlp(self.edge_updates[step][kind], buffer)
                 latent = buffer[..., :d]
                 latent.add_(update)
