@@ -332,3 +332,30 @@ if __name__ == "__main__" and sys.argv[1:] == ["--record"]:
     stored["episodes"] = episodes
     stored["recorded_with"] = input("recorded with (commit, machine): ")
     REFERENCE.write_text(json.dumps(stored, indent=1) + "\n")
+
+
+def test_a_registered_controller_is_known_to_navigate(tmp_path: Path):
+    """A user's controller, registered by name, runs through ``navigate`` like a bundled one
+    (and stall recovery wraps it though it has no warm start to forget)."""
+    from conftest import run_cli
+
+    from tensegrity_mpc.control.recovery import StallRecovery
+    from tensegrity_mpc.experiments import controllers
+
+    @controllers.register("still")
+    def still(context):
+        return StallRecovery(Scripted(), context.settings, context.sim.params.control_period)
+
+    try:
+        result = run_cli(
+            "navigate", "--course", "flat", "--controller", "still", "--stall-recovery", "1",
+            "--time-limit", "0.5", "--out", str(tmp_path / "run"),
+        )  # fmt: skip
+        assert result.returncode == 0, result.stderr
+        saved = json.loads((tmp_path / "run" / "result.json").read_text())
+        assert saved["controller"] == "still" and saved["mode_counts"] == {"scripted": 50}
+    finally:
+        controllers.CONTROLLERS.pop("still")
+    refused = run_cli("navigate", "--course", "flat", "--controller", "still", "--out",
+                      str(tmp_path / "gone"))  # fmt: skip
+    assert refused.returncode == 2 and "unknown controller 'still'" in refused.stderr

@@ -71,9 +71,10 @@ def navigate(
 ) -> None:
     """Run one navigation episode in MuJoCo."""
     from tensegrity_mpc.courses import load_course
-    from tensegrity_mpc.experiments.controllers import check_device
-    from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
+    from tensegrity_mpc.experiments.controllers import CONTROLLERS, check_device
+    from tensegrity_mpc.experiments.navigate import run_episode
 
+    # The registry as it is now: a controller registered by a user's code is known too.
     if controller not in CONTROLLERS:
         raise UserError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")
     settings = mppi_settings(samples, horizon, clearance_penalty, stall_recovery)

@@ -35,7 +35,9 @@ class StallRecovery(BaseController):
         forget_plan: Callable[[], None] | None = None,
     ) -> None:
         self.inner, self.settings = inner, settings
-        self._forget_plan = forget_plan if forget_plan is not None else inner.forget_plan
+        # A controller without a warm start (no forget_plan) has nothing to forget.
+        fallback = getattr(inner, "forget_plan", lambda: None)
+        self._forget_plan = forget_plan if forget_plan is not None else fallback
         self.name = inner.name
         self.release_steps = max(1, round(settings.release_time / control_period))
         self.history: list[tuple[float, np.ndarray]] = []  # MPPI decisions: (time s, CoM [2] m)

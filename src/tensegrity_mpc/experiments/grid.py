@@ -29,7 +29,8 @@ from pydantic import ConfigDict, Field, field_validator, model_validator
 from tensegrity_mpc.control.settings import MPPIOptions, MPPISettings
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.errors import UserError
-from tensegrity_mpc.experiments.navigate import CONTROLLERS, run_episode
+from tensegrity_mpc.experiments.controllers import CONTROLLERS
+from tensegrity_mpc.experiments.navigate import run_episode
 from tensegrity_mpc.io import read_json_record, set_aside, write_text_atomic
 from tensegrity_mpc.parallel import ParallelSettings, run_tasks
 from tensegrity_mpc.robot import RobotParameters
@@ -81,7 +82,7 @@ class ExperimentConfig(MPPIOptions):
     @field_validator("controllers")
     @classmethod
     def _known_controllers(cls, value: tuple[str, ...]) -> tuple[str, ...]:
-        return known_names(value, CONTROLLERS, "controllers")
+        return known_names(value, tuple(CONTROLLERS), "controllers")
 
     def mppi_settings(self) -> MPPISettings:
         """The MPPI settings every MPPI-based trial of this experiment runs with."""

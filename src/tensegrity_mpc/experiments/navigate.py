@@ -32,7 +32,7 @@ from tensegrity_mpc.sim import TensegritySim
 
 __all__ = ["CONTROLLERS", "build_controller", "plot_path", "run_episode"]
 
-CONTROLLERS = CONTROLLER_NAMES  # the names ``--controller`` takes
+CONTROLLERS = CONTROLLER_NAMES  # the bundled controllers' names (the registry may hold more)
 VIDEO_FRAME_PERIOD = 0.1  # s of simulated time between video frames by default
 VIDEO_FPS = 10.0  # frames per second of playback: real time at the default period
 VIDEO_PERIOD_MAX = 60.0  # s of simulated time between frames (600 x real time)
