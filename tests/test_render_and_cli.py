@@ -142,3 +142,21 @@ def test_an_mppi_decision_carries_its_best_predicted_paths():
     best = int(weights.argmax())
     expected = controller.mppi.last.states.end_caps[best].mean(dim=-2).numpy()
     np.testing.assert_allclose(decision.plans[0], expected, atol=1e-6)
+
+
+def test_navigate_films_from_above_when_asked(tmp_path: Path):
+    out = tmp_path / "top"
+    result = run_cli(
+        "navigate", "--course", "narrow_passage", "--controller", "astar-reverse",
+        "--primitive-effects", "table", "--time-limit", "0.3", "--video", "--camera", "top",
+        "--out", str(out),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    frames = iio.imread(out / "episode.mp4")
+    assert frames.shape[0] >= 3 and frames.shape[-1] == 3
+    bad = run_cli(
+        "navigate", "--course", "flat", "--controller", "mppi", "--video", "--camera", "side",
+        "--out", str(tmp_path / "bad"),
+    )  # fmt: skip
+    assert bad.returncode == 2 and "--camera must be follow or top, got 'side'" in bad.stderr
+    assert not (tmp_path / "bad").exists()

@@ -47,6 +47,10 @@ def navigate(
             "(the best green)."
         ),
     ] = True,
+    camera: Annotated[
+        str,
+        typer.Option(help="Video camera: follow (behind the robot) or top (the whole course)."),
+    ] = "follow",
     video_period: Annotated[
         float,
         typer.Option(help="Simulated s between video frames (played at 10 fps: 0.5 = 5x)."),
@@ -114,6 +118,7 @@ def navigate(
             face=face,
             device=device,
             traces=traces,
+            camera=camera,
         )
     solve = result["median_solve_ms"]
     typer.echo(

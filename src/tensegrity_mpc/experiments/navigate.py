@@ -36,6 +36,7 @@ CONTROLLERS = CONTROLLER_NAMES  # the bundled controllers' names (the registry m
 VIDEO_FRAME_PERIOD = 0.1  # s of simulated time between video frames by default
 VIDEO_FPS = 10.0  # frames per second of playback: real time at the default period
 VIDEO_PERIOD_MAX = 60.0  # s of simulated time between frames (600 x real time)
+CAMERAS = ("follow", "top")
 
 
 def run_episode(
@@ -54,18 +55,23 @@ def run_episode(
     face: int | None = None,
     device: str = "cpu",
     traces: bool = True,
+    camera: str = "follow",
 ) -> dict:
     """Run one episode; write its results into ``out``; return ``result.json``'s contents
     (``extra`` is added to them). ``result.json`` is written last: it marks a finished run.
     ``face``: the side face the robot starts on (index into ``TensegritySim.faces()``);
     ``None`` lets the seed choose it. ``device``: where the GNN runs (``cpu``, ``cuda``).
-    ``traces``: draw the MPPI candidates' predicted CoM paths over the video."""
+    ``traces``: draw the MPPI candidates' predicted CoM paths over the video; ``camera``:
+    ``follow`` (behind the robot) or ``top`` (the whole course from above, which walls do
+    not hide)."""
     torch.set_num_threads(max(1, torch.get_num_threads()))
     if not 0 < video_period <= VIDEO_PERIOD_MAX:
         raise UserError(
             f"--video-period must be in (0, {VIDEO_PERIOD_MAX:g}] s, got {video_period}"
         )
     check_device(device)
+    if camera not in CAMERAS:
+        raise UserError(f"--camera must be {' or '.join(CAMERAS)}, got {camera!r}")
     course = load_course(course_name)
     settings = settings or MPPISettings()
     cost_map = CostMap.from_course(course, settings.cost_map_resolution, settings.clearance_penalty)
@@ -92,7 +98,7 @@ def run_episode(
 
         renderer = SimRenderer(sim)
         writer = VideoWriter(out / "episode.mp4", fps=VIDEO_FPS)
-        writer.append(renderer.frame("follow"))
+        writer.append(renderer.frame(camera))
     # A longer period plays faster than real time (0.5 s: 5x) and renders fewer frames.
     frame_every = max(1, round(video_period / sim.params.control_period))
 
@@ -101,7 +107,7 @@ def run_episode(
         path.append(geometry.robot_center_of_mass(observation.end_caps)[:2])
         if writer is not None and len(modes) % frame_every == 0:
             plans = decision.plans if traces else None  # the plan being executed, if any
-            writer.append(renderer.frame("follow", traces=plans))
+            writer.append(renderer.frame(camera, traces=plans))
 
     def decided(decision: Decision) -> None:
         if decision.solve_time is not None:
