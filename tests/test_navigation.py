@@ -364,3 +364,32 @@ def test_navigate_passes_the_primitive_effects_and_the_start_face(tmp_path: Path
     )  # fmt: skip
     assert bad.returncode == 2 and "--face must be in [0, 6), got 6" in bad.stderr
     assert not (tmp_path / "bad").exists()
+
+
+def test_navigate_records_each_plan_and_how_far_reality_was_from_it(tmp_path: Path):
+    from tensegrity_mpc.experiments.navigate import run_episode
+
+    result = run_episode(
+        "flat", "mppi", tmp_path / "run", seed=0, time_limit=1.75,
+        settings=MPPISettings(samples=8, horizon=1.0),
+    )  # fmt: skip
+    decisions = result["decisions"]
+    assert len(decisions) == len(result["solve_times"]) == 4
+    first = decisions[0]
+    assert first["mode"] == "mppi" and first["steps"] == 50 and len(first["com"]) == 3
+    assert set(first["costs"]) == {"running", "terminal", "goal", "bounds"}
+    assert 0.0 <= first["prediction_error"] < 0.2, "a plan of the bundled model, 0.5 s ahead"
+    assert decisions[-1]["prediction_error"] is None, "the episode ended at 1.75 s, mid-plan"
+    picture = tmp_path / "run" / "diagnostics.png"
+    assert picture.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_cost_terms_add_up_to_the_cost():
+    course = load_course("flat_obstacles")
+    cost_map = CostMap.from_course(course, 0.02, 2.0)
+    cost = NavigationCost(course, cost_map, MPPISettings())
+    caps = torch.randn(5, 30, 6, 3) * 0.5 + torch.tensor([1.0, 0.0, 0.1])
+    prediction = Prediction(caps, torch.zeros(5, 30, 6))
+    terms = cost.terms(prediction)
+    total = sum(terms.values())
+    assert torch.allclose(total, cost(prediction, torch.zeros(5, 30, 6)), atol=1e-5)

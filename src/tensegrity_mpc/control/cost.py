@@ -57,6 +57,20 @@ class NavigationCost:
             | (com[..., 1] > ymax)
         ).any(dim=1)
 
+    def terms(self, prediction: Prediction) -> dict[str, torch.Tensor]:
+        """The cost's terms ``[M]`` each (m): ``running``, ``terminal``, ``goal`` (the bonus,
+        negative when the goal is reached) and ``bounds``; their sum is the cost."""
+        com = prediction.end_caps.mean(dim=-2)[..., :2]
+        values = self.cost_to_go(com)
+        reached, outside = self.reached_goal(com), self.left_bounds(com)
+        dtype = values.dtype
+        return {
+            "running": self.running(values),
+            "terminal": self.terminal(values),
+            "goal": -self.settings.goal_bonus * reached.to(dtype),
+            "bounds": BOUNDS_COST * outside.to(dtype),
+        }
+
     def __call__(self, prediction: Prediction, controls: torch.Tensor) -> torch.Tensor:
         """The cost ``[M]`` of ``prediction``; ``controls`` ``[M, T, 6]`` are not charged
         here (the MPPI adds its own control cost)."""

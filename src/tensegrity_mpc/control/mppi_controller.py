@@ -19,7 +19,13 @@ from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.control.mppi import MPPI
 from tensegrity_mpc.control.settings import MPPISettings
 from tensegrity_mpc.courses import Course
-from tensegrity_mpc.interfaces import BatchedDynamics, Decision, Observation, ObservationHistory
+from tensegrity_mpc.interfaces import (
+    BatchedDynamics,
+    Decision,
+    Observation,
+    ObservationHistory,
+    Prediction,
+)
 from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 
 TRACE_PLANS = 8  # candidates whose predicted paths a decision carries (for videos)
@@ -86,7 +92,19 @@ class MPPIController(BaseController):
             plan = self.mppi.command(self.dynamics.belief(self.history))
         elapsed = time.perf_counter() - begin
         commands = plan[: self.execute_steps].cpu().numpy().astype(float)
-        return Decision(commands, self.mode, elapsed, plans=self.best_plans())
+        return Decision(
+            commands, self.mode, elapsed, plans=self.best_plans(), costs=self.best_cost_terms()
+        )
+
+    def best_cost_terms(self) -> dict[str, float] | None:
+        """The last solve's best-weighted sample's navigation cost by term (m)."""
+        info = self.mppi.last
+        if info is None or info.states is None:
+            return None
+        best = int(torch.argmax(info.weights))
+        states = info.states
+        one = Prediction(states.end_caps[best : best + 1], states.rest_lengths[best : best + 1])
+        return {name: float(value[0]) for name, value in self.cost.terms(one).items()}
 
     def best_plans(self, count: int = TRACE_PLANS) -> np.ndarray | None:
         """The predicted CoM paths ``[k, T, 3]`` (m) of the last solve's ``count``

@@ -2,7 +2,8 @@
 
 Success: the CoM (in the plane) comes within the goal radius inside the course's time
 limit. Leaving the bounds ends the episode as a failure. Writes ``result.json``,
-``path.png`` (the path over the cost map) and, if asked, ``episode.mp4``.
+``path.png`` (the path over the cost map), ``diagnostics.png`` (the episode over time,
+``report.episode``) and, if asked, ``episode.mp4``.
 """
 
 from __future__ import annotations
@@ -102,7 +103,11 @@ def run_episode(
     # A longer period plays faster than real time (0.5 s: 5x) and renders fewer frames.
     frame_every = max(1, round(video_period / sim.params.control_period))
 
+    latest = {"observation": observation}
+    decisions: list[dict] = []  # one entry per planned decision (an MPPI or A* solve)
+
     def record(observation: Observation, command: np.ndarray, decision: Decision) -> None:
+        latest["observation"] = observation
         modes.append(decision.mode)
         path.append(geometry.robot_center_of_mass(observation.end_caps)[:2])
         if writer is not None and len(modes) % frame_every == 0:
@@ -112,6 +117,7 @@ def run_episode(
     def decided(decision: Decision) -> None:
         if decision.solve_time is not None:
             solve_times.append(decision.solve_time)
+            decisions.append(decision_record(latest["observation"], decision))
 
     def report(decision: Decision) -> None:
         if progress is not None:
@@ -165,6 +171,7 @@ def run_episode(
         "stall_releases": getattr(controller, "releases", 0),
         "primitive_effects": primitive_effects if controller_name.startswith("astar") else None,
         "device": device,
+        "decisions": with_prediction_errors(decisions, path_array, sim.params.control_period),
         "path": path_array[:: max(1, len(path_array) // 2000)].tolist(),
         **(extra or {}),
     }
@@ -173,8 +180,44 @@ def run_episode(
     if not video and stale_video.exists():
         stale_video.unlink()  # an earlier run's, not this one's: it must not sit beside it
     plot_path(course, cost_map, path_array, out / "path.png", success)
+    from tensegrity_mpc.report.episode import plot_diagnostics
+
+    plot_diagnostics(result, modes, sim.params.control_period, goal, out / "diagnostics.png")
     write_json_atomic(out / "result.json", result)
     return result
+
+
+def decision_record(observation: Observation, decision: Decision) -> dict:
+    """What a planned decision saw and predicted: the time (s), the CoM (m), heading (rad)
+    and height, the mode and solve time, the best candidate's predicted CoM once the
+    decision's commands are done (m) and its cost by term (m)."""
+    com = geometry.robot_center_of_mass(observation.end_caps)
+    predicted = None
+    if decision.plans is not None and len(decision.commands) <= decision.plans.shape[1]:
+        predicted = decision.plans[0, len(decision.commands) - 1].tolist()
+    return {
+        "time": observation.time,
+        "steps": len(decision.commands),
+        "mode": decision.mode,
+        "solve_ms": 1000 * decision.solve_time,
+        "com": com.tolist(),
+        "heading": float(geometry.heading_angle(observation.end_caps)),
+        "predicted_com": predicted,
+        "costs": decision.costs,
+    }
+
+
+def with_prediction_errors(decisions: list[dict], path: np.ndarray, period: float) -> list[dict]:
+    """``decisions`` with ``prediction_error`` (m, in the plane): how far the CoM ended up
+    from where the best candidate predicted it, once each decision's commands were done
+    (``None`` where the episode ended first or nothing was predicted)."""
+    for entry in decisions:
+        end = round(entry["time"] / period) + entry["steps"]
+        error = None
+        if entry["predicted_com"] is not None and end < len(path):
+            error = float(np.linalg.norm(np.asarray(entry["predicted_com"][:2]) - path[end]))
+        entry["prediction_error"] = error
+    return decisions
 
 
 def plot_path(
