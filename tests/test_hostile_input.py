@@ -200,7 +200,8 @@ def test_a_damaged_loop_status_is_named(tmp_path: Path):
         run_loop(config, out)
 
 
-def test_a_diverged_simulation_ends_the_episode_as_unstable():
+def test_a_diverged_simulation_ends_the_episode_as_unstable(tmp_path: Path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs the warning to MUJOCO_LOG.TXT here
     from tensegrity_mpc.courses import load_course
     from tensegrity_mpc.experiments.episode import UNSTABLE, drive
     from tensegrity_mpc.interfaces import Decision
