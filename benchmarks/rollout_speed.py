@@ -82,7 +82,8 @@ def main() -> None:
     parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
     arguments = parser.parse_args()
     torch.set_num_threads(arguments.threads)
-    if arguments.model is None:
+    bundled = arguments.model is None
+    if bundled:
         from tensegrity_mpc.model.bundled import bundled_model_path
 
         arguments.model = bundled_model_path()
@@ -140,8 +141,9 @@ def main() -> None:
     )
     physics_steps = m * steps * sim.params.substeps
 
+    label = "the bundled model" if bundled else arguments.model
     print(
-        f"model {arguments.model}: latent {model.config.latent}, "
+        f"{label}: latent {model.config.latent}, "
         f"{model.config.message_passing_steps} message-passing steps, h = {model.horizon}"
     )
     print(
