@@ -69,3 +69,20 @@ def set_aside(path: Path) -> Path:
     target = Path(path).with_name(Path(path).name + ".damaged")
     os.replace(path, target)
     return target
+
+
+def check_output_folder(path: Path) -> None:
+    """Refuse, before any work, an output folder that could not be created or written:
+    a file in its place or on its way, or a folder this process may not write in."""
+    from tensegrity_mpc.errors import UserError
+
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise UserError(f"output folder {path} is a file")
+    existing = path
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UserError(f"output folder {path} cannot be created: {existing} is a file")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise UserError(f"output folder {path} cannot be written: no permission in {existing}")

@@ -13,6 +13,7 @@ import typer
 
 from tensegrity_mpc.control.settings import MPPIOptions, MPPISettings
 from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.io import check_output_folder
 
 EXIT_USER_ERROR = 2
 
@@ -118,19 +119,3 @@ def check_writable_file(path: Path) -> None:
     if path.exists() and path.is_dir():
         raise UserError(f"{path} is a folder, not a file")
     check_output_folder(path.parent if str(path.parent) else Path("."))
-
-
-def check_output_folder(path: Path) -> None:
-    """Refuse, before any work, an output folder that could not be created or written:
-    a file in its place or on its way, or a folder this process may not write in."""
-    import os
-
-    if path.exists() and not path.is_dir():
-        raise UserError(f"output folder {path} is a file")
-    existing = path
-    while not existing.exists():
-        existing = existing.parent
-    if not existing.is_dir():
-        raise UserError(f"output folder {path} cannot be created: {existing} is a file")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise UserError(f"output folder {path} cannot be written: no permission in {existing}")

@@ -28,7 +28,7 @@ from tensegrity_mpc.experiments.controllers import (
 )
 from tensegrity_mpc.experiments.episode import drive
 from tensegrity_mpc.interfaces import Decision, Observation
-from tensegrity_mpc.io import atomic_output_path, write_json_atomic
+from tensegrity_mpc.io import atomic_output_path, check_output_folder, write_json_atomic
 from tensegrity_mpc.sim import TensegritySim
 
 __all__ = ["CONTROLLERS", "build_controller", "plot_path", "run_episode"]
@@ -71,6 +71,7 @@ def run_episode(
             f"--video-period must be in (0, {VIDEO_PERIOD_MAX:g}] s, got {video_period}"
         )
     check_device(device)
+    check_output_folder(out)  # before the episode, not after it (also for experiment trials)
     if camera not in CAMERAS:
         raise UserError(f"--camera must be {' or '.join(CAMERAS)}, got {camera!r}")
     course = load_course(course_name)

@@ -17,7 +17,7 @@ from torch import nn
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.interfaces import ObservationHistory, Prediction
 from tensegrity_mpc.model.config import ModelConfig
-from tensegrity_mpc.model.environment import KINDS, EnvironmentTensors, environment_tensors
+from tensegrity_mpc.model.environment import EnvironmentTensors, environment_tensors
 from tensegrity_mpc.model.graph import (
     Graph,
     LiveGraph,
@@ -25,6 +25,7 @@ from tensegrity_mpc.model.graph import (
     Surfaces,
     build_graph,
     build_live_graph,
+    environment_node_features,
     feature_sizes,
 )
 from tensegrity_mpc.model.network import EncodeProcessDecode, Normalizer
@@ -161,8 +162,8 @@ class GNNModel(nn.Module):
         surfaces = Surfaces.prepare(environment)
         if surfaces is None:
             return None
-        nodes = torch.nn.functional.one_hot(environment.kinds, len(KINDS))
-        encoded = self.network.environment_encoder(nodes.to(environment.centers.dtype))
+        nodes = environment_node_features(environment, environment.centers.dtype)
+        encoded = self.network.environment_encoder(nodes)
         return LiveEnvironment(surfaces, encoded)
 
     def step_live(

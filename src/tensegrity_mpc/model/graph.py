@@ -25,6 +25,7 @@ from tensegrity_mpc.model.environment import KINDS, EnvironmentTensors
 from tensegrity_mpc.robot import ACTUATED_CABLE_END_CAPS, PASSIVE_TENDON_END_CAPS
 
 NUM_ROBOT_NODES = 9
+CAPSULE_BOX_ITERATIONS = 16  # ternary-search steps of the rods against boxes (both paths)
 END_CAP_NODES = (0, 2, 3, 5, 6, 8)  # node of end cap e = 3 (e // 2) + 2 (e % 2)
 CENTRE_NODES = (1, 4, 7)
 ROD_PAIRS = ((0, 1), (0, 2), (1, 2))
@@ -48,6 +49,11 @@ CABLE_PAIRS = [
 CABLE_SENDERS, CABLE_RECEIVERS = _both_ways(CABLE_PAIRS)
 SELF_PAIRS = [(CENTRE_NODES[a], CENTRE_NODES[b]) for a, b in ROD_PAIRS]
 SELF_SENDERS, SELF_RECEIVERS = _both_ways(SELF_PAIRS)
+# Index tensors of the rod pairs (made once: the graph is built at every model call).
+_FIRST_RODS = torch.tensor([a for a, _ in ROD_PAIRS])
+_SECOND_RODS = torch.tensor([b for _, b in ROD_PAIRS])
+_FIRST_CENTRES = torch.tensor([CENTRE_NODES[a] for a, _ in ROD_PAIRS])
+_SECOND_CENTRES = torch.tensor([CENTRE_NODES[b] for _, b in ROD_PAIRS])
 NUM_CABLES = 9
 NUM_ACTUATED = 6
 
@@ -141,7 +147,7 @@ def _plane_or_box_capsule(
         environment.centers.unsqueeze(1),
         environment.rotations.unsqueeze(1),
         environment.half_sizes.unsqueeze(1),
-        iterations=16,
+        iterations=CAPSULE_BOX_ITERATIONS,
     )
     return contact._select(environment.is_plane.unsqueeze(1).expand(shape), plane, box)
 
@@ -203,7 +209,7 @@ def build_graph(
     self_edges, self_mask, pair_distance = _self_contacts(state, velocities, settings, rod_radius)
     return Graph(
         robot_nodes=_robot_nodes(velocities, node_distance, pair_distance, settings),
-        environment_nodes=_environment_nodes(environment, dtype),
+        environment_nodes=environment_node_features(environment, dtype),
         body_edges=_body_edges(state.end_caps),
         cable_edges=_cable_edges(
             state, velocities, future_commands, passive_rest_lengths, stiffness
@@ -231,8 +237,7 @@ def _self_contacts(
     dtype, device = state.end_caps.dtype, state.end_caps.device
     radius = torch.full((batch, len(ROD_PAIRS)), rod_radius, dtype=dtype, device=device)
     # The three rod pairs at once ([B, 3]): one batched contact test instead of three.
-    first = torch.tensor([a for a, _ in ROD_PAIRS], device=device)
-    second = torch.tensor([b for _, b in ROD_PAIRS], device=device)
+    first, second = _FIRST_RODS.to(device), _SECOND_RODS.to(device)
     caps = state.end_caps
     found = contact.capsule_capsule(
         caps.index_select(1, 2 * first),
@@ -242,9 +247,8 @@ def _self_contacts(
         caps.index_select(1, 2 * second + 1),
         radius,
     )
-    centres = torch.tensor(CENTRE_NODES, device=device)
-    relative = velocities.index_select(1, centres.index_select(0, first)) - velocities.index_select(
-        1, centres.index_select(0, second)
+    relative = velocities.index_select(1, _FIRST_CENTRES.to(device)) - velocities.index_select(
+        1, _SECOND_CENTRES.to(device)
     )
     forward = _contact_features(found, relative, settings.contact_threshold)  # [B, 3, 8]
     backward = forward.clone()
@@ -292,7 +296,9 @@ def _robot_nodes(
     return torch.cat(robot_parts, dim=-1)
 
 
-def _environment_nodes(environment: EnvironmentTensors, dtype: torch.dtype) -> torch.Tensor:
+def environment_node_features(environment: EnvironmentTensors, dtype: torch.dtype) -> torch.Tensor:
+    """The environment nodes' features ``[B, E, len(KINDS)]``: one-hot surface kinds (static
+    over a rollout: the fast path encodes them once)."""
     return torch.nn.functional.one_hot(environment.kinds, len(KINDS)).to(dtype)
 
 
@@ -354,7 +360,6 @@ def build_live_graph(
     """``build_graph``'s features, with the contact edges that are live only (most of the
     ``9 E`` candidates are beyond the threshold and carry no message): the same values,
     less work for the network. ``surfaces`` from ``Surfaces.prepare``."""
-    dtype = state.end_caps.dtype
     velocities = node_velocities(state.velocities)
     node_distance, contact_features = _surface_contacts(
         state, surfaces, settings, rod_radius, end_cap_radius, velocities
@@ -374,7 +379,6 @@ def build_live_graph(
     self_sample, self_edge = self_mask.nonzero(as_tuple=True)
     return LiveGraph(
         robot_nodes=_robot_nodes(velocities, node_distance, pair_distance, settings),
-        environment_nodes=_environment_nodes(surfaces.environment, dtype),
         body_edges=_body_edges(state.end_caps),
         cable_edges=_cable_edges(
             state, velocities, future_commands, passive_rest_lengths, stiffness
@@ -437,7 +441,6 @@ class LiveGraph:
     then node); ``self_edges`` ``[S, F_contact]``, edge ``self_edge`` of ``self_sample``."""
 
     robot_nodes: torch.Tensor  # [B, 9, F_robot]
-    environment_nodes: torch.Tensor  # [B, E, F_env]
     body_edges: torch.Tensor  # [B, 18, F_body]
     cable_edges: torch.Tensor  # [B, 18, F_cable]
     contact_edges: torch.Tensor  # [L, F_contact]
@@ -514,6 +517,3 @@ def _surface_contacts(
     clamped = distance.clamp(max=settings.contact_threshold).unsqueeze(-1)
     features = torch.cat([clamped, normal, normal_speed, tangential], dim=-1)
     return distance, features
-
-
-CAPSULE_BOX_ITERATIONS = 16  # ternary-search steps of the rods against boxes (both paths)
