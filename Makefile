@@ -26,13 +26,12 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # The main job: hybrid MPPI with the bundled GNN on the paper's flat obstacle course,
-# with the clearance penalty and the stall recovery that got it to the goal in 5 of 5
-# seeds here, and a video at 5x real time; 600 s of simulated time (the course allows
-# 1200) keeps it within 10 minutes.
+# with navigate's defaults (the tuned preset: clearance penalty 2 and stall recovery 20 s,
+# which got it to the goal in 5 of 5 seeds here), and a video at 5x real time; 600 s of
+# simulated time (the course allows 1200) keeps it within 10 minutes.
 demo: $(STAMP)
 	MUJOCO_GL=egl $(BIN)/tensegrity-mpc navigate --course flat_obstacles --controller hybrid \
-		--clearance-penalty 2 --stall-recovery 20 --seed 0 --time-limit 600 --video \
-		--video-period 0.5 \
+		--seed 0 --time-limit 600 --video --video-period 0.5 \
 		--out $(DEMO_OUT)
 
 test: $(STAMP)

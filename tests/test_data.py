@@ -161,6 +161,45 @@ def test_collect_refuses_a_file_or_another_dataset(dataset: Path, tmp_path: Path
     assert sorted((p.name, p.stat().st_mtime_ns) for p in dataset.iterdir()) == before
 
 
+def test_a_primitive_dataset_of_the_paper_preset_resumes_under_the_tuned_default(
+    dataset: Path, tmp_path: Path
+):
+    """The fixture's manifest names the paper's MPPI options (as every manifest written
+    before the presets does); primitive episodes run no MPPI, so the plain command, whose
+    preset is tuned, resumes it instead of calling it another dataset."""
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(dataset, copy)
+    assert read_manifest(copy).settings.mppi_preset == "paper"
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in copy.iterdir() if p.suffix == ".npz")
+    result = run_cli(
+        "collect",
+        "--courses",
+        "flat",
+        "incline_random",
+        "--episodes",
+        "2",
+        "--duration",
+        "2",
+        "--end-cap-noise",
+        "0.001",
+        "--rest-length-noise",
+        "0.0005",
+        "--out",
+        str(copy),
+    )
+    assert result.returncode == 0, result.stderr
+    after = sorted((p.name, p.stat().st_mtime_ns) for p in copy.iterdir() if p.suffix == ".npz")
+    assert after == before, "nothing re-recorded"
+    # An MPPI-driven dataset's options do decide its episodes: there a preset counts.
+    mppi = collection_settings(controller="mppi", mppi_preset="paper")
+    tuned = collection_settings(controller="mppi", mppi_preset="tuned")
+    from tensegrity_mpc.data.collect import deciding
+
+    assert deciding(mppi) != deciding(tuned)
+
+
 def test_a_corrupt_episode_is_named_and_skipped_only_when_asked(dataset: Path, tmp_path: Path):
     copy = tmp_path / "copy"
     copy.mkdir()

@@ -259,7 +259,8 @@ def test_experiment_over_loop_iterations_names_each_model(tmp_path: Path):
     settings = {(r["mppi_settings"]["horizon"], r["mppi_settings"]["stall_time"]) for r in results}
     assert settings == {(1.0, 30.0)}, "the config's MPPI settings reach every trial"
     labels = {(row["controller"], row["settings"]) for row in table_rows(results)}
-    expected = "4 samples, horizon 1 s, clearance penalty 0, stall recovery 30 s"
+    # The clearance penalty the config leaves out comes from the default preset (tuned).
+    expected = "4 samples, horizon 1 s, clearance penalty 2, stall recovery 30 s"
     assert labels == {("mppi", expected), ("oracle-mppi", expected)}
     config.write_text(config.read_text() + "iterations = [2]\n")
     with pytest.raises(UserError, match="no trained model for iteration 2"):

@@ -301,31 +301,69 @@ def test_mppi_settings_refuse_a_horizon_that_is_not_whole_knots():
         MPPISettings(horizon=0.7)
 
 
+OPTION_VALUES = {
+    "samples": 32,
+    "horizon": 3.0,
+    "clearance_penalty": 1.5,
+    "stall_recovery": 12.0,
+    "body_weight": 7.0,
+    "heading_weight": 0.25,
+    "footprint_radius": 0.12,
+    "noise_correlation": 0.3,
+}
+
+
 def test_every_settings_source_maps_the_user_options_alike():
     from tensegrity_mpc.cli import mppi_settings
     from tensegrity_mpc.experiments.grid import ExperimentConfig
     from tensegrity_mpc.experiments.loop import collection_mppi_settings
 
-    expected = MPPISettings(samples=32, horizon=3.0, clearance_penalty=1.5, stall_time=12.0)
-    assert MPPISettings.from_options(32, 3.0, 1.5, 12.0) == expected
-    assert mppi_settings(32, 3.0, 1.5, 12.0) == expected
-    experiment = ExperimentConfig(
-        courses=["flat_obstacles"],
-        controllers=["hybrid"],
+    expected = MPPISettings(
         samples=32,
         horizon=3.0,
         clearance_penalty=1.5,
-        stall_recovery=12.0,
+        stall_time=12.0,
+        body_weight=7.0,
+        heading_weight=0.25,
+        footprint_radius=0.12,
+        noise_correlation=0.3,
+        preset="paper",
+    )
+    assert mppi_settings("paper", **OPTION_VALUES) == expected
+    experiment = ExperimentConfig(
+        courses=["flat_obstacles"], controllers=["hybrid"], preset="paper", **OPTION_VALUES
     )
     assert experiment.mppi_settings() == expected
     collection = collection_settings(
         controller="mppi",
-        mppi_samples=32,
-        mppi_horizon=3.0,
-        mppi_clearance_penalty=1.5,
-        mppi_stall_recovery=12.0,
+        mppi_preset="paper",
+        **{f"mppi_{name}": value for name, value in OPTION_VALUES.items()},
     )
     assert collection_mppi_settings(collection) == expected
+
+
+def test_the_paper_preset_is_the_settings_before_the_tight_spaces_work():
+    """``preset = "paper"`` (and a manifest that names no preset) gives exactly what every
+    run before the presets ran with: ``MPPISettings()``'s defaults, the paper's."""
+    from tensegrity_mpc.cli import mppi_settings
+    from tensegrity_mpc.control.settings import PRESETS, MPPIOptions
+    from tensegrity_mpc.experiments.grid import ExperimentConfig
+    from tensegrity_mpc.experiments.loop import collection_mppi_settings
+
+    assert MPPIOptions(preset="paper").settings() == MPPISettings()
+    assert mppi_settings("paper") == MPPISettings()
+    experiment = ExperimentConfig(courses=["flat"], controllers=["mppi"], preset="paper")
+    assert experiment.mppi_settings() == MPPISettings()
+    old_manifest = collection_settings(controller="mppi")  # no mppi_preset: written before
+    assert collection_mppi_settings(old_manifest) == MPPISettings()
+    # The plain command takes the tuned preset, and says so in what it records.
+    tuned = mppi_settings()
+    assert tuned.preset == "tuned"
+    assert tuned.clearance_penalty == PRESETS["tuned"]["clearance_penalty"]
+    assert tuned.stall_time == PRESETS["tuned"]["stall_recovery"]
+    assert tuned != MPPISettings(preset="tuned"), "the tuned preset differs from the paper's"
+    # An option given explicitly wins over its preset.
+    assert mppi_settings("paper", clearance_penalty=3.0).clearance_penalty == 3.0
 
 
 @pytest.mark.parametrize(("controller", "limit"), [("hybrid", 1.0), ("astar-reverse", 5.0)])

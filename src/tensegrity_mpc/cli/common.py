@@ -11,7 +11,7 @@ from typing import Annotated, Any
 
 import typer
 
-from tensegrity_mpc.control.settings import MPPIOptions, MPPISettings
+from tensegrity_mpc.control.settings import DEFAULT_PRESET, PRESETS, MPPIOptions, MPPISettings
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.io import check_output_folder
 
@@ -33,51 +33,102 @@ RetriesOption = Annotated[int, typer.Option(help="Re-runs of a task whose Ray wo
 SEED_MAX = 2**32 - 1  # seeds are 32-bit (validation.SEED_LIMIT)
 CourseArgument = Annotated[str, typer.Argument(help="A bundled course name or a course TOML path.")]
 
-# The MPPI options of navigate and collect: control.settings.MPPIOptions, whose defaults
-# they take (``MPPI_DEFAULTS``).
-MPPI_DEFAULTS = MPPIOptions()
-SamplesOption = Annotated[int, typer.Option(help="MPPI samples.", min=1)]
+# The MPPI options of navigate and collect: control.settings.MPPIOptions. Each defaults to
+# None, "take it from the preset" (--preset, default tuned); the help names both presets'
+# values, so that a user sees what the plain command runs with.
+_TUNED = PRESETS["tuned"]
+_PAPER = PRESETS["paper"]
+
+
+def _both(name: str, unit: str = "") -> str:
+    return f"[default: {_TUNED[name]:g}{unit}; paper: {_PAPER[name]:g}{unit}]"
+
+
+PresetOption = Annotated[
+    str,
+    typer.Option(
+        help="Where the MPPI options not given come from: tuned (the best measured) or "
+        "paper (the paper's settings, as in Table I's paper rows)."
+    ),
+]
+SamplesOption = Annotated[
+    int | None, typer.Option(help=f"MPPI samples. {_both('samples')}", min=1, show_default=False)
+]
 ClearancePenaltyOption = Annotated[
-    float,
-    typer.Option(help="Cost-map weight that keeps paths off walls (0: plain metres).", min=0.0),
+    float | None,
+    typer.Option(
+        help="Cost-map weight that keeps paths off walls (0: plain metres). "
+        + _both("clearance_penalty"),
+        min=0.0,
+        show_default=False,
+    ),
 ]
 HorizonOption = Annotated[
-    float, typer.Option(help="MPPI planning horizon (s), whole 0.5 s knots (the paper: 2).")
+    float | None,
+    typer.Option(
+        help=f"MPPI planning horizon (s), whole 0.5 s knots. {_both('horizon', ' s')}",
+        show_default=False,
+    ),
 ]
 StallRecoveryOption = Annotated[
-    float,
+    float | None,
     typer.Option(
         help="Release every cable after this many s of MPPI without 5 cm of progress "
-        "(0: off, as in the paper).",
+        f"(0: off, as in the paper). {_both('stall_recovery', ' s')}",
         min=0.0,
+        show_default=False,
+    ),
+]
+BodyWeightOption = Annotated[
+    float | None,
+    typer.Option(
+        help="Cost (m) per m that predicted end caps push into walls and ceilings (0: off). "
+        + _both("body_weight"),
+        show_default=False,
+    ),
+]
+HeadingWeightOption = Annotated[
+    float | None,
+    typer.Option(
+        help="Cost (m) of rolling across the cost map's descent direction (0: off). "
+        + _both("heading_weight"),
+        show_default=False,
+    ),
+]
+FootprintRadiusOption = Annotated[
+    float | None,
+    typer.Option(
+        help="Walls' inflation on the cost map (m). " + _both("footprint_radius", " m"),
+        show_default=False,
+    ),
+]
+NoiseCorrelationOption = Annotated[
+    float | None,
+    typer.Option(
+        help="Correlation of successive knots' exploration noise, in [0, 1). "
+        + _both("noise_correlation"),
+        show_default=False,
     ),
 ]
 
 
-def mppi_options(
-    samples: int, horizon: float, clearance_penalty: float, stall_recovery: float
-) -> MPPIOptions:
-    """The MPPI options of the command line, checked before any work starts."""
+def mppi_options(preset: str = DEFAULT_PRESET, **values: float | int | None) -> MPPIOptions:
+    """The MPPI options of the command line (``None``: from ``preset``), checked before
+    any work starts."""
     from pydantic import ValidationError
 
+    given = {name: value for name, value in values.items() if value is not None}
     try:
-        return MPPIOptions(
-            samples=samples,
-            horizon=horizon,
-            clearance_penalty=clearance_penalty,
-            stall_recovery=stall_recovery,
-        )
+        return MPPIOptions(preset=preset, **given)
     except ValidationError as error:
         first = error.errors()[0]
         option = "--" + str(first["loc"][0]).replace("_", "-")
         raise UserError(f"{option}: {first['msg'].removeprefix('Value error, ')}") from None
 
 
-def mppi_settings(
-    samples: int, horizon: float, clearance_penalty: float, stall_recovery: float
-) -> MPPISettings:
+def mppi_settings(preset: str = DEFAULT_PRESET, **values: float | int | None) -> MPPISettings:
     """The full MPPI settings from the command line's options."""
-    return mppi_options(samples, horizon, clearance_penalty, stall_recovery).settings()
+    return mppi_options(preset, **values).settings()
 
 
 def invocation() -> str:

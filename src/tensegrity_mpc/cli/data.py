@@ -9,10 +9,15 @@ import typer
 
 from tensegrity_mpc.cli.app import app
 from tensegrity_mpc.cli.common import (
-    MPPI_DEFAULTS,
+    DEFAULT_PRESET,
     SEED_MAX,
+    BodyWeightOption,
     ClearancePenaltyOption,
+    FootprintRadiusOption,
+    HeadingWeightOption,
     HorizonOption,
+    NoiseCorrelationOption,
+    PresetOption,
     RayAddressOption,
     RetriesOption,
     SamplesOption,
@@ -41,10 +46,15 @@ def collect(
     model: Annotated[
         Path | None, typer.Option(help="GNN checkpoint for hybrid/mppi; default: bundled.")
     ] = None,
-    samples: SamplesOption = MPPI_DEFAULTS.samples,
-    horizon: HorizonOption = MPPI_DEFAULTS.horizon,
-    clearance_penalty: ClearancePenaltyOption = MPPI_DEFAULTS.clearance_penalty,
-    stall_recovery: StallRecoveryOption = MPPI_DEFAULTS.stall_recovery,
+    preset: PresetOption = DEFAULT_PRESET,
+    samples: SamplesOption = None,
+    horizon: HorizonOption = None,
+    clearance_penalty: ClearancePenaltyOption = None,
+    stall_recovery: StallRecoveryOption = None,
+    body_weight: BodyWeightOption = None,
+    heading_weight: HeadingWeightOption = None,
+    footprint_radius: FootprintRadiusOption = None,
+    noise_correlation: NoiseCorrelationOption = None,
     episodes: Annotated[int, typer.Option(help="Number of episodes.")] = 10,
     seed: Annotated[int, typer.Option(help="Dataset seed.", min=0, max=SEED_MAX)] = 0,
     duration: Annotated[float, typer.Option(help="Seconds simulated per episode.")] = 60.0,
@@ -75,7 +85,17 @@ def collect(
         raise UserError(f"--duration must be > 0, got {duration}")
     if end_cap_noise < 0 or rest_length_noise < 0:
         raise UserError("noise standard deviations must be >= 0")
-    options = mppi_options(samples, horizon, clearance_penalty, stall_recovery)
+    options = mppi_options(
+        preset,
+        samples=samples,
+        horizon=horizon,
+        clearance_penalty=clearance_penalty,
+        stall_recovery=stall_recovery,
+        body_weight=body_weight,
+        heading_weight=heading_weight,
+        footprint_radius=footprint_radius,
+        noise_correlation=noise_correlation,
+    )
     check_output_folder(out)
     values = dict(
         controller=controller,

@@ -9,10 +9,15 @@ import typer
 
 from tensegrity_mpc.cli.app import app
 from tensegrity_mpc.cli.common import (
-    MPPI_DEFAULTS,
+    DEFAULT_PRESET,
     SEED_MAX,
+    BodyWeightOption,
     ClearancePenaltyOption,
+    FootprintRadiusOption,
+    HeadingWeightOption,
     HorizonOption,
+    NoiseCorrelationOption,
+    PresetOption,
     SamplesOption,
     StallRecoveryOption,
     check_output_folder,
@@ -58,10 +63,15 @@ def navigate(
     time_limit: Annotated[
         float | None, typer.Option(help="Stop earlier than the course's limit (s).", min=0.01)
     ] = None,
-    samples: SamplesOption = MPPI_DEFAULTS.samples,
-    clearance_penalty: ClearancePenaltyOption = MPPI_DEFAULTS.clearance_penalty,
-    horizon: HorizonOption = MPPI_DEFAULTS.horizon,
-    stall_recovery: StallRecoveryOption = MPPI_DEFAULTS.stall_recovery,
+    preset: PresetOption = DEFAULT_PRESET,
+    samples: SamplesOption = None,
+    clearance_penalty: ClearancePenaltyOption = None,
+    horizon: HorizonOption = None,
+    stall_recovery: StallRecoveryOption = None,
+    body_weight: BodyWeightOption = None,
+    heading_weight: HeadingWeightOption = None,
+    footprint_radius: FootprintRadiusOption = None,
+    noise_correlation: NoiseCorrelationOption = None,
     primitive_effects: Annotated[
         str,
         typer.Option(
@@ -81,7 +91,17 @@ def navigate(
     # The registry as it is now: a controller registered by a user's code is known too.
     if controller not in CONTROLLERS:
         raise UserError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")
-    settings = mppi_settings(samples, horizon, clearance_penalty, stall_recovery)
+    settings = mppi_settings(
+        preset,
+        samples=samples,
+        horizon=horizon,
+        clearance_penalty=clearance_penalty,
+        stall_recovery=stall_recovery,
+        body_weight=body_weight,
+        heading_weight=heading_weight,
+        footprint_radius=footprint_radius,
+        noise_correlation=noise_correlation,
+    )
     check_device(device)
     check_output_folder(out)
     limit = load_course(course).time_limit

@@ -6,16 +6,22 @@ bounds]``, ``V`` the wavefront value of the CoM's plane position. In a blocked c
 obstacle's footprint inflated by the robot's) ``V`` is the value of the nearest free cell
 plus ``BLOCKED_OFFSET`` plus ``BLOCKED_SLOPE`` per metre inside, so plans that leave the
 inflated zone are preferred even when the robot starts in it.
+
+Two terms read the body, not only its CoM (``control.body``; each off at weight 0, the
+paper's cost): ``body_weight * mean_t (end-cap depth into walls and ceilings)`` and
+``heading_weight * mean_t (1 - |cos(heading, descent)|)``.
 """
 
 from __future__ import annotations
 
 import torch
 
+from tensegrity_mpc.control.body import BodyClearance, misalignment
 from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.control.settings import MPPISettings
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.interfaces import Prediction
+from tensegrity_mpc.robot import RobotParameters
 
 BLOCKED_OFFSET = 0.5  # m added to the nearest free cell's value in a blocked cell
 BLOCKED_SLOPE = 20.0  # m of cost per m inside the blocked zone
@@ -25,8 +31,15 @@ BOUNDS_COST = 100.0  # m
 class NavigationCost:
     """Cost of predicted rollouts on a course (see the module docstring)."""
 
-    def __init__(self, course: Course, cost_map: CostMap, settings: MPPISettings) -> None:
+    def __init__(
+        self,
+        course: Course,
+        cost_map: CostMap,
+        settings: MPPISettings,
+        end_cap_radius: float = RobotParameters().end_cap_radius,
+    ) -> None:
         self.course, self.cost_map, self.settings = course, cost_map, settings
+        self.body = BodyClearance(course, end_cap_radius)
 
     def cost_to_go(self, com: torch.Tensor) -> torch.Tensor:
         """``V`` at plane positions ``[M, T, 2]`` (m) -> ``[M, T]`` (m)."""
@@ -57,29 +70,42 @@ class NavigationCost:
             | (com[..., 1] > ymax)
         ).any(dim=1)
 
+    def body_term(self, end_caps: torch.Tensor) -> torch.Tensor:
+        """``body_weight`` x the mean over steps of the end caps' depth into walls and
+        ceilings, for end caps ``[M, T, 6, 3]`` -> ``[M]`` (m)."""
+        return self.settings.body_weight * self.body.penetration(end_caps).mean(dim=1)
+
+    def heading_term(self, end_caps: torch.Tensor, com: torch.Tensor) -> torch.Tensor:
+        """``heading_weight`` x the mean over steps of ``1 - |cos|`` between the heading and
+        the cost map's descent at the CoM ``[M, T, 2]`` -> ``[M]`` (m)."""
+        descent = self.cost_map.descent_lookup(com)
+        return self.settings.heading_weight * misalignment(end_caps, descent).mean(dim=1)
+
     def terms(self, prediction: Prediction) -> dict[str, torch.Tensor]:
         """The cost's terms ``[M]`` each (m): ``running``, ``terminal``, ``goal`` (the bonus,
-        negative when the goal is reached) and ``bounds``; their sum is the cost."""
-        com = prediction.end_caps.mean(dim=-2)[..., :2]
+        negative when the goal is reached), ``bounds``, and ``body`` and ``heading`` where
+        their weights are not 0; their sum is the cost."""
+        end_caps = prediction.end_caps
+        com = end_caps.mean(dim=-2)[..., :2]  # [M, T, 2]
         values = self.cost_to_go(com)
         reached, outside = self.reached_goal(com), self.left_bounds(com)
         dtype = values.dtype
-        return {
+        terms = {
             "running": self.running(values),
             "terminal": self.terminal(values),
             "goal": -self.settings.goal_bonus * reached.to(dtype),
             "bounds": BOUNDS_COST * outside.to(dtype),
         }
+        if self.settings.body_weight > 0:
+            terms["body"] = self.body_term(end_caps)
+        if self.settings.heading_weight > 0:
+            terms["heading"] = self.heading_term(end_caps, com)
+        return terms
 
     def __call__(self, prediction: Prediction, controls: torch.Tensor) -> torch.Tensor:
         """The cost ``[M]`` of ``prediction``; ``controls`` ``[M, T, 6]`` are not charged
         here (the MPPI adds its own control cost)."""
-        com = prediction.end_caps.mean(dim=-2)[..., :2]  # [M, T, 2]
-        values = self.cost_to_go(com)
-        cost = self.terminal(values) + self.running(values)
-        reached, outside = self.reached_goal(com), self.left_bounds(com)
-        return (
-            cost
-            - self.settings.goal_bonus * reached.to(cost.dtype)
-            + BOUNDS_COST * outside.to(cost.dtype)
-        )
+        total = None
+        for value in self.terms(prediction).values():
+            total = value if total is None else total + value
+        return total

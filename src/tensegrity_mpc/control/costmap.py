@@ -22,6 +22,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from tensegrity_mpc.control.settings import FOOTPRINT_RADIUS, MPPISettings
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.errors import UserError
 
@@ -30,11 +31,12 @@ if TYPE_CHECKING:
     # (A*) must not pay for loading it.
     import torch
 
-#: Footprint radius (m) by which obstacles are inflated: half the robot's resting width
-#: along its axis (0.325 m, see ``sim.rest_poses.resting_dimensions``), so that a robot
-#: whose CoM is on a free cell does not overlap a wall when its axis is across it.
-FOOTPRINT_RADIUS = 0.16
+__all__ = ["FOOTPRINT_RADIUS", "CostMap", "wavefront"]
+
 CLEARANCE_SCALE = 0.1  # m
+#: Gaussian smoothing (m) of the values before their descent direction is taken: the
+#: 8-connected wavefront's raw gradient turns in 45-degree steps from cell to cell.
+DESCENT_SMOOTHING = 0.1
 #: The largest grid built: 2,000,000 cells (28 m x 28 m at 2 cm) peaked at about 0.7 GB
 #: while building (measured); a larger one is refused with its size rather than risk
 #: exhausting memory (bounds of +-1000 m at 2 cm would need 10^10 cells).
@@ -91,6 +93,17 @@ class CostMap:
             step_weight = 1.0 + clearance_penalty * np.exp(-clearance / CLEARANCE_SCALE)
         cost_map.values = wavefront(blocked, goal, resolution, step_weight)
         return cost_map
+
+    @classmethod
+    def from_settings(cls, course: Course, settings: MPPISettings) -> CostMap:
+        """The MPPI's wavefront of ``course``: the settings' resolution, clearance penalty
+        and footprint radius (ceilings do not block: MPPI may squeeze under them)."""
+        return cls.from_course(
+            course,
+            settings.cost_map_resolution,
+            settings.clearance_penalty,
+            footprint_radius=settings.footprint_radius,
+        )
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -161,6 +174,44 @@ class CostMap:
         distance, (iy, ix) = distance_transform_edt(~finite, return_indices=True)
         nearest = self.values[iy, ix]
         return np.where(finite, self.values, nearest + offset + slope * distance * self.resolution)
+
+    def descent_field(self, smoothing: float = DESCENT_SMOOTHING) -> np.ndarray:
+        """Unit descent directions ``[ny, nx, 2]`` of the values smoothed over ``smoothing``
+        m (a Gaussian over free cells only, so walls do not bend it); a blocked cell takes
+        its nearest free cell's direction; zero where the values are flat (the goal)."""
+        from scipy.ndimage import distance_transform_edt, gaussian_filter
+
+        finite = np.isfinite(self.values)
+        if not finite.any():
+            return np.zeros((*self.values.shape, 2))
+        sigma = max(smoothing / self.resolution, 1e-6)
+        weight = gaussian_filter(finite.astype(float), sigma)
+        total = gaussian_filter(np.where(finite, self.values, 0.0), sigma)
+        smoothed = total / np.maximum(weight, 1e-12)
+        # Blocked cells take the nearest free cell's smoothed value before the gradient, so
+        # that free cells beside a wall see no cliff.
+        _, (iy, ix) = distance_transform_edt(~finite, return_indices=True)
+        smoothed = smoothed[iy, ix]
+        gradient_y, gradient_x = np.gradient(smoothed, self.resolution)
+        descent = -np.stack([gradient_x, gradient_y], axis=-1)
+        length = np.linalg.norm(descent, axis=-1, keepdims=True)
+        descent = np.where(length > 1e-6, descent / np.maximum(length, 1e-12), 0.0)
+        return descent[iy, ix]
+
+    def descent_lookup(self, xy: torch.Tensor) -> torch.Tensor:
+        """``descent_field()`` at the nearest cell to points ``[..., 2]`` (m) -> ``[..., 2]``."""
+        import torch
+
+        key = ("descent", xy.dtype, xy.device)
+        if key not in self._tables:
+            self._tables[key] = torch.as_tensor(
+                self.descent_field(), dtype=xy.dtype, device=xy.device
+            )
+        table = self._tables[key]
+        ny, nx = self.values.shape
+        ix = ((xy[..., 0] - self.origin[0]) / self.resolution).round().clamp(0, nx - 1).long()
+        iy = ((xy[..., 1] - self.origin[1]) / self.resolution).round().clamp(0, ny - 1).long()
+        return table[iy, ix]
 
     def descent_direction(self, xy: np.ndarray, radius: float) -> np.ndarray:
         """Unit vector from ``xy`` to the cheapest cell within the square of half-side

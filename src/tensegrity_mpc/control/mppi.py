@@ -7,7 +7,9 @@ num_samples`` samples per solve.
 Each ``command(state)``:
 
 1. samples Gaussian noise ``[M, K, nu]`` (std ``noise_sigma``) around the warm-started
-   nominal knots; sample 0 is the nominal itself (noise-free);
+   nominal knots, correlated from knot to knot by ``noise_correlation`` ``rho`` (a
+   stationary AR(1): ``e_k = rho e_(k-1) + sqrt(1 - rho^2) n_k``, each knot's std still
+   ``noise_sigma``; 0 is white noise); sample 0 is the nominal itself (noise-free);
 2. clamps the noisy knots to ``[u_min, u_max]`` and recomputes the noise from the
    clamped values;
 3. rolls every sample out: ``dynamics(state, controls [M, T, nu]) -> states [M, T, ...]``;
@@ -76,6 +78,7 @@ class MPPI:
         device: torch.device | str = "cpu",
         dtype: torch.dtype = torch.float32,
         initial_plan: torch.Tensor | None = None,
+        noise_correlation: float = 0.0,
     ) -> None:
         if horizon < 1 or num_samples < 1 or nu < 1:
             raise ValueError("horizon, num_samples and nu must be >= 1")
@@ -85,6 +88,8 @@ class MPPI:
             raise ValueError("execute_steps must be a whole number of knots")
         if temperature <= 0:
             raise ValueError("temperature must be > 0")
+        if not 0.0 <= noise_correlation < 1.0:
+            raise ValueError("noise_correlation must be in [0, 1)")
         self.dynamics, self.cost = dynamics, cost
         self.nu, self.horizon, self.num_samples = nu, horizon, num_samples
         self.temperature, self.control_cost_weight = temperature, control_cost_weight
@@ -92,6 +97,8 @@ class MPPI:
         self.knots = horizon // knot_steps
         self.device, self.dtype = torch.device(device), dtype
         self.noise_sigma = _as_vector(noise_sigma, nu, self.device, dtype)
+        self.noise_correlation = noise_correlation
+        self._correlate = self._correlation_matrix(noise_correlation) if noise_correlation else None
         if torch.any(self.noise_sigma <= 0):
             raise ValueError("noise_sigma must be > 0")
         self.u_min = _as_vector(u_min, nu, self.device, dtype)
@@ -106,6 +113,15 @@ class MPPI:
             )
         self.nominal = self._clamp(self.nominal)
         self.last: SolveInfo | None = None
+
+    def _correlation_matrix(self, rho: float) -> torch.Tensor:
+        """``[K, K]`` lower-triangular ``L`` with ``e = L n`` the AR(1) of white ``n``."""
+        k = torch.arange(self.knots, device=self.device, dtype=self.dtype)
+        lag = k[:, None] - k[None, :]
+        scale = torch.full((self.knots,), (1.0 - rho * rho) ** 0.5, dtype=self.dtype)
+        scale[0] = 1.0  # the first knot is the stationary distribution itself
+        powers = torch.where(lag >= 0, rho ** lag.clamp(min=0), torch.zeros_like(lag))
+        return powers * scale.to(self.device)[None, :]
 
     def _clamp(self, controls: torch.Tensor) -> torch.Tensor:
         return torch.maximum(torch.minimum(controls, self.u_max), self.u_min)
@@ -140,6 +156,8 @@ class MPPI:
             )
             * self.noise_sigma
         )
+        if self._correlate is not None:
+            noise = torch.einsum("kj,mjn->mkn", self._correlate, noise)
         noise[0] = 0.0  # keep the nominal among the candidates
         samples = self._clamp(self.nominal.unsqueeze(0) + noise)
         noise = samples - self.nominal.unsqueeze(0)

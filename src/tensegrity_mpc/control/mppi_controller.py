@@ -47,9 +47,7 @@ class MPPIController(BaseController):
     ) -> None:
         self.course, self.dynamics, self.settings = course, dynamics, settings
         self.name = self.mode = mode
-        self.cost_map = cost_map or CostMap.from_course(
-            course, settings.cost_map_resolution, settings.clearance_penalty
-        )
+        self.cost_map = cost_map or CostMap.from_settings(course, settings)
         self.history = ObservationHistory(dynamics.command_history)
         control_period = dynamics.control_period
         steps = round(settings.horizon / control_period)
@@ -69,6 +67,7 @@ class MPPIController(BaseController):
             execute_steps=self.execute_steps,
             knot_steps=knot,
             control_cost_weight=settings.control_cost_weight,
+            noise_correlation=settings.noise_correlation,
             seed=seed,
             # The samples are drawn where the dynamics runs (a GPU's random stream differs
             # from the CPU's: the same seed gives another episode there).

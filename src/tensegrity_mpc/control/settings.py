@@ -1,25 +1,34 @@
-"""The MPPI controllers' settings, and the four of them that users set.
+"""The MPPI controllers' settings, the part of them that users set, and the presets.
 
 ``MPPISettings`` is every number the navigation MPPI runs with. ``MPPIOptions`` is the
-part users choose (samples, horizon, clearance penalty, stall recovery), declared here
-once as a pydantic model: the command line, experiment files (its field names), loop
-files and dataset manifests (the same fields with an ``mppi_`` prefix, see
-``prefixed_mppi_options``) all validate them through it. A leaf module: it imports
-nothing of the project, so that a dataset manifest can use it without loading a
-controller.
+part users choose (samples, horizon, clearance penalty, stall recovery, body and heading
+weights, footprint radius, noise correlation), declared here once as a pydantic model:
+the command line, experiment files (its field names), loop files and dataset manifests
+(the same fields with an ``mppi_`` prefix, see ``prefixed_mppi_options``) all validate
+them through it. Options left out take their value from a **preset** (``PRESETS``):
+``tuned``, the best settings measured (the default), or ``paper``, the paper's (and this
+project's settings before the tight-spaces work), so that ``preset = "paper"`` reproduces
+Table I's paper rows. A leaf module: it imports nothing of the project, so that a
+dataset manifest can use it without loading a controller.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, create_model
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, create_model, model_validator
 
 KNOT = 0.5  # s, controls are piecewise constant over knots (the prior work's timing)
 HORIZON_MAX = 30.0  # s: far beyond any horizon that plans well (2-6 s), still a bound
 SAMPLES_MAX = 65536  # MPPI samples: 512 x 2 s already takes seconds per solve here
+#: Footprint radius (m) by which walls are inflated on the wavefront cost map: half the
+#: robot's resting width along its axis (0.325 m, see ``sim.rest_poses.resting_dimensions``),
+#: so that a robot whose CoM is on a free cell does not overlap a wall when its axis is
+#: across it. The paper's map; with the body term on, a smaller radius leaves the CoM a
+#: wider strip and the end caps' own distances keep the body off the walls.
+FOOTPRINT_RADIUS = 0.16
 
 
 def whole_knots(horizon: float, knot: float = KNOT) -> float:
@@ -55,6 +64,12 @@ class MPPISettings:
     stall_time: float = 0.0  # s
     stall_distance: float = 0.05  # m
     release_time: float = 2.0  # s
+    # The tight-spaces terms (not in the paper; 0 = off), see ``control.cost``.
+    body_weight: float = 0.0  # m of cost per m of end-cap penetration into walls and ceilings
+    heading_weight: float = 0.0  # m of cost for rolling across the wavefront's descent
+    footprint_radius: float = FOOTPRINT_RADIUS  # m, walls' inflation on the cost map
+    noise_correlation: float = 0.0  # correlation of successive knots' exploration noise
+    preset: str = "paper"  # the preset the user options started from (a record only)
 
     def __post_init__(self) -> None:
         whole_knots(self.horizon, self.knot)
@@ -63,9 +78,9 @@ class MPPISettings:
     def from_options(
         cls, samples: int, horizon: float, clearance_penalty: float, stall_recovery: float
     ) -> MPPISettings:
-        """The settings from the four that users set (command line, experiment and loop
-        files, dataset manifests), the rest at their defaults; ``ValueError`` on a horizon
-        that is not whole knots. ``stall_recovery`` (s) is ``stall_time``; 0 turns it off."""
+        """The settings from the paper-era four options, the rest at their defaults;
+        ``ValueError`` on a horizon that is not whole knots. ``stall_recovery`` (s) is
+        ``stall_time``; 0 turns it off."""
         return cls(
             samples=samples,
             horizon=horizon,
@@ -74,11 +89,63 @@ class MPPISettings:
         )
 
 
+#: The option values of each preset. ``paper``: the paper's MPPI (2 s horizon, 128
+#: samples, plain wavefront); every setting this project ran before the tight-spaces
+#: work. ``tuned``: the best measured (docs/results/tight_spaces/README.md).
+PRESETS: dict[str, dict[str, float]] = {
+    "paper": {
+        "samples": 128,
+        "horizon": 2.0,
+        "clearance_penalty": 0.0,
+        "stall_recovery": 0.0,
+        "body_weight": 0.0,
+        "heading_weight": 0.0,
+        "footprint_radius": FOOTPRINT_RADIUS,
+        "noise_correlation": 0.0,
+    },
+    "tuned": {
+        "samples": 128,
+        "horizon": 2.0,
+        "clearance_penalty": 2.0,
+        "stall_recovery": 20.0,
+        "body_weight": 0.0,
+        "heading_weight": 0.0,
+        "footprint_radius": FOOTPRINT_RADIUS,
+        "noise_correlation": 0.0,
+    },
+}
+DEFAULT_PRESET = "tuned"
+
+
+def fill_from_preset(data: object, prefix: str = "", default_preset: str = DEFAULT_PRESET):
+    """``data`` (a mapping of ``PREFIX + option`` names) with every option it leaves out
+    taken from its preset (``PREFIX + "preset"``, else ``default_preset``); anything
+    else is returned as it is, for pydantic to judge."""
+    if not isinstance(data, dict):
+        return data
+    preset = data.get(prefix + "preset", default_preset)
+    if preset not in PRESETS:
+        return data  # the field's own validation names the known presets
+    filled = dict(data)
+    filled.setdefault(prefix + "preset", preset)
+    for name, value in PRESETS[preset].items():
+        filled.setdefault(prefix + name, value)
+    return filled
+
+
+PresetName = Literal["paper", "tuned"]
+
+
 class MPPIOptions(BaseModel):
-    """The MPPI settings users choose; the defaults are the paper's."""
+    """The MPPI settings users choose; those left out come from ``preset`` (``PRESETS``:
+    ``tuned`` unless another is named). The field defaults below are the paper's; they
+    are never used, the preset fills every option first."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
+    preset: PresetName = Field(
+        DEFAULT_PRESET, description="tuned (the best measured) or paper (the paper's settings)"
+    )
     samples: int = Field(128, ge=1, le=SAMPLES_MAX, description="MPPI samples")
     horizon: Annotated[float, AfterValidator(whole_knots)] = Field(
         2.0,
@@ -98,31 +165,74 @@ class MPPIOptions(BaseModel):
         le=86400.0,
         description="s of MPPI without progress before cables are released (0: off)",
     )
+    body_weight: float = Field(
+        0.0,
+        ge=0.0,
+        le=10000.0,
+        description="m of cost per m that predicted end caps push into walls and ceilings (0: off)",
+    )
+    heading_weight: float = Field(
+        0.0,
+        ge=0.0,
+        le=1000.0,
+        description="m of cost for rolling across the cost map's descent direction (0: off)",
+    )
+    footprint_radius: float = Field(
+        FOOTPRINT_RADIUS,
+        ge=0.0,
+        le=1.0,
+        description="m by which walls are inflated on the cost map (the paper's: 0.16)",
+    )
+    noise_correlation: float = Field(
+        0.0,
+        ge=0.0,
+        lt=1.0,
+        description="correlation of successive knots' exploration noise, in [0, 1) (0: white)",
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_preset(cls, data: object) -> object:
+        return fill_from_preset(data)
 
     def settings(self) -> MPPISettings:
-        """The full settings: these four, the rest at their defaults."""
-        return MPPISettings.from_options(
-            self.samples, self.horizon, self.clearance_penalty, self.stall_recovery
+        """The full settings: these options, the rest at ``MPPISettings``' defaults."""
+        return MPPISettings(
+            samples=self.samples,
+            horizon=self.horizon,
+            clearance_penalty=self.clearance_penalty,
+            stall_time=self.stall_recovery,
+            body_weight=self.body_weight,
+            heading_weight=self.heading_weight,
+            footprint_radius=self.footprint_radius,
+            noise_correlation=self.noise_correlation,
+            preset=self.preset,
         )
 
 
 MPPI_OPTION_NAMES = tuple(MPPIOptions.model_fields)
 
 
-def prefixed_mppi_options(prefix: str) -> type[BaseModel]:
+def prefixed_mppi_options(prefix: str, default_preset: str = DEFAULT_PRESET) -> type[BaseModel]:
     """A pydantic base model with ``MPPIOptions``' fields renamed ``PREFIX + name`` (same
-    types, bounds, validators and defaults) and a method ``mppi_options()`` that returns
-    them as ``MPPIOptions``: for files that keep the options among other keys."""
+    types, bounds, validators), options left out taken from ``PREFIX + "preset"`` (else
+    ``default_preset``), and a method ``mppi_options()`` that returns them as
+    ``MPPIOptions``: for files that keep the options among other keys."""
 
     def mppi_options(self) -> MPPIOptions:
         return MPPIOptions(**{name: getattr(self, prefix + name) for name in MPPI_OPTION_NAMES})
 
+    def from_preset(cls, data: object) -> object:
+        return fill_from_preset(data, prefix, default_preset)
+
     fields = {
         prefix + name: (field.annotation, field) for name, field in MPPIOptions.model_fields.items()
     }
+    fields[prefix + "preset"] = (PresetName, Field(default_preset))
     base = create_model(
         f"Prefixed{prefix.title()}MPPIOptions",
         __config__=ConfigDict(allow_inf_nan=False),
+        __validators__={"_from_preset": model_validator(mode="before")(classmethod(from_preset))},
         **fields,
     )
     base.mppi_options = mppi_options

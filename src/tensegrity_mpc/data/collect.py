@@ -168,6 +168,16 @@ def record_episode(
     return episode, fields
 
 
+def deciding(settings: CollectionSettings) -> dict:
+    """The settings that decide the episodes: all of them, but for primitive-driven
+    collection the MPPI options (no MPPI runs, so a dataset collected under another preset
+    is the same dataset)."""
+    values = settings.model_dump()
+    if settings.controller == "primitives":
+        values = {key: value for key, value in values.items() if not key.startswith("mppi_")}
+    return values
+
+
 def validate_settings(
     settings: CollectionSettings, out: Path, runners: dict[str, EpisodeRunner] | None = None
 ) -> None:
@@ -182,8 +192,8 @@ def validate_settings(
         manifest = read_manifest(out)
         # A manifest that lists no episode (a collection stopped before its first) holds
         # nothing: the folder is free for any settings.
-        if manifest.settings != settings and manifest.episodes:
-            old, new = manifest.settings.model_dump(), settings.model_dump()
+        old, new = deciding(manifest.settings), deciding(settings)
+        if old != new and manifest.episodes:
             differing = [key for key in new if old.get(key) != new[key]]
             raise UserError(
                 f"output {out} holds another dataset (different {', '.join(differing)}); "

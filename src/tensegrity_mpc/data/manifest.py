@@ -39,13 +39,13 @@ class EpisodeEntry(BaseModel):
     bytes: int = Field(ge=0)
 
 
-class CollectionSettings(prefixed_mppi_options("mppi_")):
+class CollectionSettings(prefixed_mppi_options("mppi_", default_preset="paper")):
     """Everything that decides the episodes: a restart must ask for the same.
 
-    ``mppi_samples``, ``mppi_horizon``, ``mppi_clearance_penalty`` and
-    ``mppi_stall_recovery`` (the settings of MPPI-driven collection) are ``MPPIOptions``
-    (``control.settings``) with a prefix; their defaults are the paper's, so manifests
-    written before they existed still match.
+    ``mppi_preset``, ``mppi_samples``, ``mppi_horizon``, ... (the settings of MPPI-driven
+    collection) are ``MPPIOptions`` (``control.settings``) with a prefix. ``collect``
+    writes every one of them; a manifest that leaves some out was written before they
+    existed, with the paper's settings, so they are read as ``paper``'s.
     """
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)

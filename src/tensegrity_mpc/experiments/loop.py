@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import ConfigDict, Field, field_validator
 
-from tensegrity_mpc.control.settings import MPPISettings, prefixed_mppi_options
+from tensegrity_mpc.control.settings import MPPI_OPTION_NAMES, MPPISettings, prefixed_mppi_options
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.data.collect import EpisodeRunner, collect
 from tensegrity_mpc.data.manifest import CollectionSettings
@@ -33,8 +33,9 @@ LOOP_CONTROLLERS = ("hybrid", "mppi")
 
 
 class LoopConfig(prefixed_mppi_options("mppi_")):
-    """A loop run: its ``mppi_samples``, ``mppi_horizon``, ``mppi_clearance_penalty`` and
-    ``mppi_stall_recovery`` are ``MPPIOptions`` (``control.settings``) with a prefix."""
+    """A loop run: its ``mppi_preset``, ``mppi_samples``, ``mppi_horizon``, ... are
+    ``MPPIOptions`` (``control.settings``) with a prefix; those left out come from
+    ``mppi_preset`` (``tuned`` unless the file names ``paper``)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
@@ -220,10 +221,10 @@ def _run_iterations(
                     episode_duration=config.duration,
                     end_cap_noise=0.0,
                     rest_length_noise=0.0,
-                    mppi_samples=config.mppi_samples,
-                    mppi_horizon=config.mppi_horizon,
-                    mppi_clearance_penalty=config.mppi_clearance_penalty,
-                    mppi_stall_recovery=config.mppi_stall_recovery,
+                    **{
+                        f"mppi_{name}": getattr(config, f"mppi_{name}")
+                        for name in MPPI_OPTION_NAMES
+                    },
                 ),
                 data,
                 runners=runners,

@@ -18,7 +18,7 @@ import torch
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.control.costmap import CostMap
-from tensegrity_mpc.control.settings import MPPISettings
+from tensegrity_mpc.control.settings import MPPIOptions, MPPISettings
 from tensegrity_mpc.courses import Course, load_course
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments.controllers import (
@@ -75,8 +75,8 @@ def run_episode(
     if camera not in CAMERAS:
         raise UserError(f"--camera must be {' or '.join(CAMERAS)}, got {camera!r}")
     course = load_course(course_name)
-    settings = settings or MPPISettings()
-    cost_map = CostMap.from_course(course, settings.cost_map_resolution, settings.clearance_penalty)
+    settings = settings or MPPIOptions().settings()  # the default preset (tuned)
+    cost_map = CostMap.from_settings(course, settings)
     if not math.isfinite(cost_map.value_at(course.start.x, course.start.y)):
         raise UserError(
             f"course {course.name}: the goal is unreachable from the start on the cost map"

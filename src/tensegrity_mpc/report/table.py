@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import binomtest, bootstrap
 
+from tensegrity_mpc.control.settings import FOOTPRINT_RADIUS
+
 CONFIDENCE = 0.95
 BOOTSTRAP_SAMPLES = 2000
 
@@ -110,11 +112,28 @@ def settings_label(result: dict) -> str:
     if not settings or result["controller"].startswith("astar"):
         return "-"
     recovery = settings.get("stall_time", 0.0)
-    return (
+    label = (
         f"{settings['samples']} samples, horizon {settings['horizon']:g} s, "
         f"clearance penalty {settings.get('clearance_penalty', 0.0):g}, "
         + (f"stall recovery {recovery:g} s" if recovery > 0 else "no stall recovery")
     )
+    # The tight-spaces options, named only where they are on (results from before them
+    # have none of these keys).
+    extras = [
+        f"{name} {settings[key]:g}{unit}"
+        for key, name, unit, off in TIGHT_SPACES_LABELS
+        if settings.get(key, off) != off
+    ]
+    return ", ".join([label, *extras])
+
+
+#: (result key, label, unit, value when off) of the options the label names only when on.
+TIGHT_SPACES_LABELS = (
+    ("body_weight", "body weight", "", 0.0),
+    ("heading_weight", "heading weight", "", 0.0),
+    ("footprint_radius", "footprint", " m", FOOTPRINT_RADIUS),
+    ("noise_correlation", "noise correlation", "", 0.0),
+)
 
 
 # The paper's row order within a course.

@@ -1,0 +1,84 @@
+"""What the navigation cost knows of the robot's body: its end caps against the course's
+walls and ceilings, and which way it rolls.
+
+The wavefront cost reads the centre of mass alone, on a map whose walls are inflated by a
+fixed footprint; these two terms read the predicted end caps ``[M, T, 6, 3]`` (m):
+
+- ``BodyClearance.penetration``: how far each end cap (a sphere of the end-cap radius)
+  reaches into the course's real boxes, by the exact signed distance to each oriented
+  box, summed over the end caps: ``[M, T]`` (m). Touching a wall costs nothing, so a plan
+  may lean on a wall and slide along it; pushing into it does.
+- ``misalignment``: ``1 - |cos|`` of the angle between the robot's heading (it rolls along
+  its heading, either way) and the cost map's descent direction at its CoM: ``[M, T]``,
+  0 when it rolls straight down the wavefront, 1 when it faces across it. Turning on the
+  spot takes the primitives seconds; this is what tells MPPI that.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from tensegrity_mpc.courses import Course
+
+#: Box kinds the body must not push into (the ground is not a box).
+BODY_BOX_KINDS = ("wall", "ceiling")
+
+
+class BodyClearance:
+    """End caps against the walls and ceilings of ``course`` (``end_cap_radius`` m)."""
+
+    def __init__(self, course: Course, end_cap_radius: float) -> None:
+        boxes = [box for box in course.boxes if box.kind in BODY_BOX_KINDS]
+        self.end_cap_radius = end_cap_radius
+        self.count = len(boxes)
+        # [B, 3], [B, 3, 3] (world from box), [B, 3]
+        self._centers = np.array([box.center for box in boxes], dtype=float).reshape(-1, 3)
+        self._rotations = np.array([box.rotation() for box in boxes], dtype=float).reshape(-1, 3, 3)
+        self._half_sizes = np.array([box.half_size for box in boxes], dtype=float).reshape(-1, 3)
+        self._tensors: dict = {}
+
+    def _boxes(self, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        key = (like.dtype, like.device)
+        if key not in self._tensors:
+            self._tensors[key] = tuple(
+                torch.as_tensor(array, dtype=like.dtype, device=like.device)
+                for array in (self._centers, self._rotations, self._half_sizes)
+            )
+        return self._tensors[key]
+
+    def signed_distances(self, points: torch.Tensor) -> torch.Tensor:
+        """Signed distance (m, negative inside) of points ``[..., 3]`` to each box ``[..., B]``."""
+        centers, rotations, half_sizes = self._boxes(points)
+        # Box-frame coordinates: R^T (p - c), for every box at once.
+        local = torch.einsum("bji,...bj->...bi", rotations, points.unsqueeze(-2) - centers)
+        excess = local.abs() - half_sizes  # > 0 outside along an axis
+        outside = excess.clamp(min=0.0).norm(dim=-1)
+        inside = excess.max(dim=-1).values.clamp(max=0.0)
+        return outside + inside
+
+    def penetration(self, end_caps: torch.Tensor) -> torch.Tensor:
+        """Total depth (m) by which the end caps ``[M, T, 6, 3]`` reach into the boxes:
+        ``[M, T]`` (0 for a course without walls or ceilings)."""
+        if self.count == 0:
+            return end_caps.new_zeros(end_caps.shape[:-2])
+        depth = (self.end_cap_radius - self.signed_distances(end_caps)).clamp(min=0.0)
+        return depth.sum(dim=(-1, -2))
+
+
+def heading_vectors(end_caps: torch.Tensor) -> torch.Tensor:
+    """Unit headings ``[..., 2]`` from end caps ``[..., 6, 3]``: the normalised mean rod axis
+    projected on the ground, turned +90 degrees about z (as ``geometry.heading_vector``)."""
+    axes = end_caps[..., 1::2, :] - end_caps[..., 0::2, :]
+    axes = axes / axes.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+    planar = axes.mean(dim=-2)[..., :2]
+    planar = planar / planar.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+    return torch.stack([-planar[..., 1], planar[..., 0]], dim=-1)
+
+
+def misalignment(end_caps: torch.Tensor, descent: torch.Tensor) -> torch.Tensor:
+    """``1 - |heading . descent|`` ``[...]`` for end caps ``[..., 6, 3]`` and unit descent
+    directions ``[..., 2]`` (0 where the descent is undefined: a zero vector)."""
+    cosine = (heading_vectors(end_caps) * descent).sum(dim=-1).abs()
+    defined = descent.norm(dim=-1) > 0.5
+    return torch.where(defined, 1.0 - cosine, torch.zeros_like(cosine))

@@ -1,0 +1,244 @@
+"""The tight-spaces cost terms (body, heading), the correlated exploration noise, and the
+validation of their options."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from conftest import run_cli
+
+from tensegrity_mpc import geometry
+from tensegrity_mpc.control.body import BodyClearance, heading_vectors
+from tensegrity_mpc.control.cost import NavigationCost
+from tensegrity_mpc.control.costmap import CostMap
+from tensegrity_mpc.control.mppi import MPPI
+from tensegrity_mpc.control.settings import MPPISettings
+from tensegrity_mpc.courses import load_course
+from tensegrity_mpc.interfaces import Prediction
+from tensegrity_mpc.robot import RobotParameters
+from tensegrity_mpc.sim import TensegritySim
+
+STEPS = 8
+
+
+@pytest.fixture(scope="module")
+def resting_end_caps() -> np.ndarray:
+    """A resting robot's end caps ``[6, 3]`` (m), CoM moved to the origin in the plane and
+    heading turned to +x."""
+    sim = TensegritySim(load_course("flat"), seed=0, face=0)
+    end_caps = sim.reset().end_caps.copy()
+    end_caps[:, :2] -= geometry.robot_center_of_mass(end_caps)[:2]
+    turn = geometry.rotation_about_z(-float(geometry.heading_angle(end_caps)))
+    return end_caps @ turn.T
+
+
+def placed(end_caps: np.ndarray, x: float, y: float, heading: float) -> np.ndarray:
+    """``end_caps`` turned to ``heading`` (rad) and moved to (x, y)."""
+    turned = end_caps @ geometry.rotation_about_z(heading).T
+    return turned + np.array([x, y, 0.0])
+
+
+def rollout(frames: list[np.ndarray]) -> torch.Tensor:
+    """``[1, T, 6, 3]`` float32 from ``T`` frames of end caps."""
+    return torch.as_tensor(np.stack(frames)[None], dtype=torch.float32)
+
+
+def test_the_body_term_charges_pushing_into_a_wall_more_than_sliding_along_it(resting_end_caps):
+    course = load_course("narrow_passage")
+    radius = RobotParameters().end_cap_radius
+    body = BodyClearance(course, radius)
+    # In the first leg, along +x, the south wall's north face at y = -0.30: put the robot
+    # so that its lowest-y end cap just touches it.
+    start = placed(resting_end_caps, 0.6, 0.0, 0.0)
+    start[:, 1] += -0.30 + radius - start[:, 1].min()
+    sliding = [start + np.array([0.01 * k, 0.0, 0.0]) for k in range(STEPS)]
+    pushing = [start + np.array([0.01 * k, -0.005 * k, 0.0]) for k in range(STEPS)]
+    depth_sliding = body.penetration(rollout(sliding))
+    depth_pushing = body.penetration(rollout(pushing))
+    assert float(depth_sliding.max()) < 1e-4, "touching the wall costs nothing"
+    # The push is 3.5 cm: each end cap less than that from the wall goes in by the rest.
+    push = 0.005 * (STEPS - 1)
+    expected = np.clip(push - (start[:, 1] - start[:, 1].min()), 0.0, None).sum()
+    assert float(depth_pushing[0, -1]) == pytest.approx(expected, abs=2e-3)
+    settings = MPPISettings(body_weight=20.0)
+    cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
+    slide_terms = cost.terms(Prediction(rollout(sliding), None))
+    push_terms = cost.terms(Prediction(rollout(pushing), None))
+    assert float(push_terms["body"][0]) > float(slide_terms["body"][0]) + 0.1
+    total = cost(Prediction(torch.cat([rollout(sliding), rollout(pushing)]), None), None)
+    assert float(total[1]) > float(total[0])
+    # Off (the paper's cost): no body term at all.
+    plain = NavigationCost(course, CostMap.from_settings(course, MPPISettings()), MPPISettings())
+    assert "body" not in plain.terms(Prediction(rollout(pushing), None))
+
+
+def test_box_signed_distances_are_exact_outside_inside_and_for_a_turned_box():
+    from tensegrity_mpc.courses import parse_course
+
+    text = (
+        'name = "turned"\ntime_limit = 10.0\nbounds = [-2.0, 2.0, -2.0, 2.0]\n'
+        "[start]\nx = -1.5\ny = 0.0\nheading = 0.0\n[goal]\nx = 1.5\ny = 0.0\nradius = 0.3\n"
+        '[[boxes]]\nname = "w"\nkind = "wall"\ncenter = [0.0, 0.0, 0.2]\n'
+        "half_size = [0.1, 0.5, 0.2]\neuler = [0.0, 0.0, 90.0]\n"
+    )
+    body = BodyClearance(parse_course(text, "turned"), 0.0175)
+    points = torch.tensor(
+        [
+            [0.0, 0.3, 0.1],  # turned 90 degrees: 0.2 m beyond the face at y = 0.1
+            [0.7, 0.0, 0.1],  # 0.2 m beyond the end at x = 0.5
+            [0.0, 0.05, 0.1],  # inside, 0.05 m from the face at y = 0.1
+            [0.6, 0.2, 0.5],  # beyond a corner: (0.1, 0.1, 0.1)
+        ],
+        dtype=torch.float64,
+    )
+    distances = body.signed_distances(points)[:, 0]
+    expected = [0.2, 0.2, -0.05, math.sqrt(0.03)]
+    assert distances.tolist() == pytest.approx(expected, abs=1e-9)
+
+
+def test_torch_headings_match_the_geometry_module(resting_end_caps):
+    frames = [placed(resting_end_caps, 0.1 * k, 0.0, 0.4 * k) for k in range(STEPS)]
+    ours = heading_vectors(torch.as_tensor(np.stack(frames), dtype=torch.float64)).numpy()
+    assert ours == pytest.approx(geometry.heading_vector(np.stack(frames)), abs=1e-9)
+
+
+def test_the_heading_term_ranks_facing_the_passage_below_facing_the_wall(resting_end_caps):
+    course = load_course("narrow_passage")
+    settings = MPPISettings(heading_weight=0.5)
+    cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
+    # In the 0.40 m passage (x in [1.8, 2.2]), which runs along +y to the goal.
+    along = rollout([placed(resting_end_caps, 2.0, 1.0, math.pi / 2)] * STEPS)
+    across = rollout([placed(resting_end_caps, 2.0, 1.0, 0.0)] * STEPS)
+    both = Prediction(torch.cat([along, across]), None)
+    terms = cost.terms(both)
+    assert float(terms["heading"][0]) < 0.01
+    assert float(terms["heading"][1]) == pytest.approx(0.5, abs=0.01)
+    assert float(terms["running"][0]) == pytest.approx(float(terms["running"][1]), abs=1e-6)
+    total = cost(both, None)
+    assert float(total[0]) < float(total[1])
+    # Rolling backwards is rolling along the passage too: the heading is a line, not a ray.
+    backwards = rollout([placed(resting_end_caps, 2.0, 1.0, -math.pi / 2)] * STEPS)
+    assert float(cost.terms(Prediction(backwards, None))["heading"][0]) < 0.01
+
+
+def test_the_descent_field_runs_along_the_passage_and_around_the_corner():
+    course = load_course("narrow_passage")
+    cost_map = CostMap.from_settings(course, MPPISettings(clearance_penalty=2.0))
+    field = cost_map.descent_field()
+    assert field[cost_map.cell_of(0.5, 0.0)] == pytest.approx([1.0, 0.0], abs=0.05)
+    for y in (0.8, 1.2, 1.6):
+        assert field[cost_map.cell_of(2.0, y)] == pytest.approx([0.0, 1.0], abs=0.05)
+    inside_wall = field[cost_map.cell_of(1.75, 1.0)]  # a blocked cell: its neighbour's
+    assert np.linalg.norm(inside_wall) == pytest.approx(1.0, abs=1e-6)
+
+
+def test_correlated_noise_has_the_asked_correlation_and_unit_variance():
+    knots, samples = 4, 40000
+    mppi = MPPI(
+        dynamics=lambda state, controls: controls,
+        cost=lambda states, controls: states.sum(dim=(1, 2)),
+        nu=2,
+        horizon=knots,
+        num_samples=samples,
+        temperature=1.0,
+        noise_sigma=1.0,
+        u_min=-100.0,
+        u_max=100.0,
+        noise_correlation=0.6,
+    )
+    mppi.command(None)
+    noise = mppi.last.states[1:, :, 0]  # nominal 0: the controls are the noise
+    lag_one = torch.corrcoef(torch.stack([noise[:, 0], noise[:, 1]]))[0, 1]
+    lag_two = torch.corrcoef(torch.stack([noise[:, 1], noise[:, 3]]))[0, 1]
+    assert float(lag_one) == pytest.approx(0.6, abs=0.02)
+    assert float(lag_two) == pytest.approx(0.36, abs=0.02)
+    assert noise.std(dim=0).tolist() == pytest.approx([1.0] * knots, abs=0.02)
+    with pytest.raises(ValueError, match="noise_correlation"):
+        MPPI(
+            dynamics=lambda state, controls: controls,
+            cost=lambda states, controls: states.sum(dim=(1, 2)),
+            nu=2,
+            horizon=knots,
+            num_samples=4,
+            temperature=1.0,
+            noise_sigma=1.0,
+            u_min=-1.0,
+            u_max=1.0,
+            noise_correlation=1.0,
+        )
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        (("--body-weight", "-1"), "--body-weight: Input should be greater than or equal to 0"),
+        (("--heading-weight", "nan"), "--heading-weight:"),
+        (("--footprint-radius", "2"), "--footprint-radius: Input should be less than or equal"),
+        (("--noise-correlation", "1"), "--noise-correlation: Input should be less than 1"),
+        (("--preset", "fancy"), "--preset: Input should be 'paper' or 'tuned'"),
+    ],
+)
+def test_each_new_option_is_refused_in_one_line(arguments, message, tmp_path: Path):
+    out = tmp_path / "run"
+    result = run_cli(
+        "navigate", "--course", "flat", "--controller", "mppi", "--out", str(out), *arguments
+    )
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    assert message in result.stderr, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert not out.exists(), "nothing written"
+
+
+@pytest.mark.parametrize(
+    ("line", "message"),
+    [
+        ('preset = "fancy"', "preset"),
+        ("body_weight = -2.0", "body_weight"),
+        ("noise_correlation = 1.5", "noise_correlation"),
+    ],
+)
+def test_bad_presets_and_weights_in_an_experiment_file_are_refused(line, message, tmp_path):
+    config = tmp_path / "experiment.toml"
+    config.write_text(f'courses = ["flat"]\ncontrollers = ["mppi"]\ntrials = 1\n{line}\n')
+    result = run_cli("experiment", "--config", str(config), "--out", str(tmp_path / "run"))
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    assert message in result.stderr, result.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
+    import json
+
+    result = run_cli(
+        "navigate",
+        "--course",
+        "narrow_passage",
+        "--controller",
+        "mppi",
+        "--out",
+        str(tmp_path / "run"),
+        "--time-limit",
+        "0.5",
+        "--samples",
+        "8",
+        "--heading-weight",
+        "0.5",
+        "--body-weight",
+        "20",
+    )
+    assert result.returncode == 0, result.stderr
+    record = json.loads((tmp_path / "run" / "result.json").read_text())
+    settings = record["mppi_settings"]
+    assert settings["preset"] == "tuned"
+    assert (settings["heading_weight"], settings["body_weight"], settings["samples"]) == (
+        0.5,
+        20.0,
+        8,
+    )
+    assert {"heading", "body"} <= set(record["decisions"][0]["costs"])
