@@ -184,6 +184,20 @@ def test_randomised_variants_are_valid_reproducible_and_different(base):
     assert load_course(f"{base}_random", variant_seed=5) == first
 
 
+@pytest.mark.parametrize("base", RANDOMIZED_BASES)
+def test_every_randomised_variant_leaves_the_goal_reachable_on_the_cost_map(base):
+    """A wall shifted over the goal used to make MPPI-driven collection on
+    ``narrow_passage_random`` stop with "the goal is blocked on the cost map"."""
+    from tensegrity_mpc.control.costmap import CostMap
+    from tensegrity_mpc.control.settings import MPPISettings
+
+    course = load_course(base)
+    for seed in range(40):
+        variant = randomize_course(course, seed)
+        cost_map = CostMap.from_settings(variant, MPPISettings())  # raises if blocked
+        assert np.isfinite(cost_map.value_at(variant.start.x, variant.start.y)), seed
+
+
 def test_parse_course_names_its_source():
     with pytest.raises(UserError, match="course file <memory>: "):
         parse_course("name = 3", "<memory>")

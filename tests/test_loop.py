@@ -6,9 +6,10 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import collection_settings
+from conftest import collection_settings, run_cli
 
 from tensegrity_mpc.data.collect import collect
+from tensegrity_mpc.data.episode import load_episode
 from tensegrity_mpc.data.manifest import read_manifest
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments import loop as loop_module
@@ -105,6 +106,30 @@ def test_collecting_with_an_mppi_controller_records_its_modes(
     assert read_manifest(out).settings.controller == "mppi"
     expected = MPPISettings(samples=4, horizon=1.0, clearance_penalty=2.0, stall_time=30.0)
     assert used == [expected], "the dataset's MPPI settings drive its episodes"
+
+
+def test_collect_drives_episodes_with_the_oracle_mppi(tmp_path: Path):
+    """Demonstrations of what a perfect model would do: MuJoCo-oracle MPPI episodes."""
+    out = tmp_path / "oracle-data"
+    result = run_cli(
+        "collect",
+        "--controller",
+        "oracle-mppi",
+        "--courses",
+        "low_clearance",
+        "--episodes",
+        "1",
+        "--duration",
+        "0.5",
+        "--samples",
+        "4",
+        "--out",
+        str(out),
+    )
+    assert result.returncode == 0, result.stderr
+    episode = load_episode(out / "episode-000000.npz")
+    assert episode.mode_names == ["oracle-mppi"] and episode.steps == 50
+    assert read_manifest(out).settings.mppi_preset == "tuned"
 
 
 def test_the_loop_runs_resumes_and_refuses_another_config(

@@ -41,7 +41,8 @@ def collect(
         typer.Option(help="Training courses: names or TOML paths (--courses a b c)."),
     ],
     controller: Annotated[
-        str, typer.Option(help="What chooses the commands: primitives, hybrid or mppi.")
+        str,
+        typer.Option(help="What chooses the commands: primitives, hybrid, mppi or oracle-mppi."),
     ] = "primitives",
     model: Annotated[
         Path | None, typer.Option(help="GNN checkpoint for hybrid/mppi; default: bundled.")

@@ -2,8 +2,11 @@
 
 A variant of course ``NAME`` is named ``NAME_random``; each seed gives one concrete,
 validated course. All walls and ceilings shift together by one random offset (so that
-passages keep their width), then each a little on its own and turns a little; ceilings
-rise or sink a little; the start position is jittered and its heading drawn uniformly.
+passages keep their width), and the goal with them (a goal inside a passage stays in it),
+then each a little on its own and turns a little; ceilings rise or sink a little; the
+start position is jittered and its heading drawn uniformly. The start keeps
+``START_CLEARANCE`` and the goal ``GOAL_CLEARANCE`` from every wall, so that MPPI's cost
+map can plan on every variant.
 Ramps and floors stay where they are (moving them would open steps in the terrain).
 """
 
@@ -25,6 +28,10 @@ OWN_YAW = 1.0  # degrees, largest turn of a wall or ceiling about z
 CEILING_RAISE = 0.015  # m, largest change of a ceiling's height
 START_SHIFT = 0.1  # m, largest shift of the start position in x and y
 START_CLEARANCE = 0.2  # m, least distance from the start to a wall's footprint
+#: m, least distance from the goal to a wall's footprint: the MPPI cost map inflates walls
+#: by the robot's footprint (0.16 m, ``control.settings.FOOTPRINT_RADIUS``), and its goal
+#: cell's centre may lie up to 0.014 m (half a 2 cm cell diagonally) from the goal.
+GOAL_CLEARANCE = 0.175
 ANYWHERE_CLEARANCE = 0.25  # m, from walls and ceilings, for starts drawn over the bounds
 ANYWHERE_MARGIN = 0.3  # m, from the bounds, for starts drawn over the bounds
 MAX_ATTEMPTS = 100
@@ -47,6 +54,12 @@ def _start_is_clear(course: Course) -> bool:
     point = np.array([course.start.x, course.start.y])
     walls = [box for box in course.boxes if box.kind == "wall"]
     return all(distance_to_footprint(point, wall) >= START_CLEARANCE for wall in walls)
+
+
+def _goal_is_clear(course: Course) -> bool:
+    point = np.array([course.goal.x, course.goal.y])
+    walls = [box for box in course.boxes if box.kind == "wall"]
+    return all(distance_to_footprint(point, wall) >= GOAL_CLEARANCE for wall in walls)
 
 
 def random_start(course: Course, rng: np.random.Generator) -> Course:
@@ -113,16 +126,21 @@ def randomize_course(course: Course, seed: int) -> Course:
             "heading": float(rng.uniform(-np.pi, np.pi)),
         }
         data = course.model_dump()
+        # The goal moves with the walls, so that a goal inside a passage stays inside it.
+        goal = dict(data["goal"], x=course.goal.x + common[0], y=course.goal.y + common[1])
         data.update(
             name=f"{course.name}{VARIANT_SUFFIX}",
             description=f"{course.description} (randomised, seed {seed})",
             boxes=[box.model_dump() for box in boxes],
             start=start,
+            goal=goal,
         )
         try:
             variant = Course.model_validate(data)
         except ValidationError:
             continue
-        if _start_is_clear(variant):
+        # A goal the walls' inflation covers would make every MPPI episode on the variant
+        # fail at its start ("the goal is blocked on the cost map").
+        if _start_is_clear(variant) and _goal_is_clear(variant):
             return variant
     raise RuntimeError(f"no valid variant of {course.name} after {MAX_ATTEMPTS} attempts")

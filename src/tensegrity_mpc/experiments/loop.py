@@ -30,6 +30,9 @@ from tensegrity_mpc.parallel import ParallelSettings, parallel_session
 from tensegrity_mpc.validation import Seed, known_names, parse_toml_model, require_file
 
 LOOP_CONTROLLERS = ("hybrid", "mppi")
+#: What ``collect`` can drive episodes with besides primitives: the loop's controllers, and
+#: the MuJoCo-oracle MPPI (demonstrations of what a perfect model would do, for data).
+COLLECTION_CONTROLLERS = (*LOOP_CONTROLLERS, "oracle-mppi")
 
 
 class LoopConfig(prefixed_mppi_options("mppi_")):
@@ -123,7 +126,7 @@ def navigation_runners() -> dict[str, EpisodeRunner]:
 
         return run
 
-    return {name: make(name) for name in LOOP_CONTROLLERS}
+    return {name: make(name) for name in COLLECTION_CONTROLLERS}
 
 
 def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
