@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "2")
 
@@ -32,6 +33,9 @@ from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.experiments.controllers import build_controller
 from tensegrity_mpc.experiments.episode import drive
 from tensegrity_mpc.interfaces import ObservationHistory
+from tensegrity_mpc.model.bundled import bundled_model_path
+from tensegrity_mpc.model.checkpoint import load_model
+from tensegrity_mpc.model.dynamics import GNNDynamics
 from tensegrity_mpc.sim import TensegritySim
 from tensegrity_mpc.sim.oracle import OracleDynamics
 
@@ -52,13 +56,17 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=256)
     parser.add_argument("--horizon", type=float, default=2.0, help="s")
     parser.add_argument("--preset", default="tuned")
+    parser.add_argument(
+        "--model", default=None, help="GNN checkpoint (default: bundled); drives and predicts"
+    )
     args = parser.parse_args()
 
     course = load_course(args.course)
     settings = MPPIOptions(preset=args.preset).settings()
     sim = TensegritySim(course, seed=args.seed)
     observation = sim.reset()
-    controller = build_controller("hybrid", course, sim, None, args.seed, settings)
+    model_path = Path(args.model) if args.model else bundled_model_path()
+    controller = build_controller("hybrid", course, sim, model_path, args.seed, settings)
     controller.reset(observation)
     begin = time.perf_counter()
     end = drive(sim, controller, observation, lambda: sim.time >= args.until)
@@ -70,11 +78,7 @@ def main() -> None:
         f"{com[2] * 100:.1f} cm up"
     )
 
-    from tensegrity_mpc.model.bundled import bundled_model_path
-    from tensegrity_mpc.model.checkpoint import load_model
-    from tensegrity_mpc.model.dynamics import GNNDynamics
-
-    model, _ = load_model(bundled_model_path())
+    model, _ = load_model(model_path)
     gnn = GNNDynamics(model, course, args.samples)
     oracle = OracleDynamics(sim, threads=torch.get_num_threads())
     steps = round(args.horizon / gnn.control_period)

@@ -1,0 +1,151 @@
+"""The Gymnasium environment ``tensegrity_mpc/Navigate-v0``: real MuJoCo, short episodes."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import tensegrity_mpc  # noqa: F401  (registers the environment)
+from tensegrity_mpc.envs import ENV_ID
+from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.primitives import PrimitiveRunner
+
+
+@pytest.mark.parametrize("local_map", [False, True])
+def test_the_environment_passes_gymnasiums_checker(local_map: bool):
+    env = gymnasium.make(ENV_ID, course="flat_obstacles", local_map=local_map)
+    check_env(env.unwrapped, skip_render_check=True)
+    size = 32 + (81 if local_map else 0)
+    assert env.observation_space.shape == (size,)
+    assert env.action_space.shape == (6,)
+    env.close()
+
+
+def test_one_seed_gives_one_episode_over_50_steps():
+    actions = np.random.default_rng(0).uniform(-1.0, 1.0, (50, 6)).astype(np.float32)
+    runs = []
+    for _ in range(2):
+        env = gymnasium.make(ENV_ID, course="flat_obstacles", control_periods=5)
+        observation, _ = env.reset(seed=11)
+        trace = [observation]
+        for action in actions:
+            observation, reward, terminated, truncated, _ = env.step(action)
+            trace.append(np.append(observation, reward))
+            assert not terminated and not truncated
+        runs.append(trace)
+        env.close()
+    for first, second in zip(*runs, strict=True):
+        np.testing.assert_array_equal(first, second)
+    other = gymnasium.make(ENV_ID, course="flat_obstacles")
+    different = [other.reset(seed=seed)[0] for seed in range(6)]
+    assert len({tuple(o.round(6)) for o in different}) > 1, "seeds choose different faces"
+
+
+def roll(name: str) -> float:
+    """The summed reward of one primitive run to its end on ``flat`` (goal 2 m ahead)."""
+    env = gymnasium.make(ENV_ID, course="flat", control_periods=1)
+    env.reset(seed=0, options={"face": 0})
+    sim = env.unwrapped.sim
+    runner = PrimitiveRunner(name)
+    runner.start(sim.observation())
+    total = 0.0
+    while not runner.done:
+        command = runner.command(sim.observation())
+        if runner.done:
+            break
+        _, reward, terminated, truncated, _ = env.step(command.astype(np.float32))
+        total += reward
+        assert not terminated and not truncated
+    env.close()
+    return total
+
+
+def test_a_roll_towards_the_goal_is_rewarded_and_one_away_is_charged():
+    towards, away = roll("roll_forward"), roll("roll_backward")
+    assert towards > 0.1, towards  # a roll covers about 0.21 m
+    assert away < -0.1, away
+
+
+def test_bad_arguments_are_refused_with_a_clear_error():
+    with pytest.raises(UserError, match="unknown course 'atlantis'"):
+        gymnasium.make(ENV_ID, course="atlantis")
+    with pytest.raises(ValueError, match="control_periods must be a whole number >= 1"):
+        gymnasium.make(ENV_ID, control_periods=0)
+    from tensegrity_mpc.envs.navigate import NavigateEnv
+
+    with pytest.raises(ValueError, match="render_mode must be None or 'rgb_array'"):
+        NavigateEnv(render_mode="depth_array")
+    env = gymnasium.make(ENV_ID, course="flat")
+    with pytest.raises(RuntimeError, match="call reset"):
+        env.unwrapped.step(np.zeros(6))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="an action is 6 cable commands, got shape"):
+        env.unwrapped.step(np.zeros(5))
+    with pytest.raises(ValueError, match="within \\[-1, 1\\]"):
+        env.unwrapped.step(np.full(6, 1.5))
+    with pytest.raises(ValueError, match="within \\[-1, 1\\]"):
+        env.unwrapped.step(np.full(6, np.nan))
+    env.close()
+
+
+def test_random_variants_change_with_the_seed_and_repeat_with_it():
+    env = gymnasium.make(ENV_ID, course="narrow_passage_random")
+    boxes = []
+    for seed in (1, 2, 1):
+        env.reset(seed=seed)
+        boxes.append(env.unwrapped.course.boxes[0].center)
+    assert boxes[0] == boxes[2] and boxes[0] != boxes[1]
+    env.close()
+
+
+def test_the_episode_ends_at_the_time_limit_and_renders_frames():
+    env = gymnasium.make(
+        ENV_ID, course="flat", time_limit=0.3, control_periods=10, render_mode="rgb_array"
+    )
+    env.reset(seed=0)
+    ends = [env.step(np.zeros(6, dtype=np.float32))[3] for _ in range(3)]
+    assert ends == [False, False, True]
+    assert env.unwrapped.sim.time == pytest.approx(0.3)
+    frame = env.render()
+    assert frame.shape == (480, 640, 3) and frame.dtype == np.uint8
+    env.close()
+
+
+def test_several_processes_step_a_vector_of_environments():
+    envs = gymnasium.vector.AsyncVectorEnv(
+        [lambda: gymnasium.make(ENV_ID, course="flat", control_periods=5)] * 2
+    )
+    observations, _ = envs.reset(seed=[3, 4])
+    assert observations.shape == (2, 32)
+    for _ in range(5):
+        observations, rewards, _, _, _ = envs.step(np.zeros((2, 6), dtype=np.float32))
+    assert observations.shape == (2, 32) and rewards.shape == (2,)
+    envs.close()
+
+
+def test_the_ppo_example_trains_a_few_hundred_steps(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "examples" / "train_ppo.py"
+    spec = importlib.util.spec_from_file_location("train_ppo", path)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    code = example.main(
+        [
+            "--steps",
+            "300",
+            "--report-every",
+            "100",
+            "--episode-seconds",
+            "1",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert code == 0
+    assert (tmp_path / "policy.zip").stat().st_size > 0
+    assert [p.name for p in tmp_path.iterdir()] == ["policy.zip"], "nothing half-written"
