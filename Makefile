@@ -22,7 +22,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet $(TORCH_PIP_ARGS) "$(TORCH_SPEC)"
-	$(BIN)/python -m pip install --quiet -e ".[dev,rl]"
+	$(BIN)/python -m pip install --quiet -e ".[dev,rl,rerun]"
 	touch $(STAMP)
 
 # The main job: hybrid MPPI with the bundled GNN on the paper's flat obstacle course,

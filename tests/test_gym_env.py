@@ -149,3 +149,93 @@ def test_the_ppo_example_trains_a_few_hundred_steps(tmp_path):
     assert code == 0
     assert (tmp_path / "policy.zip").stat().st_size > 0
     assert [p.name for p in tmp_path.iterdir()] == ["policy.zip"], "nothing half-written"
+
+
+def test_navigate_records_an_episode_for_rerun_and_it_reads_back(tmp_path):
+    pytest.importorskip("rerun")
+    from conftest import run_cli
+    from rerun.chunk import RrdReader
+
+    recording = tmp_path / "episode.rrd"
+    result = run_cli(
+        "navigate",
+        "--course",
+        "flat_obstacles",
+        "--controller",
+        "mppi",
+        "--samples",
+        "8",
+        "--time-limit",
+        "1",
+        "--out",
+        str(tmp_path / "run"),
+        "--rerun",
+        str(recording),
+    )
+    assert result.returncode == 0, result.stderr
+    chunks = list(RrdReader(recording).stream())
+    entities = {chunk.entity_path for chunk in chunks}
+    expected = {
+        "/course/boxes",
+        "/course/goal",
+        "/cost_map",
+        "/robot/rods",
+        "/robot/cables",
+        "/robot/end_caps",
+        "/robot/com_path",
+        "/planner/mode",
+        "/planner/solve_ms",
+        "/planner/candidates",
+        "/planner/best",
+        *(f"/plots/commands/cable_{k}" for k in range(6)),
+        *(f"/plots/tensions/cable_{k}" for k in range(9)),
+    }
+    assert expected <= entities, expected - entities
+    rods = [chunk for chunk in chunks if chunk.entity_path == "/robot/rods"]
+    assert sum(chunk.num_rows for chunk in rods) == 20, "every 50 ms of the 1 s episode"
+    solves = [chunk for chunk in chunks if chunk.entity_path == "/planner/candidates"]
+    assert sum(chunk.num_rows for chunk in solves) == 2, "a solve every 0.5 s"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["episode.rrd", "run"]
+
+
+def test_a_bad_rerun_path_is_refused_before_the_episode(tmp_path):
+    pytest.importorskip("rerun")
+    from conftest import run_cli
+
+    for path, message in (
+        (tmp_path / "episode.mp4", "must end in .rrd"),
+        (tmp_path / "missing" / "episode.rrd", "does not exist"),
+    ):
+        result = run_cli(
+            "navigate", "--course", "flat", "--controller", "mppi", "--out",
+            str(tmp_path / "run"), "--rerun", str(path),
+        )  # fmt: skip
+        assert result.returncode == 2 and message in result.stderr, result.stderr
+        assert "Traceback" not in result.stderr
+
+
+def test_an_interrupted_episode_leaves_no_recording(tmp_path, monkeypatch):
+    pytest.importorskip("rerun")
+    from tensegrity_mpc.control.settings import MPPIOptions
+    from tensegrity_mpc.experiments.navigate import run_episode
+    from tensegrity_mpc.sim import TensegritySim
+
+    original, calls = TensegritySim.step, {"count": 0}
+
+    def failing_step(self, command):
+        calls["count"] += 1
+        if calls["count"] > 30:
+            raise RuntimeError("interrupted")
+        return original(self, command)
+
+    monkeypatch.setattr(TensegritySim, "step", failing_step)
+    with pytest.raises(RuntimeError, match="interrupted"):
+        run_episode(
+            "flat",
+            "mppi",
+            tmp_path / "run",
+            time_limit=1.0,
+            settings=MPPIOptions(samples=4).settings(),
+            rerun=tmp_path / "episode.rrd",
+        )
+    assert list(tmp_path.glob("*.rrd*")) == [] and not any(tmp_path.glob(".*"))

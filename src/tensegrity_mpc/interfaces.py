@@ -48,14 +48,16 @@ class Decision:
     periods, the ``mode`` that chose them (``"mppi"``, ``"cw"``, ``"release"``, ...), the
     time spent planning (s; ``None`` when nothing was planned) and, from a planner that
     predicts, ``plans``: the predicted CoM paths ``[k, T, 3]`` (m, world frame) of its
-    best-weighted candidates, best first (drawn over videos), and ``costs``: the best
-    candidate's cost by term (m; for diagnosis)."""
+    best-weighted candidates, best first (drawn over videos), ``plan_weights`` ``[k]``
+    their importance weights (of all candidates' weights, which sum to 1), and ``costs``:
+    the best candidate's cost by term (m; for diagnosis)."""
 
     commands: np.ndarray
     mode: str
     solve_time: float | None = None
     plans: np.ndarray | None = None
     costs: dict[str, float] | None = None
+    plan_weights: np.ndarray | None = None
 
 
 class ObservationHistory:

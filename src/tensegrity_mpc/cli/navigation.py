@@ -82,6 +82,13 @@ def navigate(
     device: Annotated[
         str, typer.Option(help="Where the GNN runs: cpu or cuda (MuJoCo is on the CPU).")
     ] = "cpu",
+    rerun: Annotated[
+        Path | None,
+        typer.Option(
+            help="Also record the episode for the Rerun viewer into this .rrd file "
+            '(needs pip install -e ".[rerun]").'
+        ),
+    ] = None,
 ) -> None:
     """Run one navigation episode in MuJoCo."""
     from tensegrity_mpc.courses import load_course
@@ -138,6 +145,7 @@ def navigate(
             face=face,
             device=device,
             traces=traces,
+            rerun=rerun,
             camera=camera,
         )
     solve = result["median_solve_ms"]

@@ -91,8 +91,14 @@ class MPPIController(BaseController):
             plan = self.mppi.command(self.dynamics.belief(self.history))
         elapsed = time.perf_counter() - begin
         commands = plan[: self.execute_steps].cpu().numpy().astype(float)
+        plans, weights = self.best_plans_and_weights()
         return Decision(
-            commands, self.mode, elapsed, plans=self.best_plans(), costs=self.best_cost_terms()
+            commands,
+            self.mode,
+            elapsed,
+            plans=plans,
+            costs=self.best_cost_terms(),
+            plan_weights=weights,
         )
 
     def best_cost_terms(self) -> dict[str, float] | None:
@@ -108,9 +114,17 @@ class MPPIController(BaseController):
     def best_plans(self, count: int = TRACE_PLANS) -> np.ndarray | None:
         """The predicted CoM paths ``[k, T, 3]`` (m) of the last solve's ``count``
         best-weighted samples, best first (``None`` before the first solve)."""
+        return self.best_plans_and_weights(count)[0]
+
+    def best_plans_and_weights(
+        self, count: int = TRACE_PLANS
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """``best_plans`` and those samples' importance weights ``[k]``."""
         info = self.mppi.last
         if info is None or info.states is None:
-            return None
+            return None, None
         best = torch.argsort(info.weights, descending=True)[:count]
         end_caps = info.states.end_caps.index_select(0, best.to(info.states.end_caps.device))
-        return end_caps.mean(dim=-2).detach().cpu().numpy().astype(float)
+        paths = end_caps.mean(dim=-2).detach().cpu().numpy().astype(float)
+        weights = info.weights.index_select(0, best.to(info.weights.device))
+        return paths, weights.detach().cpu().numpy().astype(float)

@@ -57,6 +57,7 @@ def run_episode(
     device: str = "cpu",
     traces: bool = True,
     camera: str = "follow",
+    rerun: Path | None = None,
 ) -> dict:
     """Run one episode; write its results into ``out``; return ``result.json``'s contents
     (``extra`` is added to them). ``result.json`` is written last: it marks a finished run.
@@ -64,7 +65,8 @@ def run_episode(
     ``None`` lets the seed choose it. ``device``: where the GNN runs (``cpu``, ``cuda``).
     ``traces``: draw the MPPI candidates' predicted CoM paths over the video; ``camera``:
     ``follow`` (behind the robot) or ``top`` (the whole course from above, which walls do
-    not hide)."""
+    not hide). ``rerun``: also record the episode into this ``.rrd`` file
+    (``report.rerun_recording``; needs the ``rerun`` extra)."""
     torch.set_num_threads(max(1, torch.get_num_threads()))
     if not 0 < video_period <= VIDEO_PERIOD_MAX:
         raise UserError(
@@ -104,6 +106,11 @@ def run_episode(
     # A longer period plays faster than real time (0.5 s: 5x) and renders fewer frames.
     frame_every = max(1, round(video_period / sim.params.control_period))
 
+    recording = None
+    if rerun is not None:
+        from tensegrity_mpc.report.rerun_recording import EpisodeRecording
+
+        recording = EpisodeRecording(rerun, course, cost_map, sim.params.control_period)
     latest = {"observation": observation}
     decisions: list[dict] = []  # one entry per planned decision (an MPPI or A* solve)
 
@@ -114,8 +121,12 @@ def run_episode(
         if writer is not None and len(modes) % frame_every == 0:
             plans = decision.plans if traces else None  # the plan being executed, if any
             writer.append(renderer.frame(camera, traces=plans))
+        if recording is not None:
+            recording.step(sim.time, sim.true_end_caps(), command, sim.cable_tensions())
 
     def decided(decision: Decision) -> None:
+        if recording is not None:
+            recording.decision(sim.time, decision)
         if decision.solve_time is not None:
             solve_times.append(decision.solve_time)
             decisions.append(decision_record(latest["observation"], decision))
@@ -132,6 +143,7 @@ def run_episode(
             )
 
     begin = time.perf_counter()
+    finished = False
     try:
         end = drive(
             sim,
@@ -142,10 +154,13 @@ def run_episode(
             after_step=record,
             after_decision=report,
         )
+        finished = True
     finally:
         if writer is not None:
             writer.close()
             renderer.close()
+        if recording is not None:
+            recording.close(keep=finished)  # an interrupted episode leaves no recording
     success, reason = end.success, end.reason
     path_array = np.array(path)
     result = {
