@@ -32,7 +32,7 @@ from tensegrity_mpc.control.settings import MPPIOptions
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.experiments.controllers import build_controller
 from tensegrity_mpc.experiments.episode import drive
-from tensegrity_mpc.interfaces import ObservationHistory
+from tensegrity_mpc.interfaces import ObservationHistory, Prediction
 from tensegrity_mpc.model.bundled import bundled_model_path
 from tensegrity_mpc.model.checkpoint import load_model
 from tensegrity_mpc.model.dynamics import GNNDynamics
@@ -57,77 +57,89 @@ def main() -> None:
     parser.add_argument("--horizon", type=float, default=2.0, help="s")
     parser.add_argument("--preset", default="tuned")
     parser.add_argument(
-        "--model", default=None, help="GNN checkpoint (default: bundled); drives and predicts"
+        "--model",
+        action="append",
+        default=[],
+        metavar="NAME=PATH",
+        help="a GNN to compare (repeatable; default: bundled=the bundled model)",
+    )
+    parser.add_argument(
+        "--drive-model", default=None, help="the GNN that drives to --until (default: bundled)"
     )
     args = parser.parse_args()
+    models = dict(entry.split("=", 1) for entry in args.model) or {
+        "bundled": str(bundled_model_path())
+    }
 
     course = load_course(args.course)
     settings = MPPIOptions(preset=args.preset).settings()
     sim = TensegritySim(course, seed=args.seed)
     observation = sim.reset()
-    model_path = Path(args.model) if args.model else bundled_model_path()
-    controller = build_controller("hybrid", course, sim, model_path, args.seed, settings)
+    driver = Path(args.drive_model) if args.drive_model else bundled_model_path()
+    controller = build_controller("hybrid", course, sim, driver, args.seed, settings)
     controller.reset(observation)
     begin = time.perf_counter()
     end = drive(sim, controller, observation, lambda: sim.time >= args.until)
     observation = end.observation
     com = geometry.robot_center_of_mass(observation.end_caps)
     print(
-        f"{args.course}, seed {args.seed}: after {sim.time:.1f} s ({end.reason or 'running'}, "
-        f"{time.perf_counter() - begin:.0f} s wall) the CoM is at ({com[0]:.2f}, {com[1]:.2f}) m, "
-        f"{com[2] * 100:.1f} cm up"
+        f"{args.course}, seed {args.seed}, driven by {driver.name}: after {sim.time:.1f} s "
+        f"({end.reason}, {time.perf_counter() - begin:.0f} s wall) the CoM is at "
+        f"({com[0]:.2f}, {com[1]:.2f}) m, {com[2] * 100:.1f} cm up"
     )
 
-    model, _ = load_model(model_path)
-    gnn = GNNDynamics(model, course, args.samples)
+    history = mppi_history(controller)
     oracle = OracleDynamics(sim, threads=torch.get_num_threads())
-    steps = round(args.horizon / gnn.control_period)
-    knot = round(settings.knot / gnn.control_period)
+    steps = round(args.horizon / oracle.control_period)
+    knot = round(settings.knot / oracle.control_period)
     generator = torch.Generator().manual_seed(args.seed)
     knots = torch.randn(args.samples, steps // knot, 6, generator=generator).clamp(-1.0, 1.0)
     controls = knots.repeat_interleave(knot, dim=1)
-    with torch.inference_mode():
-        predicted = gnn.rollout(gnn.belief(mppi_history(controller)), controls)
-    simulated = oracle.rollout(oracle.belief(None), controls)
+    predictions = {}
+    for name, path in models.items():
+        model, _ = load_model(Path(path))
+        gnn = GNNDynamics(model, course, args.samples)
+        with torch.inference_mode():
+            predictions[name] = gnn.rollout(gnn.belief(history), controls)
+    predictions["MuJoCo"] = oracle.rollout(oracle.belief(None), controls)
     cost_map = CostMap.from_settings(course, settings)
     cost = NavigationCost(course, cost_map, settings)
     start = cost.cost_to_go(torch.as_tensor(com[None, None, :2], dtype=torch.float32))[0, 0]
     rows = {}
-    for name, prediction in (("GNN", predicted), ("MuJoCo", simulated)):
+    for name, prediction in predictions.items():
         end_caps = torch.as_tensor(prediction.end_caps, dtype=torch.float32)
         final_com = end_caps[:, -1].mean(dim=-2)
         progress = (start - cost.cost_to_go(final_com[None, :, :2])[0]).numpy()
         rows[name] = {
             "progress": progress,
             "height": end_caps.mean(dim=-2)[..., 2].min(dim=1).values.numpy(),
-            "cost": cost(prediction, controls).numpy(),
+            "cost": cost(Prediction(end_caps, None), controls).numpy(),
             "end_caps": end_caps.numpy(),
         }
+    names = list(rows)
+    truth = rows["MuJoCo"]
+    best_oracle = int(np.argmax(truth["progress"]))
     print(f"{args.samples} random plans of {args.horizon:g} s from there:")
-    print(f"{'':34s}{'GNN':>10s}{'MuJoCo':>10s}")
-    for label, key, reduce in (
-        ("best progress (m)", "progress", np.max),
-        ("median progress (m)", "progress", np.median),
-        (f"plans gaining > {GAIN * 100:.0f} cm", "progress", lambda p: int((p > GAIN).sum())),
-        ("lowest CoM height reached (cm)", "height", lambda h: 100 * h.min()),
-    ):
-        values = [reduce(rows[name][key]) for name in ("GNN", "MuJoCo")]
-        print(f"{label:34s}" + "".join(f"{value:10.3f}" for value in values))
-    error = np.linalg.norm(rows["GNN"]["end_caps"] - rows["MuJoCo"]["end_caps"], axis=-1)
-    print(
-        f"end-cap distance GNN vs MuJoCo at {args.horizon:g} s: median "
-        f"{100 * np.median(error[:, -1]):.1f} cm, 90th percentile "
-        f"{100 * np.percentile(error[:, -1], 90):.1f} cm"
+    print(f"{'':40s}" + "".join(f"{name:>12s}" for name in names))
+    table = (
+        ("best progress (m)", lambda r: r["progress"].max()),
+        ("median progress (m)", lambda r: np.median(r["progress"])),
+        (f"plans gaining > {GAIN * 100:.0f} cm", lambda r: int((r["progress"] > GAIN).sum())),
+        ("lowest CoM height reached (cm)", lambda r: 100 * r["height"].min()),
+        ("progress of MuJoCo's best plan (m)", lambda r: r["progress"][best_oracle]),
+        ("rank correlation with MuJoCo's costs", lambda r: spearman(r["cost"], truth["cost"])),
+        (
+            f"median end-cap error at {args.horizon:g} s (cm)",
+            lambda r: (
+                100
+                * np.median(
+                    np.linalg.norm(r["end_caps"][:, -1] - truth["end_caps"][:, -1], axis=-1)
+                )
+            ),
+        ),
     )
-    print(
-        f"rank correlation of the two cost orderings (Spearman): "
-        f"{spearman(rows['GNN']['cost'], rows['MuJoCo']['cost']):.2f}"
-    )
-    best_oracle = int(np.argmax(rows["MuJoCo"]["progress"]))
-    print(
-        f"MuJoCo's best plan: GNN predicts {rows['GNN']['progress'][best_oracle]:.3f} m of "
-        f"progress for it (MuJoCo {rows['MuJoCo']['progress'][best_oracle]:.3f} m)"
-    )
+    for label, measure in table:
+        print(f"{label:40s}" + "".join(f"{measure(rows[name]):12.3f}" for name in names))
 
 
 def mppi_history(controller) -> ObservationHistory:
