@@ -51,8 +51,15 @@ def _nanoseconds(batch) -> list[int | None]:
     return batch.column("sim_time").cast(pyarrow.int64()).to_pylist()
 
 
-def latest(entries: list[tuple[float, dict]], time: float) -> dict | None:
-    before = [values for t, values in entries if np.isnan(t) or t <= time + 1e-9]
+def latest(
+    entries: list[tuple[float, dict]], time: float, key: str = "LineStrips3D:strips"
+) -> dict | None:
+    """The last row at or before ``time`` that has ``key`` (a ``Clear`` has none)."""
+    before = [
+        values
+        for t, values in entries
+        if (np.isnan(t) or t <= time + 1e-9) and values.get(key) is not None
+    ]
     return before[-1] if before else None
 
 
@@ -63,14 +70,18 @@ def main() -> None:
     parser.add_argument("--time", type=float, default=None, help="s (default: the middle)")
     args = parser.parse_args()
     rows = read(args.recording)
-    solves = [t for t, _ in rows["/planner/candidates"] if not np.isnan(t)]
+    solves = [
+        t
+        for t, values in rows["/planner/candidates"]
+        if not np.isnan(t) and values.get("LineStrips3D:strips") is not None
+    ]
     end = max(t for t, _ in rows["/robot/rods"])
     wanted = end / 2 if args.time is None else args.time
     time = min(solves, key=lambda t: abs(t - wanted)) if solves else wanted
 
     figure = plt.figure(figsize=(13, 6))
     top = figure.add_subplot(1, 2, 1)
-    boxes = latest(rows["/course/boxes"], time) or {}
+    boxes = latest(rows["/course/boxes"], time, "Boxes3D:centers") or {}
     for centre, half, label in zip(
         boxes.get("Boxes3D:centers", []),
         boxes.get("Boxes3D:half_sizes", []),
@@ -98,16 +109,29 @@ def main() -> None:
             rod = np.array(rod)
             top.plot(rod[:, 0], rod[:, 1], color="black", lw=2)
     candidates = latest(rows["/planner/candidates"], time)
-    if candidates:
+    if candidates and rods:
+        # The candidates' 2 s paths span centimetres: drawn in a zoomed inset.
+        centre = np.array(rods["LineStrips3D:strips"]).reshape(-1, 3).mean(axis=0)
+        zoom = top.inset_axes([0.58, 0.04, 0.4, 0.4])
+        for rod in rods["LineStrips3D:strips"]:
+            rod = np.array(rod)
+            zoom.plot(rod[:, 0], rod[:, 1], color="black", lw=2)
         for strip, colour in zip(
             candidates["LineStrips3D:strips"], candidates["LineStrips3D:colors"], strict=True
         ):
             strip = np.array(strip)
             rgba = [(colour >> shift & 255) / 255 for shift in (24, 16, 8, 0)]
-            top.plot(strip[:, 0], strip[:, 1], color=rgba, lw=1)
+            zoom.plot(strip[:, 0], strip[:, 1], color=rgba, lw=1.2)
         best = np.array(latest(rows["/planner/best"], time)["LineStrips3D:strips"][0])
-        top.plot(best[:, 0], best[:, 1], color="tab:green", lw=2.5, label="best candidate")
-    mode = latest(rows["/planner/mode"], time)
+        zoom.plot(best[:, 0], best[:, 1], color="tab:green", lw=2.5)
+        zoom.plot([], [], color="tab:green", lw=2.5, label="best candidate")
+        zoom.set_xlim(centre[0] - 0.25, centre[0] + 0.25)
+        zoom.set_ylim(centre[1] - 0.25, centre[1] + 0.25)
+        zoom.set_aspect("equal")
+        zoom.set_title("candidates (by weight)", fontsize=8)
+        zoom.tick_params(labelsize=6)
+        top.indicate_inset_zoom(zoom, edgecolor="gray")
+    mode = latest(rows["/planner/mode"], time, "TextLog:text")
     text = mode["TextLog:text"] if mode else "-"
     text = text[0] if isinstance(text, list) else text
     top.set_title(f"{args.recording.name} at {time:.1f} s (mode {text})")
