@@ -26,6 +26,10 @@ from tensegrity_mpc.robot import RobotParameters
 BLOCKED_OFFSET = 0.5  # m added to the nearest free cell's value in a blocked cell
 BLOCKED_SLOPE = 20.0  # m of cost per m inside the blocked zone
 BOUNDS_COST = 100.0  # m
+#: The body term reads every 5th predicted step (50 ms at the 10 ms control period): the
+#: body moves millimetres in between, and all 200 steps cost 11 ms of a 130 ms solve
+#: against 2.5 ms (measured, 128 samples x 2 s, 4 walls, one thread).
+BODY_STRIDE = 5
 
 
 class NavigationCost:
@@ -71,9 +75,10 @@ class NavigationCost:
         ).any(dim=1)
 
     def body_term(self, end_caps: torch.Tensor) -> torch.Tensor:
-        """``body_weight`` x the mean over steps of the end caps' depth into walls and
-        ceilings, for end caps ``[M, T, 6, 3]`` -> ``[M]`` (m)."""
-        return self.settings.body_weight * self.body.penetration(end_caps).mean(dim=1)
+        """``body_weight`` x the mean over steps (every ``BODY_STRIDE``-th) of the end caps'
+        depth into walls and ceilings, for end caps ``[M, T, 6, 3]`` -> ``[M]`` (m)."""
+        depth = self.body.penetration(end_caps, stride=BODY_STRIDE)
+        return self.settings.body_weight * depth.mean(dim=1)
 
     def heading_term(self, end_caps: torch.Tensor, com: torch.Tensor) -> torch.Tensor:
         """``heading_weight`` x the mean over steps of ``1 - |cos|`` between the heading and
