@@ -39,6 +39,32 @@ def test_wilson_interval_known_values():
     assert wilson_interval(15, 30) == pytest.approx((0.3315, 0.6685), abs=1e-4)
 
 
+def test_one_controller_under_several_settings_gets_a_row_each():
+    """An ablation: the same cell under other MPPI settings is a row of its own, named by
+    what differs (not refused as a shared cell, not pooled)."""
+    from tensegrity_mpc.report.table import markdown_table
+
+    def trial(success: bool, **settings) -> dict:
+        base = {"samples": 128, "horizon": 2.0, "clearance_penalty": 2.0, "stall_time": 20.0}
+        return {
+            "course": "narrow_passage",
+            "controller": "hybrid",
+            "success": success,
+            "time": 300.0,
+            "time_limit": 400.0,
+            "mppi_settings": {**base, **settings},
+        }
+
+    rows = table_rows([trial(True), trial(False), trial(True, body_weight=20.0)])
+    assert [(row["trials"], row["successes"]) for row in rows] == [(2, 1), (1, 1)]
+    table = markdown_table(rows)
+    assert (
+        "| Hybrid MPPI (128 samples, horizon 2 s, clearance penalty 2, stall recovery 20 s) |"
+        in table
+    )
+    assert "stall recovery 20 s, body weight 20) | 100 " in table
+
+
 def test_bootstrap_interval_brackets_the_mean():
     values = [10.0, 12.0, 14.0, 30.0]
     low, high = bootstrap_mean_interval(values)

@@ -33,6 +33,7 @@ from tensegrity_mpc.report.table import (
     details_table,
     markdown_table,
     result_iteration,
+    settings_label,
     table_rows,
 )
 from tensegrity_mpc.validation import require_file
@@ -150,10 +151,16 @@ def write_report(
             if not mine:
                 raise UserError(f"run folder {run}: no trial results yet")
             for result in mine:
-                key = (result["course"], result["controller"], result_iteration(result))
+                key = (
+                    result["course"],
+                    result["controller"],
+                    result_iteration(result),
+                    settings_label(result),
+                )
                 if owner.setdefault(key, run) != run:
                     raise UserError(
-                        f"cell {'/'.join(key)} is in both {owner[key]} and {run}; report them apart"
+                        f"cell {'/'.join(key[:3])} is in both {owner[key]} and {run} (MPPI "
+                        f"settings {key[3]}); report them apart"
                     )
             results += mine
             commands += _commands_section(run, config_text, len(experiments) > 1)

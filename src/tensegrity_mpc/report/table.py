@@ -64,15 +64,21 @@ def result_iteration(result: dict) -> str:
 
 
 def table_rows(results: list[dict]) -> list[dict]:
-    """One row per (course, controller, model iteration) with counts, rates, times and
-    intervals."""
-    cells: dict[tuple[str, str, str], list[dict]] = {}
+    """One row per (course, controller, model iteration, MPPI settings) with counts,
+    rates, times and intervals: runs of one controller with other settings (an ablation)
+    are rows of their own."""
+    cells: dict[tuple[str, str, str, str], list[dict]] = {}
     for result in results:
-        key = (result["course"], result["controller"], result_iteration(result))
+        key = (
+            result["course"],
+            result["controller"],
+            result_iteration(result),
+            settings_label(result),
+        )
         cells.setdefault(key, []).append(result)
     rows = []
-    for (course, controller, iteration), trials in sorted(
-        cells.items(), key=lambda kv: (kv[0][0], kv[0][1], iteration_key(kv[0][2]))
+    for (course, controller, iteration, _), trials in sorted(
+        cells.items(), key=lambda kv: (kv[0][0], kv[0][1], iteration_key(kv[0][2]), kv[0][3])
     ):
         successes = sum(bool(t["success"]) for t in trials)
         times = [t["time"] if t["success"] else t["time_limit"] for t in trials]
@@ -163,19 +169,20 @@ def markdown_table(rows: list[dict]) -> str:
         f"{label}: success % (95 % CI) | {label}: time s (95 % CI)" for label in iterations
     )
     lines = [header + " |", "|---|" + "---|---|" * len(iterations)]
-    by_key = {(r["course"], r["controller"], r["model_iteration"]): r for r in rows}
+    by_key = {(r["course"], r["controller"], r["settings"], r["model_iteration"]): r for r in rows}
     for course in sorted({r["course"] for r in rows}):
         lines.append(f"| **{course}** |" + " |" * (2 * len(iterations)))
-        controllers = sorted(
-            {r["controller"] for r in rows if r["course"] == course}, key=controller_order_key
+        methods = sorted(
+            {(r["controller"], r["settings"]) for r in rows if r["course"] == course},
+            key=lambda method: (controller_order_key(method[0]), method[1]),
         )
-        for controller in controllers:
+        for controller, settings in methods:
             cells = []
             for label in iterations:
-                row = by_key.get((course, controller, label))
+                row = by_key.get((course, controller, settings, label))
                 mark = ""
                 if row is None and controller == "oracle-mppi":
-                    row, mark = by_key.get((course, controller, "oracle")), "*"
+                    row, mark = by_key.get((course, controller, settings, "oracle")), "*"
                 if row is None:
                     cells += ["-", "-"]
                     continue
@@ -187,6 +194,8 @@ def markdown_table(rows: list[dict]) -> str:
                     f"{row['mean_time']:.0f}{mark} ({row['time_low']:.0f}-{row['time_high']:.0f})"
                 )
             name = CONTROLLER_NAMES.get(controller, controller)
+            if sum(method[0] == controller for method in methods) > 1:
+                name += f" ({settings})"  # one controller under several settings
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
