@@ -141,6 +141,13 @@ def cases(work: Path) -> list[tuple[str, list[str], Path | None]]:
         "unknown controller": ["--controller", "teleport"],
         "unknown course": ["--course", "atlantis"],
         "primitive effects bogus": ["--primitive-effects", "bogus"],
+        "preset bogus": ["--preset", "bogus"],
+        "body weight -1": ["--body-weight", "-1"],
+        "heading weight nan": ["--heading-weight", "nan"],
+        "footprint radius 5": ["--footprint-radius", "5"],
+        "noise correlation 1": ["--noise-correlation", "1"],
+        "rerun not .rrd": ["--rerun", str(work / "episode.mp4")],
+        "rerun in a missing folder": ["--rerun", str(work / "missing" / "episode.rrd")],
     }.items():
         out = work / f"nav-{label.replace(' ', '-').replace('*', '')}"
         found.append((f"navigate: {label}", [*nav, *extra, "--out", str(out)], out))
