@@ -39,6 +39,24 @@ def test_wilson_interval_known_values():
     assert wilson_interval(15, 30) == pytest.approx((0.3315, 0.6685), abs=1e-4)
 
 
+def test_report_pools_the_seeds_of_one_cell_from_two_runs(tmp_path: Path):
+    runs = []
+    for name, seed in (("first", 0), ("more", 1)):
+        config = tmp_path / f"{name}.toml"
+        config.write_text(
+            'courses = ["flat_obstacles"]\ncontrollers = ["astar-reverse"]\ntrials = 1\n'
+            f'seed = {seed}\ntime_limit = 0.5\nprimitive_effects = "table"\n'
+        )
+        run_experiment(config, tmp_path / name)
+        runs.append(str(tmp_path / name))
+    done = run_cli("report", *runs, "--out", str(tmp_path / "pooled"))
+    assert done.returncode == 0, done.stderr
+    assert (
+        "| flat_obstacles | astar-reverse | bundled | 2 | 0 |"
+        in (tmp_path / "pooled" / "table1.md").read_text()
+    )
+
+
 def test_one_controller_under_several_settings_gets_a_row_each():
     """An ablation: the same cell under other MPPI settings is a row of its own, named by
     what differs (not refused as a shared cell, not pooled)."""

@@ -151,16 +151,19 @@ def write_report(
             if not mine:
                 raise UserError(f"run folder {run}: no trial results yet")
             for result in mine:
+                # Runs may add seeds to a cell (an experiment with another first seed), not
+                # run the same seed twice.
                 key = (
                     result["course"],
                     result["controller"],
                     result_iteration(result),
                     settings_label(result),
+                    result["seed"],
                 )
                 if owner.setdefault(key, run) != run:
                     raise UserError(
-                        f"cell {'/'.join(key[:3])} is in both {owner[key]} and {run} (MPPI "
-                        f"settings {key[3]}); report them apart"
+                        f"cell {'/'.join(key[:3])} is in both {owner[key]} and {run} (seed "
+                        f"{key[4]}, MPPI settings {key[3]}); report them apart"
                     )
             results += mine
             commands += _commands_section(run, config_text, len(experiments) > 1)
