@@ -137,11 +137,16 @@ def test_an_mppi_decision_carries_its_best_predicted_paths():
     controller = MPPIController(course, GNNDynamics(model, course, 16), settings)
     controller.reset(observation)
     decision = controller.next_commands(observation)
-    assert decision.plans.shape == (TRACE_PLANS, 100, 3)
+    assert TRACE_PLANS > 16  # all 16 candidates, best first
+    assert decision.plans.shape == (16, 100, 3)
     weights = controller.mppi.last.weights
     best = int(weights.argmax())
     expected = controller.mppi.last.states.end_caps[best].mean(dim=-2).numpy()
     np.testing.assert_allclose(decision.plans[0], expected, atol=1e-6)
+    # Their importance weights, in the same order (largest first).
+    np.testing.assert_allclose(
+        decision.plan_weights, np.sort(weights.numpy())[::-1], rtol=1e-6, atol=1e-12
+    )
 
 
 def test_navigate_films_from_above_when_asked(tmp_path: Path):

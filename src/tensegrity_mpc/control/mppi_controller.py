@@ -28,7 +28,7 @@ from tensegrity_mpc.interfaces import (
 )
 from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 
-TRACE_PLANS = 8  # candidates whose predicted paths a decision carries (for videos)
+TRACE_PLANS = 32  # candidates whose predicted paths a decision carries (videos, Rerun)
 
 
 class MPPIController(BaseController):

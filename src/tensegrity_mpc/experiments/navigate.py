@@ -38,6 +38,7 @@ VIDEO_FRAME_PERIOD = 0.1  # s of simulated time between video frames by default
 VIDEO_FPS = 10.0  # frames per second of playback: real time at the default period
 VIDEO_PERIOD_MAX = 60.0  # s of simulated time between frames (600 x real time)
 CAMERAS = ("follow", "top")
+VIDEO_TRACES = 8  # candidates' paths drawn over a video frame (more hide the robot)
 
 
 def run_episode(
@@ -119,7 +120,8 @@ def run_episode(
         modes.append(decision.mode)
         path.append(geometry.robot_center_of_mass(observation.end_caps)[:2])
         if writer is not None and len(modes) % frame_every == 0:
-            plans = decision.plans if traces else None  # the plan being executed, if any
+            # The plan being executed, if any: its best VIDEO_TRACES candidates.
+            plans = decision.plans[:VIDEO_TRACES] if traces and decision.plans is not None else None
             writer.append(renderer.frame(camera, traces=plans))
         if recording is not None:
             recording.step(sim.time, sim.true_end_caps(), command, sim.cable_tensions())

@@ -13,7 +13,8 @@ One timeline, ``sim_time`` (s). Entities:
   the 9 tensions, every ``RECORD_PERIOD`` s;
 - ``planner/mode``: the control mode of each decision (a text log);
   ``planner/solve_ms``: the solve time of each planned decision;
-- ``planner/candidates``: at each solve, the best-weighted candidates' predicted CoM paths,
+- ``planner/candidates``: at each solve, the 32 best-weighted candidates' predicted CoM paths
+  (``control.mppi_controller.TRACE_PLANS``),
   coloured by importance weight (yellow: high, blue: low); ``planner/best``: the best one,
   drawn thicker in green.
 
