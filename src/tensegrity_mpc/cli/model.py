@@ -119,6 +119,80 @@ def evaluate_model(
         typer.echo(f"{label}: {path}")
 
 
+@app.command("evaluate-planning")
+@user_errors_as_one_line
+def evaluate_planning(
+    model: Annotated[
+        list[str],
+        typer.Option(
+            help="NAME=CHECKPOINT (or NAME=oracle: MuJoCo itself, a check); repeat for several."
+        ),
+    ],
+    out: Annotated[Path, typer.Option(help="Folder for JSON, CSV, Markdown and plot.")],
+    courses: Annotated[
+        list[str] | None,
+        typer.Option(help="Courses to record states on (names or TOML paths; repeatable)."),
+    ] = None,
+    episodes: Annotated[
+        Path | None,
+        typer.Option(help="A dataset of controller episodes to take the states from."),
+    ] = None,
+    states: Annotated[int, typer.Option(help="States per course.", min=1, max=10_000)] = 10,
+    samples: Annotated[int, typer.Option(help="Candidates per state.", min=2, max=4096)] = 128,
+    record_seconds: Annotated[
+        float, typer.Option(help="s of hybrid episode recorded per course.", min=5.0)
+    ] = 60.0,
+    seed: Annotated[
+        int, typer.Option(help="Seed of the states and candidates.", min=0, max=SEED_MAX)
+    ] = 0,
+) -> None:
+    """Planning-relevant accuracy: Spearman, top-1 regret and top-10 % share of each model's
+    ranking of MPPI's candidates against MuJoCo's."""
+    from tensegrity_mpc.experiments.planning import (
+        ORACLE,
+        checkpoint_factory,
+        oracle_factory,
+        record_states,
+        write_planning,
+    )
+    from tensegrity_mpc.experiments.planning import evaluate_planning as run
+
+    factories = {}
+    for item in model:
+        name, separator, path = item.partition("=")
+        if not separator or not name or not path:
+            raise UserError(f"--model {item!r}: give NAME=CHECKPOINT or NAME=oracle")
+        if name in factories:
+            raise UserError(f"model name {name!r} given twice")
+        factories[name] = (
+            oracle_factory(samples) if path == ORACLE else checkpoint_factory(Path(path), samples)
+        )
+    if (episodes is None) == (not courses):
+        raise UserError("give --courses (states are recorded here) or --episodes, not both")
+    check_output_folder(out)
+    if episodes is None:
+        typer.echo(f"recording {len(courses)} hybrid episodes of {record_seconds:g} s")
+        episodes = record_states(courses, out / "episodes", record_seconds, seed)
+    with progress_bar("states", None) as bar:
+        results = run(
+            factories,
+            episodes,
+            states=states,
+            samples=samples,
+            seed=seed,
+            progress=lambda done, total: bar.update(completed=done, total=total),
+        )
+    paths = write_planning(results, out)
+    for name, per_course in results["models"].items():
+        overall = per_course["all"]
+        typer.echo(
+            f"{name:12s} Spearman {overall['spearman']:.2f}  regret {overall['regret']:.3f} m  "
+            f"top 10 % {100 * overall['top10']:.0f} % ({overall['states']} states)"
+        )
+    for label, path in paths.items():
+        typer.echo(f"{label}: {path}")
+
+
 @app.command("export-model")
 @user_errors_as_one_line
 def export_model(

@@ -141,10 +141,14 @@ class MPPI:
             torch.zeros_like(self.nominal) if plan is None else self._clamp(self._to_knots(plan))
         )
 
-    def command(self, state: object) -> torch.Tensor:
-        """The optimised plan ``[T, nu]`` from ``state``; warm-starts the next call."""
-        timings: dict[str, float] = {}
-        begin = time.perf_counter()
+    def candidates(self) -> torch.Tensor:
+        """Candidate sequences ``[M, T, nu]`` drawn as ``command`` draws them (steps 1-2),
+        around the current nominal; sample 0 is the nominal. Advances the random stream."""
+        samples, _ = self._sample_knots()
+        return self.knots_to_steps(samples)
+
+    def _sample_knots(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Clamped noisy knots ``[M, K, nu]`` and their noise about the nominal."""
         noise = (
             torch.randn(
                 self.num_samples,
@@ -160,7 +164,13 @@ class MPPI:
             noise = torch.einsum("kj,mjn->mkn", self._correlate, noise)
         noise[0] = 0.0  # keep the nominal among the candidates
         samples = self._clamp(self.nominal.unsqueeze(0) + noise)
-        noise = samples - self.nominal.unsqueeze(0)
+        return samples, samples - self.nominal.unsqueeze(0)
+
+    def command(self, state: object) -> torch.Tensor:
+        """The optimised plan ``[T, nu]`` from ``state``; warm-starts the next call."""
+        timings: dict[str, float] = {}
+        begin = time.perf_counter()
+        samples, noise = self._sample_knots()
         controls = self.knots_to_steps(samples)
         timings["sample"] = time.perf_counter() - begin
         begin = time.perf_counter()

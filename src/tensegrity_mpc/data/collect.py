@@ -179,13 +179,22 @@ def deciding(settings: CollectionSettings) -> dict:
 
 
 def validate_settings(
-    settings: CollectionSettings, out: Path, runners: dict[str, EpisodeRunner] | None = None
+    settings: CollectionSettings,
+    out: Path,
+    runners: dict[str, EpisodeRunner] | None = None,
+    training: bool = True,
 ) -> None:
-    """Refuse bad settings or an unusable output folder before any work starts."""
+    """Refuse bad settings or an unusable output folder before any work starts.
+    ``training=False`` (evaluation data, never trained on) allows courses kept out of
+    training."""
     known = (*CONTROLLERS, *(runners or {}))
     if settings.controller not in known:
         raise UserError(f"unknown controller {settings.controller!r}; known: {', '.join(known)}")
-    check_training_courses(settings.courses)
+    if training:
+        check_training_courses(settings.courses)
+    else:
+        for name in settings.courses:
+            load_course(name)  # an unknown course is refused here
     if out.exists() and not out.is_dir():
         raise UserError(f"output {out} is a file, not a dataset folder")
     if out.is_dir() and (out / MANIFEST_NAME).exists():

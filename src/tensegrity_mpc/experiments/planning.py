@@ -1,0 +1,320 @@
+"""Planning-relevant accuracy: does a model rank a controller's candidate plans the way
+reality does? (``tensegrity-mpc evaluate-planning``.)
+
+At ``states`` states per course, taken from recorded controller episodes (a dataset; by
+default one recorded here with the hybrid controller), the MPPI sampler of ``navigate``
+draws ``samples`` candidate sequences around what the controller then did (its executed
+commands over the horizon, at 0.5 s knots: the nominal, kept as candidate 0), with the
+tuned preset's noise. Every candidate is rolled out by each model from the observations
+(the model's own belief) and by MuJoCo from the recorded full physics state, and costed
+with the navigation cost (``control.cost.NavigationCost``, tuned preset). Per state:
+
+- ``spearman``: the rank correlation of the model's costs with MuJoCo's (0 when the model
+  gives every candidate one cost);
+- ``regret`` (m of cost-to-go): MuJoCo's cost of the model's best candidate less MuJoCo's
+  best cost;
+- ``top10``: whether the model's best candidate is among MuJoCo's best 10 %.
+
+Per course and model: the medians of the first two over states, the share of the third.
+A model is a ``Dynamics`` factory: ``course -> BatchedDynamics``; checkpoints become GNNs,
+and the name ``oracle`` (as a path) is MuJoCo itself (Spearman 1, regret 0: a check).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from tensegrity_mpc.control.cost import NavigationCost
+from tensegrity_mpc.control.costmap import CostMap
+from tensegrity_mpc.control.mppi import MPPI
+from tensegrity_mpc.control.settings import MPPIOptions
+from tensegrity_mpc.courses import Course
+from tensegrity_mpc.data.manifest import read_manifest
+from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.interfaces import BatchedDynamics, Observation, ObservationHistory
+from tensegrity_mpc.io import write_json_atomic, write_text_atomic
+from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
+from tensegrity_mpc.sim.oracle import MujocoOracle
+
+ORACLE = "oracle"  # a model "path" meaning MuJoCo itself
+TOP_SHARE = 0.1  # "among the true best 10 %"
+DynamicsFactory = Callable[[Course], BatchedDynamics]
+
+
+def checkpoint_factory(path: Path, samples: int) -> DynamicsFactory:
+    """A GNN checkpoint as a factory of ``GNNDynamics`` (loaded once)."""
+    from tensegrity_mpc.model.checkpoint import load_model
+    from tensegrity_mpc.model.dynamics import GNNDynamics
+
+    model, _ = load_model(path)
+    return lambda course: GNNDynamics(model, course, samples)
+
+
+class _OracleAsModel:
+    """MuJoCo as a "model" of the evaluation: its belief is the recorded physics state,
+    handed over by ``evaluate_planning`` as ``history.physics_state``."""
+
+    command_history = 0
+
+    def __init__(self, course: Course) -> None:
+        self.oracle = MujocoOracle(course, threads=torch.get_num_threads())
+        self.control_period = self.oracle.params.control_period
+
+    def belief(self, history: ObservationHistory) -> np.ndarray:
+        return history.physics_state
+
+    def rollout(self, belief: np.ndarray, controls: torch.Tensor):
+        return self.oracle.rollout(belief, controls)
+
+
+def oracle_factory(samples: int) -> DynamicsFactory:
+    """MuJoCo itself as a model (Spearman 1, regret 0 by construction: a check)."""
+    return _OracleAsModel
+
+
+def record_states(courses: list[str], out: Path, seconds: float, seed: int) -> Path:
+    """One hybrid-controller episode of ``seconds`` per course (bundled model, tuned
+    preset, started anywhere on the course) recorded as a dataset in ``out`` (resumed and
+    reused when it is there): the states ``evaluate_planning`` draws from. Courses kept
+    out of training are allowed: this is evaluation data (do not train on it)."""
+    from tensegrity_mpc.data.collect import collect, validate_settings
+    from tensegrity_mpc.data.manifest import CollectionSettings
+    from tensegrity_mpc.experiments.loop import navigation_runners
+    from tensegrity_mpc.validation import validate
+
+    settings = validate(
+        CollectionSettings,
+        {
+            "controller": "hybrid",
+            "courses": list(courses),
+            "episodes": len(courses),
+            "seed": seed,
+            "episode_duration": seconds,
+            "end_cap_noise": 0.0,
+            "rest_length_noise": 0.0,
+            "mppi_preset": "tuned",
+        },
+        "evaluate-planning",
+    )
+    runners = navigation_runners()
+    # Evaluation states, never training data: held-out courses (obstacle_course_3d) too.
+    validate_settings(settings, out, runners, training=False)
+    collect(settings, out, runners=runners)
+    return out
+
+
+def spearman(predicted: np.ndarray, true: np.ndarray) -> float:
+    """Rank correlation of two cost vectors ``[M]`` (0 when either is constant)."""
+    if np.ptp(predicted) == 0 or np.ptp(true) == 0:
+        return 0.0
+    ranks_a = np.argsort(np.argsort(predicted)).astype(float)
+    ranks_b = np.argsort(np.argsort(true)).astype(float)
+    return float(np.corrcoef(ranks_a, ranks_b)[0, 1])
+
+
+def state_indices(steps: int, first: int, horizon_steps: int, count: int) -> list[int]:
+    """``count`` evenly spaced sample indices with ``first`` steps before and a whole
+    horizon after them (fewer if the episode is short)."""
+    last = steps - horizon_steps
+    if last < first:
+        return []
+    return sorted({round(float(x)) for x in np.linspace(first, last, count)})
+
+
+def history_at(episode, index: int, command_history: int) -> ObservationHistory:
+    """The observation history a controller had at sample ``index`` of ``episode``."""
+    history = ObservationHistory(command_history)
+    for k in (index - 1, index):
+        observation = Observation(
+            time=float(episode["time"][k]),
+            end_caps=episode["end_caps"][k],
+            rest_lengths=episode["rest_lengths"][k],
+        )
+        history.observations.append(observation)
+    start = max(0, index - max(1, command_history))
+    history.commands = [row for row in episode["commands"][start:index]]
+    return history
+
+
+def evaluate_planning(
+    models: dict[str, DynamicsFactory],
+    dataset: Path,
+    states: int = 10,
+    samples: int = 128,
+    seed: int = 0,
+    preset: str = "tuned",
+    progress: Callable[[int, int], None] | None = None,
+) -> dict:
+    """The planning-relevant accuracy of ``models`` on ``dataset``'s episodes (see the
+    module docstring): ``{"models": {name: {course: metrics}}, "states": [...]}``."""
+    from tensegrity_mpc.data.episode import load_episode
+
+    settings = MPPIOptions(preset=preset, samples=samples).settings()
+    manifest = read_manifest(dataset)
+    if not manifest.episodes:
+        raise UserError(f"dataset {dataset}: no episodes")
+    by_course: dict[str, list] = {}
+    for entry in manifest.episodes:
+        by_course.setdefault(entry.course, []).append(entry)
+    per_state: list[dict] = []
+    generator = torch.Generator().manual_seed(seed)
+    tasks = []
+    for course_name, entries in by_course.items():
+        per_episode = max(1, math.ceil(states / len(entries)))
+        for entry in entries:
+            tasks.append((course_name, entry, per_episode))
+    done, total = 0, states * len(by_course)
+    for course_name, entry, per_episode in tasks:
+        episode = load_episode(dataset / entry.file)
+        course = Course.model_validate(episode.metadata["course"])
+        oracle = MujocoOracle(course, threads=torch.get_num_threads())
+        period = oracle.params.control_period
+        steps = round(settings.horizon / period)
+        knot = round(settings.knot / period)
+        dynamics = {name: factory(course) for name, factory in models.items()}
+        history_length = max([getattr(d, "command_history", 0) for d in dynamics.values()] + [1])
+        cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
+        sampler = MPPI(
+            dynamics=lambda state, controls: controls,
+            cost=lambda states_, controls: torch.zeros(controls.shape[0]),
+            nu=NUM_ACTUATED_CABLES,
+            horizon=steps,
+            num_samples=samples,
+            temperature=settings.temperature,
+            noise_sigma=settings.noise_sigma,
+            u_min=-1.0,
+            u_max=1.0,
+            execute_steps=knot,
+            knot_steps=knot,
+            seed=seed,
+        )
+        sampler.generator = generator  # one stream over the whole evaluation
+        indices = state_indices(episode.steps, history_length + 1, steps, per_episode)
+        for index in indices:
+            if sum(1 for s in per_state if s["course"] == course_name) >= states:
+                break
+            executed = torch.as_tensor(episode["commands"][index : index + steps])
+            sampler.reset(executed.float())
+            controls = sampler.candidates()
+            true = cost(oracle.rollout(episode["physics_state"][index], controls), controls)
+            true = true.double().numpy()
+            record = {"course": course_name, "episode": entry.file, "index": index}
+            history = history_at(episode, index, history_length)
+            history.physics_state = episode["physics_state"][index]  # for the oracle only
+            for name, model in dynamics.items():
+                belief = model.belief(history)
+                with torch.inference_mode():
+                    prediction = model.rollout(belief, controls)
+                predicted = cost(prediction, controls).double().numpy()
+                choice = int(np.argmin(predicted))
+                threshold = np.quantile(true, TOP_SHARE)
+                record[name] = {
+                    "spearman": spearman(predicted, true),
+                    "regret": float(true[choice] - true.min()),
+                    "top10": bool(true[choice] <= threshold),
+                }
+            per_state.append(record)
+            done += 1
+            if progress is not None:
+                progress(done, total)
+    if not per_state:
+        raise UserError(
+            f"dataset {dataset}: no episode is long enough for a {settings.horizon:g} s horizon"
+        )
+    summary: dict[str, dict] = {}
+    for name in models:
+        summary[name] = {}
+        for course_name in [*by_course, "all"]:
+            rows = [s[name] for s in per_state if course_name in ("all", s["course"])]
+            if not rows:
+                continue
+            summary[name][course_name] = {
+                "states": len(rows),
+                "spearman": float(np.median([r["spearman"] for r in rows])),
+                "regret": float(np.median([r["regret"] for r in rows])),
+                "top10": float(np.mean([r["top10"] for r in rows])),
+            }
+    return {
+        "dataset": str(dataset),
+        "samples": samples,
+        "horizon_s": settings.horizon,
+        "preset": preset,
+        "seed": seed,
+        "models": summary,
+        "states": per_state,
+    }
+
+
+def write_planning(results: dict, out: Path) -> dict[str, Path]:
+    """``planning.json``, ``planning.csv``, ``planning.md`` and ``planning.png`` in ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {name: out / f"planning.{name}" for name in ("json", "csv", "md", "png")}
+    write_json_atomic(paths["json"], results)
+    rows = [
+        {"model": model, "course": course, **metrics}
+        for model, courses in results["models"].items()
+        for course, metrics in courses.items()
+    ]
+    buffer = io.StringIO()
+    writer = csv.DictWriter(
+        buffer, fieldnames=["model", "course", "states", "spearman", "regret", "top10"]
+    )
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text_atomic(paths["csv"], buffer.getvalue())
+    lines = [
+        f"Planning-relevant accuracy: {results['samples']} candidates of "
+        f"{results['horizon_s']:g} s per state, {results['preset']} preset, seed "
+        f"{results['seed']}; medians over states.\n",
+        "| model | course | states | Spearman | top-1 regret (m) | choice in the true best 10 % |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['model']} | {row['course']} | {row['states']} | {row['spearman']:.2f} | "
+            f"{row['regret']:.3f} | {100 * row['top10']:.0f} % |"
+        )
+    write_text_atomic(paths["md"], "\n".join(lines) + "\n")
+    _plot(results, paths["png"])
+    return paths
+
+
+def _plot(results: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from tensegrity_mpc.io import atomic_output_path
+
+    courses = sorted({s["course"] for s in results["states"]})
+    models = list(results["models"])
+    figure, axes = plt.subplots(1, 2, figsize=(11, 4))
+    width = 0.8 / max(1, len(models))
+    for k, name in enumerate(models):
+        for metric, ax in zip(("spearman", "regret"), axes, strict=True):
+            data = [
+                [s[name][metric] for s in results["states"] if s["course"] == c] for c in courses
+            ]
+            positions = np.arange(len(courses)) + (k - (len(models) - 1) / 2) * width
+            parts = ax.boxplot(data, positions=positions, widths=width * 0.9, patch_artist=True)
+            for box in parts["boxes"]:
+                box.set_facecolor(f"C{k}")
+            ax.plot([], [], color=f"C{k}", lw=6, label=name)
+    for ax, label in zip(
+        axes, ("Spearman rank correlation with MuJoCo", "top-1 regret (m)"), strict=True
+    ):
+        ax.set_xticks(np.arange(len(courses)), courses, rotation=20)
+        ax.set_ylabel(label)
+    axes[0].legend(fontsize=8)
+    figure.tight_layout()
+    with atomic_output_path(path) as temporary:
+        figure.savefig(temporary, dpi=90)
+    plt.close(figure)

@@ -1,0 +1,96 @@
+"""evaluate-planning: a model's ranking of MPPI's candidates against MuJoCo's."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from conftest import run_cli
+
+from tensegrity_mpc.interfaces import Prediction
+
+
+@pytest.fixture(scope="module")
+def evaluated(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("planning") / "run"
+    result = run_cli(
+        "evaluate-planning",
+        "--model",
+        "oracle=oracle",
+        "--courses",
+        "flat_obstacles",
+        "--states",
+        "2",
+        "--samples",
+        "8",
+        "--record-seconds",
+        "5",
+        "--out",
+        str(out),
+    )
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+def test_mujoco_as_the_model_ranks_perfectly(evaluated: Path):
+    results = json.loads((evaluated / "planning.json").read_text())
+    overall = results["models"]["oracle"]["all"]
+    assert overall["states"] == 2
+    assert overall["spearman"] == pytest.approx(1.0)
+    assert overall["regret"] == pytest.approx(0.0, abs=1e-9)
+    assert overall["top10"] == 1.0
+    for name in ("planning.csv", "planning.md", "planning.png"):
+        assert (evaluated / name).stat().st_size > 0
+    assert (evaluated / "episodes" / "manifest.json").is_file(), "the states are kept"
+
+
+class StandStill:
+    """A "model" that predicts the robot stays where it is, whatever the commands."""
+
+    command_history = 0
+    control_period = 0.01
+
+    def __init__(self, course) -> None:
+        pass
+
+    def belief(self, history):
+        return torch.as_tensor(history.observations[-1].end_caps, dtype=torch.float32)
+
+    def rollout(self, belief, controls):
+        samples, steps, _ = controls.shape
+        return Prediction(belief.expand(samples, steps, 6, 3), None)
+
+
+def test_a_model_that_predicts_no_motion_scores_clearly_worse(evaluated: Path):
+    from tensegrity_mpc.experiments.planning import evaluate_planning, oracle_factory
+
+    results = evaluate_planning(
+        {"oracle": oracle_factory(8), "still": StandStill},
+        evaluated / "episodes",
+        states=2,
+        samples=8,
+    )
+    oracle, still = results["models"]["oracle"]["all"], results["models"]["still"]["all"]
+    assert still["spearman"] == 0.0 < oracle["spearman"]
+    assert still["regret"] > oracle["regret"] == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        (("--model", "bundled", "--courses", "flat"), "give NAME=CHECKPOINT or NAME=oracle"),
+        (("--model", "a=oracle", "--model", "a=oracle", "--courses", "flat"), "given twice"),
+        (("--model", "a=oracle"), "give --courses"),
+        (("--model", "a=missing.pt", "--courses", "flat"), "missing.pt"),
+        (("--model", "a=oracle", "--courses", "atlantis"), "unknown course 'atlantis'"),
+    ],
+)
+def test_bad_arguments_are_refused_in_one_line(arguments, message, tmp_path: Path):
+    out = tmp_path / "run"
+    result = run_cli("evaluate-planning", *arguments, "--out", str(out))
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    assert message in result.stderr, result.stderr
+    assert not out.exists()
