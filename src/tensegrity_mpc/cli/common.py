@@ -11,7 +11,13 @@ from typing import Annotated, Any
 
 import typer
 
-from tensegrity_mpc.control.settings import DEFAULT_PRESET, PRESETS, MPPIOptions, MPPISettings
+from tensegrity_mpc.control.settings import (
+    DEFAULT_PRESET,
+    MPPI_OPTION_NAMES,
+    PRESETS,
+    MPPIOptions,
+    MPPISettings,
+)
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.io import check_output_folder
 
@@ -124,6 +130,13 @@ def mppi_options(preset: str = DEFAULT_PRESET, **values: float | int | None) -> 
         first = error.errors()[0]
         option = "--" + str(first["loc"][0]).replace("_", "-")
         raise UserError(f"{option}: {first['msg'].removeprefix('Value error, ')}") from None
+
+
+def mppi_options_of(arguments: dict[str, Any]) -> MPPIOptions:
+    """The MPPI options among a command's arguments (its ``locals()``): ``preset`` and
+    each of ``MPPIOptions``' fields, ``None`` where not given."""
+    names = [name for name in MPPI_OPTION_NAMES if name != "preset"]
+    return mppi_options(arguments["preset"], **{name: arguments[name] for name in names})
 
 
 def mppi_settings(preset: str = DEFAULT_PRESET, **values: float | int | None) -> MPPISettings:

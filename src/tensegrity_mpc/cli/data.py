@@ -23,7 +23,7 @@ from tensegrity_mpc.cli.common import (
     SamplesOption,
     StallRecoveryOption,
     check_output_folder,
-    mppi_options,
+    mppi_options_of,
     parallel_settings,
     user_errors_as_one_line,
 )
@@ -86,17 +86,7 @@ def collect(
         raise UserError(f"--duration must be > 0, got {duration}")
     if end_cap_noise < 0 or rest_length_noise < 0:
         raise UserError("noise standard deviations must be >= 0")
-    options = mppi_options(
-        preset,
-        samples=samples,
-        horizon=horizon,
-        clearance_penalty=clearance_penalty,
-        stall_recovery=stall_recovery,
-        body_weight=body_weight,
-        heading_weight=heading_weight,
-        footprint_radius=footprint_radius,
-        noise_correlation=noise_correlation,
-    )
+    options = mppi_options_of(locals())
     check_output_folder(out)
     values = dict(
         controller=controller,

@@ -21,7 +21,7 @@ from tensegrity_mpc.cli.common import (
     SamplesOption,
     StallRecoveryOption,
     check_output_folder,
-    mppi_settings,
+    mppi_options_of,
     user_errors_as_one_line,
 )
 from tensegrity_mpc.cli.progress import progress_bar
@@ -98,17 +98,7 @@ def navigate(
     # The registry as it is now: a controller registered by a user's code is known too.
     if controller not in CONTROLLERS:
         raise UserError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")
-    settings = mppi_settings(
-        preset,
-        samples=samples,
-        horizon=horizon,
-        clearance_penalty=clearance_penalty,
-        stall_recovery=stall_recovery,
-        body_weight=body_weight,
-        heading_weight=heading_weight,
-        footprint_radius=footprint_radius,
-        noise_correlation=noise_correlation,
-    )
+    settings = mppi_options_of(locals()).settings()
     check_device(device)
     check_output_folder(out)
     limit = load_course(course).time_limit

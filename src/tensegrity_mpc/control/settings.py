@@ -103,17 +103,9 @@ PRESETS: dict[str, dict[str, float]] = {
         "footprint_radius": FOOTPRINT_RADIUS,
         "noise_correlation": 0.0,
     },
-    "tuned": {
-        "samples": 128,
-        "horizon": 2.0,
-        "clearance_penalty": 2.0,
-        "stall_recovery": 20.0,
-        "body_weight": 0.0,
-        "heading_weight": 0.0,
-        "footprint_radius": FOOTPRINT_RADIUS,
-        "noise_correlation": 0.0,
-    },
 }
+# The tuned preset differs from the paper's only where a measurement says it should.
+PRESETS["tuned"] = {**PRESETS["paper"], "clearance_penalty": 2.0, "stall_recovery": 20.0}
 DEFAULT_PRESET = "tuned"
 
 
