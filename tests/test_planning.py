@@ -21,6 +21,8 @@ def evaluated(tmp_path_factory) -> Path:
         "oracle=oracle",
         "--courses",
         "flat_obstacles",
+        "--courses",
+        "obstacle_course_3d",  # kept out of training, but these are evaluation states
         "--states",
         "2",
         "--samples",
@@ -37,7 +39,8 @@ def evaluated(tmp_path_factory) -> Path:
 def test_mujoco_as_the_model_ranks_perfectly(evaluated: Path):
     results = json.loads((evaluated / "planning.json").read_text())
     overall = results["models"]["oracle"]["all"]
-    assert overall["states"] == 2
+    assert overall["states"] == 4
+    assert results["models"]["oracle"]["obstacle_course_3d"]["states"] == 2
     assert overall["spearman"] == pytest.approx(1.0)
     assert overall["regret"] == pytest.approx(0.0, abs=1e-9)
     assert overall["top10"] == 1.0

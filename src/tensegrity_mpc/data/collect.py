@@ -230,15 +230,17 @@ def collect(
     progress: Callable[[int, int, float], None] | None = None,
     runners: dict[str, EpisodeRunner] | None = None,
     parallel: ParallelSettings | None = None,
+    training: bool = True,
 ) -> DatasetManifest:
     """Collect (or resume) the dataset in ``out``; episodes run as ``parallel`` says
-    (default: serially in this process).
+    (default: serially in this process). ``training=False``: evaluation data, which may
+    use courses kept out of training (``validate_settings``).
 
     ``progress(done, total, sim_seconds_per_second)`` is called after each episode.
     ``runners`` adds controllers beyond ``primitives`` (the navigation controllers, from
     ``experiments.loop``).
     """
-    validate_settings(settings, Path(out), runners)
+    validate_settings(settings, Path(out), runners, training=training)
     manifest = _prepare_folder(Path(out), settings)
     done = {entry.index: entry for entry in manifest.episodes}
     for index, entry in sorted(done.items()):

@@ -106,7 +106,7 @@ def record_states(courses: list[str], out: Path, seconds: float, seed: int) -> P
     runners = navigation_runners()
     # Evaluation states, never training data: held-out courses (obstacle_course_3d) too.
     validate_settings(settings, out, runners, training=False)
-    collect(settings, out, runners=runners)
+    collect(settings, out, runners=runners, training=False)
     return out
 
 
