@@ -239,3 +239,15 @@ def test_an_interrupted_episode_leaves_no_recording(tmp_path, monkeypatch):
             rerun=tmp_path / "episode.rrd",
         )
     assert list(tmp_path.glob("*.rrd*")) == [] and not any(tmp_path.glob(".*"))
+
+
+def test_a_course_file_of_ones_own_is_an_environment(tmp_path):
+    from conftest import course_text
+
+    path = tmp_path / "mine.toml"
+    path.write_text(course_text())
+    env = gymnasium.make(ENV_ID, course=str(path), control_periods=5)
+    observation, info = env.reset(seed=0)
+    assert info["course"] == "test" and observation.shape == (32,)
+    assert info["distance_to_goal"] == pytest.approx(2.0, abs=0.05)
+    env.close()
