@@ -32,6 +32,7 @@ from tensegrity_mpc.control.settings import MPPIOptions
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.experiments.controllers import build_controller
 from tensegrity_mpc.experiments.episode import drive
+from tensegrity_mpc.experiments.planning import spearman
 from tensegrity_mpc.interfaces import ObservationHistory, Prediction
 from tensegrity_mpc.model.bundled import bundled_model_path
 from tensegrity_mpc.model.checkpoint import load_model
@@ -40,12 +41,6 @@ from tensegrity_mpc.sim import TensegritySim
 from tensegrity_mpc.sim.oracle import OracleDynamics
 
 GAIN = 0.02  # m of progress that counts as a sample "getting somewhere"
-
-
-def spearman(a: np.ndarray, b: np.ndarray) -> float:
-    ranks_a = np.argsort(np.argsort(a)).astype(float)
-    ranks_b = np.argsort(np.argsort(b)).astype(float)
-    return float(np.corrcoef(ranks_a, ranks_b)[0, 1])
 
 
 def main() -> None:

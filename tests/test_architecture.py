@@ -37,14 +37,14 @@ REFERENCE_CASES = {
         controller_name="hybrid",
         seed=3,
         time_limit=12.0,
-        settings=MPPISettings.from_options(32, 1.0, 2.0, 1.0),
+        settings=MPPISettings(samples=32, horizon=1.0, clearance_penalty=2.0, stall_time=1.0),
     ),
     "mppi": dict(
         course_name="flat_obstacles",
         controller_name="mppi",
         seed=1,
         time_limit=4.0,
-        settings=MPPISettings.from_options(32, 1.0, 0.0, 0.0),
+        settings=MPPISettings(samples=32, horizon=1.0),
     ),
     "astar-reverse": dict(
         course_name="flat_obstacles",
@@ -58,7 +58,7 @@ REFERENCE_CASES = {
         controller_name="oracle-mppi",
         seed=0,
         time_limit=1.5,
-        settings=MPPISettings.from_options(16, 1.0, 0.0, 0.0),
+        settings=MPPISettings(samples=16, horizon=1.0),
     ),
 }
 PATH_EVERY = 5  # every 5th CoM point of the path is stored (and the last)

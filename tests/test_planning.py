@@ -70,7 +70,7 @@ def test_a_model_that_predicts_no_motion_scores_clearly_worse(evaluated: Path):
     from tensegrity_mpc.experiments.planning import evaluate_planning, oracle_factory
 
     results = evaluate_planning(
-        {"oracle": oracle_factory(8), "still": StandStill},
+        {"oracle": oracle_factory(), "still": StandStill},
         evaluated / "episodes",
         states=2,
         samples=8,

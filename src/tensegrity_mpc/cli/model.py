@@ -165,7 +165,7 @@ def evaluate_planning(
         if name in factories:
             raise UserError(f"model name {name!r} given twice")
         factories[name] = (
-            oracle_factory(samples) if path == ORACLE else checkpoint_factory(Path(path), samples)
+            oracle_factory() if path == ORACLE else checkpoint_factory(Path(path), samples)
         )
     if (episodes is None) == (not courses):
         raise UserError("give --courses (states are recorded here) or --episodes, not both")

@@ -61,19 +61,13 @@ class BodyClearance:
 
     def penetration(self, end_caps: torch.Tensor, stride: int = 1) -> torch.Tensor:
         """Total depth (m) by which the end caps ``[M, T, 6, 3]`` reach into the boxes, at
-        every ``stride``-th step (from step ``stride - 1``): ``[M, ceil-ish T / stride]``
+        every ``stride``-th step (from step ``stride - 1``): ``[M, T // stride]``
         (0 for a course without walls or ceilings)."""
         end_caps = end_caps[:, stride - 1 :: stride]
         if self.count == 0:
             return end_caps.new_zeros(end_caps.shape[:-2])
-        centers, rotations, half_sizes = self._boxes(end_caps)
-        flat = end_caps.reshape(-1, 3)
-        total = None
-        for k in range(self.count):
-            distance = _box_distance((flat - centers[k]) @ rotations[k], half_sizes[k])
-            depth = (self.end_cap_radius - distance).clamp(min=0.0)
-            total = depth if total is None else total + depth
-        return total.reshape(end_caps.shape[:-1]).sum(dim=-1)
+        depth = (self.end_cap_radius - self.signed_distances(end_caps)).clamp(min=0.0)
+        return depth.sum(dim=(-1, -2))
 
 
 def _box_distance(local: torch.Tensor, half_size: torch.Tensor) -> torch.Tensor:

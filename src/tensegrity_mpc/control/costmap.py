@@ -111,9 +111,15 @@ class CostMap:
 
     def cell_of(self, x: float, y: float) -> tuple[int, int]:
         """``(iy, ix)`` of the cell whose centre is nearest to (x, y), clipped to the grid."""
+        iy, ix = self.cells_of(np.array([x, y], dtype=float))
+        return int(iy), int(ix)
+
+    def cells_of(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``cell_of`` for plane points ``[..., 2]`` (m): index arrays ``iy``, ``ix`` ``[...]``."""
         ny, nx = self.values.shape
-        ix = int(np.clip(round((x - self.origin[0]) / self.resolution), 0, nx - 1))
-        iy = int(np.clip(round((y - self.origin[1]) / self.resolution), 0, ny - 1))
+        cells = np.rint((np.asarray(points, dtype=float) - self.origin) / self.resolution)
+        ix = np.clip(cells[..., 0], 0, nx - 1).astype(int)
+        iy = np.clip(cells[..., 1], 0, ny - 1).astype(int)
         return iy, ix
 
     def value_at(self, x: float, y: float) -> float:

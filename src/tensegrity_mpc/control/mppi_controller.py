@@ -111,15 +111,12 @@ class MPPIController(BaseController):
         one = Prediction(states.end_caps[best : best + 1], states.rest_lengths[best : best + 1])
         return {name: float(value[0]) for name, value in self.cost.terms(one).items()}
 
-    def best_plans(self, count: int = TRACE_PLANS) -> np.ndarray | None:
-        """The predicted CoM paths ``[k, T, 3]`` (m) of the last solve's ``count``
-        best-weighted samples, best first (``None`` before the first solve)."""
-        return self.best_plans_and_weights(count)[0]
-
     def best_plans_and_weights(
         self, count: int = TRACE_PLANS
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """``best_plans`` and those samples' importance weights ``[k]``."""
+        """The predicted CoM paths ``[k, T, 3]`` (m) of the last solve's ``count``
+        best-weighted samples, best first, and their importance weights ``[k]``
+        (``None, None`` before the first solve)."""
         info = self.mppi.last
         if info is None or info.states is None:
             return None, None

@@ -74,20 +74,6 @@ class MPPISettings:
     def __post_init__(self) -> None:
         whole_knots(self.horizon, self.knot)
 
-    @classmethod
-    def from_options(
-        cls, samples: int, horizon: float, clearance_penalty: float, stall_recovery: float
-    ) -> MPPISettings:
-        """The settings from the paper-era four options, the rest at their defaults;
-        ``ValueError`` on a horizon that is not whole knots. ``stall_recovery`` (s) is
-        ``stall_time``; 0 turns it off."""
-        return cls(
-            samples=samples,
-            horizon=horizon,
-            clearance_penalty=clearance_penalty,
-            stall_time=stall_recovery,
-        )
-
 
 #: The option values of each preset. ``paper``: the paper's MPPI (2 s horizon, 128
 #: samples, plain wavefront); every setting this project ran before the tight-spaces

@@ -46,6 +46,10 @@ import numpy as np
 from gymnasium import spaces
 
 from tensegrity_mpc import geometry
+
+# Walls count on the local map and in the reward as in MPPI's cost: the nearest free
+# cell's value plus an offset and a slope per metre inside.
+from tensegrity_mpc.control.cost import BLOCKED_OFFSET, BLOCKED_SLOPE
 from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.control.settings import MPPISettings
 from tensegrity_mpc.courses import load_course
@@ -57,8 +61,6 @@ from tensegrity_mpc.sim import TensegritySim
 HEIGHT_BOUND = 10.0  # m: course coordinates are far smaller (courses.schema)
 GOAL_BOUND = 300.0  # m: two course spans of the largest allowed coordinates
 MAP_BOUND = 50.0  # m of cost-to-go difference
-BLOCKED_OFFSET = 0.5  # m added past a wall's edge on the local map and in the reward
-BLOCKED_SLOPE = 5.0  # m per m inside a wall's inflated footprint
 SEED_DRAW = 2**31  # the range of the seeds drawn for the simulator and the variants
 RENDER_MODES = ("rgb_array",)
 
@@ -136,7 +138,7 @@ class NavigateEnv(gymnasium.Env):
                 self.course = load_course(self.course_name, variant_seed=variant)
             self._close_renderer()
             self.sim = TensegritySim(self.course, seed=sim_seed, face=face)
-            self.cost_map = CostMap.from_course(self.course, MPPISettings().cost_map_resolution)
+            self.cost_map = CostMap.from_settings(self.course, MPPISettings())  # no penalty
             self._filled = self.cost_map.filled_values(BLOCKED_OFFSET, BLOCKED_SLOPE)
         observation = self.sim.reset(seed=sim_seed, face=face)
         self._last_action = np.zeros(NUM_ACTUATED_CABLES)
@@ -204,12 +206,7 @@ class NavigateEnv(gymnasium.Env):
 
     def _cost_to_go(self, points: np.ndarray) -> np.ndarray | float:
         """The filled cost-to-go (m) at plane points ``[..., 2]``, nearest cell."""
-        cost_map = self.cost_map
-        ny, nx = cost_map.values.shape
-        cells = np.rint((np.asarray(points) - cost_map.origin) / cost_map.resolution)
-        ix = np.clip(cells[..., 0], 0, nx - 1).astype(int)
-        iy = np.clip(cells[..., 1], 0, ny - 1).astype(int)
-        values = self._filled[iy, ix]
+        values = self._filled[self.cost_map.cells_of(points)]
         return float(values) if np.ndim(values) == 0 else values
 
     def _observation(self, observation) -> np.ndarray:

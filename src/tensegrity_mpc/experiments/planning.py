@@ -74,7 +74,7 @@ class _OracleAsModel:
         return self.oracle.rollout(belief, controls)
 
 
-def oracle_factory(samples: int) -> DynamicsFactory:
+def oracle_factory() -> DynamicsFactory:
     """MuJoCo itself as a model (Spearman 1, regret 0 by construction: a check)."""
     return _OracleAsModel
 
@@ -205,6 +205,7 @@ def evaluate_planning(
             controls = sampler.candidates()
             true = cost(oracle.rollout(episode["physics_state"][index], controls), controls)
             true = true.double().numpy()
+            threshold = np.quantile(true, TOP_SHARE)
             record = {"course": course_name, "episode": entry.file, "index": index}
             history = history_at(episode, index, history_length)
             history.physics_state = episode["physics_state"][index]  # for the oracle only
@@ -214,7 +215,6 @@ def evaluate_planning(
                     prediction = model.rollout(belief, controls)
                 predicted = cost(prediction, controls).double().numpy()
                 choice = int(np.argmin(predicted))
-                threshold = np.quantile(true, TOP_SHARE)
                 record[name] = {
                     "spearman": spearman(predicted, true),
                     "regret": float(true[choice] - true.min()),
