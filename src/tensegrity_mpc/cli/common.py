@@ -117,6 +117,17 @@ NoiseCorrelationOption = Annotated[
     ),
 ]
 
+PrimitiveProposalsOption = Annotated[
+    bool | None,
+    typer.Option(
+        "--primitive-proposals/--no-primitive-proposals",
+        help="Put the motion primitives' cable patterns among MPPI's candidates. "
+        f"[default: {'on' if _TUNED['primitive_proposals'] else 'off'}; "
+        f"paper: {'on' if _PAPER['primitive_proposals'] else 'off'}]",
+        show_default=False,
+    ),
+]
+
 
 def mppi_options(preset: str = DEFAULT_PRESET, **values: float | int | None) -> MPPIOptions:
     """The MPPI options of the command line (``None``: from ``preset``), checked before

@@ -18,6 +18,7 @@ from tensegrity_mpc.cli.common import (
     HorizonOption,
     NoiseCorrelationOption,
     PresetOption,
+    PrimitiveProposalsOption,
     SamplesOption,
     StallRecoveryOption,
     check_output_folder,
@@ -72,6 +73,7 @@ def navigate(
     heading_weight: HeadingWeightOption = None,
     footprint_radius: FootprintRadiusOption = None,
     noise_correlation: NoiseCorrelationOption = None,
+    primitive_proposals: PrimitiveProposalsOption = None,
     primitive_effects: Annotated[
         str,
         typer.Option(

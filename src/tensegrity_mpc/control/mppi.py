@@ -10,6 +10,11 @@ Each ``command(state)``:
    nominal knots, correlated from knot to knot by ``noise_correlation`` ``rho`` (a
    stationary AR(1): ``e_k = rho e_(k-1) + sqrt(1 - rho^2) n_k``, each knot's std still
    ``noise_sigma``; 0 is white noise); sample 0 is the nominal itself (noise-free);
+   **proposals** ``[P, T, nu]`` (given to ``command``, or returned by the ``proposals``
+   callable from the state) take the places of the last ``P`` samples, as they are (no
+   noise; each knot the mean of its steps): candidates from any distribution a user
+   knows, e.g. a robot's hand-made gaits, which the weighted update then mixes like
+   any other sample;
 2. clamps the noisy knots to ``[u_min, u_max]`` and recomputes the noise from the
    clamped values;
 3. rolls every sample out: ``dynamics(state, controls [M, T, nu]) -> states [M, T, ...]``;
@@ -33,6 +38,9 @@ import torch
 
 Dynamics = Callable[[object, torch.Tensor], torch.Tensor]
 Cost = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+#: From the state ``command`` is given, candidate control sequences ``[P, T, nu]`` (or
+#: ``None`` for none this time).
+Proposals = Callable[[object], torch.Tensor | None]
 
 
 @dataclass
@@ -79,6 +87,7 @@ class MPPI:
         dtype: torch.dtype = torch.float32,
         initial_plan: torch.Tensor | None = None,
         noise_correlation: float = 0.0,
+        proposals: Proposals | None = None,
     ) -> None:
         if horizon < 1 or num_samples < 1 or nu < 1:
             raise ValueError("horizon, num_samples and nu must be >= 1")
@@ -90,7 +99,7 @@ class MPPI:
             raise ValueError("temperature must be > 0")
         if not 0.0 <= noise_correlation < 1.0:
             raise ValueError("noise_correlation must be in [0, 1)")
-        self.dynamics, self.cost = dynamics, cost
+        self.dynamics, self.cost, self.proposals = dynamics, cost, proposals
         self.nu, self.horizon, self.num_samples = nu, horizon, num_samples
         self.temperature, self.control_cost_weight = temperature, control_cost_weight
         self.execute_steps, self.knot_steps = execute_steps, knot_steps
@@ -141,14 +150,34 @@ class MPPI:
             torch.zeros_like(self.nominal) if plan is None else self._clamp(self._to_knots(plan))
         )
 
-    def candidates(self) -> torch.Tensor:
+    def candidates(self, proposals: torch.Tensor | None = None) -> torch.Tensor:
         """Candidate sequences ``[M, T, nu]`` drawn as ``command`` draws them (steps 1-2),
-        around the current nominal; sample 0 is the nominal. Advances the random stream."""
-        samples, _ = self._sample_knots()
+        around the current nominal; sample 0 is the nominal, the last ``P`` are
+        ``proposals`` ``[P, T, nu]`` if given. Advances the random stream."""
+        samples, _ = self._sample_knots(proposals)
         return self.knots_to_steps(samples)
 
-    def _sample_knots(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Clamped noisy knots ``[M, K, nu]`` and their noise about the nominal."""
+    def _proposal_knots(self, proposals: torch.Tensor) -> torch.Tensor:
+        """Proposals ``[P, T, nu]`` as knots ``[P, K, nu]`` (each knot its steps' mean)."""
+        proposals = torch.as_tensor(proposals, device=self.device, dtype=self.dtype)
+        count = proposals.shape[0] if proposals.ndim == 3 else 0
+        if proposals.shape != (count, self.horizon, self.nu):
+            raise ValueError(
+                f"proposals are [P, {self.horizon}, {self.nu}], got {tuple(proposals.shape)}"
+            )
+        if count >= self.num_samples:
+            raise ValueError(
+                f"{count} proposals leave no room for the nominal among {self.num_samples} samples"
+            )
+        if not torch.isfinite(proposals).all():
+            raise ValueError("proposals must be finite")
+        return proposals.reshape(count, self.knots, self.knot_steps, self.nu).mean(dim=2)
+
+    def _sample_knots(
+        self, proposals: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Clamped knots ``[M, K, nu]`` (the nominal, noisy copies, then ``proposals``)
+        and their offsets from the nominal."""
         noise = (
             torch.randn(
                 self.num_samples,
@@ -163,14 +192,24 @@ class MPPI:
         if self._correlate is not None:
             noise = torch.einsum("kj,mjn->mkn", self._correlate, noise)
         noise[0] = 0.0  # keep the nominal among the candidates
-        samples = self._clamp(self.nominal.unsqueeze(0) + noise)
+        samples = self.nominal.unsqueeze(0) + noise
+        if proposals is not None:
+            knots = self._proposal_knots(proposals)
+            if len(knots):
+                samples[self.num_samples - len(knots) :] = knots
+        samples = self._clamp(samples)
         return samples, samples - self.nominal.unsqueeze(0)
 
-    def command(self, state: object) -> torch.Tensor:
-        """The optimised plan ``[T, nu]`` from ``state``; warm-starts the next call."""
+    def command(self, state: object, proposals: torch.Tensor | None = None) -> torch.Tensor:
+        """The optimised plan ``[T, nu]`` from ``state``; warm-starts the next call.
+
+        ``proposals`` ``[P, T, nu]`` (``P < M``), else those of the ``proposals`` callable
+        given at construction, join the candidates (see the module docstring)."""
         timings: dict[str, float] = {}
         begin = time.perf_counter()
-        samples, noise = self._sample_knots()
+        if proposals is None and self.proposals is not None:
+            proposals = self.proposals(state)
+        samples, noise = self._sample_knots(proposals)
         controls = self.knots_to_steps(samples)
         timings["sample"] = time.perf_counter() - begin
         begin = time.perf_counter()

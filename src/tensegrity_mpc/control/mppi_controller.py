@@ -17,6 +17,7 @@ from tensegrity_mpc.control.base import BaseController
 from tensegrity_mpc.control.cost import NavigationCost
 from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.control.mppi import MPPI
+from tensegrity_mpc.control.proposals import PrimitiveProposals
 from tensegrity_mpc.control.settings import MPPISettings
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.interfaces import (
@@ -73,6 +74,11 @@ class MPPIController(BaseController):
             # from the CPU's: the same seed gives another episode there).
             device=getattr(dynamics, "device", "cpu"),
         )
+        self.proposals = (
+            PrimitiveProposals(steps // knot, knot, knot * control_period)
+            if settings.primitive_proposals
+            else None
+        )
 
     def reset(self, observation: Observation) -> None:
         self.history.reset(observation)
@@ -88,7 +94,8 @@ class MPPIController(BaseController):
         begin = time.perf_counter()
         # inference_mode: no autograd bookkeeping at all (measured 3 % off a GNN rollout).
         with torch.inference_mode():
-            plan = self.mppi.command(self.dynamics.belief(self.history))
+            proposals = None if self.proposals is None else self.proposals(observation)
+            plan = self.mppi.command(self.dynamics.belief(self.history), proposals)
         elapsed = time.perf_counter() - begin
         commands = plan[: self.execute_steps].cpu().numpy().astype(float)
         plans, weights = self.best_plans_and_weights()

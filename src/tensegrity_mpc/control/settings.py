@@ -2,8 +2,9 @@
 
 ``MPPISettings`` is every number the navigation MPPI runs with. ``MPPIOptions`` is the
 part users choose (samples, horizon, clearance penalty, stall recovery, body and heading
-weights, footprint radius, noise correlation), declared here once as a pydantic model:
-the command line, experiment files (its field names), loop files and dataset manifests
+weights, footprint radius, noise correlation, primitive proposals), declared here once as
+a pydantic model: the command line, experiment files (its field names), loop files and
+dataset manifests
 (the same fields with an ``mppi_`` prefix, see ``prefixed_mppi_options``) all validate
 them through it. Options left out take their value from a **preset** (``PRESETS``):
 ``tuned``, the best settings measured (the default), or ``paper``, the paper's (and this
@@ -69,6 +70,9 @@ class MPPISettings:
     heading_weight: float = 0.0  # m of cost for rolling across the wavefront's descent
     footprint_radius: float = FOOTPRINT_RADIUS  # m, walls' inflation on the cost map
     noise_correlation: float = 0.0  # correlation of successive knots' exploration noise
+    # The primitives' cable patterns among the candidates (control.proposals; not in the
+    # paper): MPPI that can turn by itself.
+    primitive_proposals: bool = False
     preset: str = "paper"  # the preset the user options started from (a record only)
 
     def __post_init__(self) -> None:
@@ -78,7 +82,7 @@ class MPPISettings:
 #: The option values of each preset. ``paper``: the paper's MPPI (2 s horizon, 128
 #: samples, plain wavefront); every setting this project ran before the tight-spaces
 #: work. ``tuned``: the best measured (docs/results/tight_spaces/README.md).
-PRESETS: dict[str, dict[str, float]] = {
+PRESETS: dict[str, dict[str, float | bool]] = {
     "paper": {
         "samples": 128,
         "horizon": 2.0,
@@ -88,6 +92,7 @@ PRESETS: dict[str, dict[str, float]] = {
         "heading_weight": 0.0,
         "footprint_radius": FOOTPRINT_RADIUS,
         "noise_correlation": 0.0,
+        "primitive_proposals": False,
     },
 }
 # The tuned preset differs from the paper's only where a measurement says it should.
@@ -167,6 +172,10 @@ class MPPIOptions(BaseModel):
         lt=1.0,
         description="correlation of successive knots' exploration noise, in [0, 1) (0: white)",
     )
+    primitive_proposals: bool = Field(
+        False,
+        description="the primitives' cable patterns among MPPI's candidates (false: the paper's)",
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -184,6 +193,7 @@ class MPPIOptions(BaseModel):
             heading_weight=self.heading_weight,
             footprint_radius=self.footprint_radius,
             noise_correlation=self.noise_correlation,
+            primitive_proposals=self.primitive_proposals,
             preset=self.preset,
         )
 

@@ -44,6 +44,31 @@ def se2_delta(start: np.ndarray, end: np.ndarray) -> np.ndarray:
     )
 
 
+def gait_phases(
+    name: str,
+    end_caps: np.ndarray,
+    library: GaitLibrary,
+    params: RobotParameters,
+    faces: list[tuple[int, int, int]] | None = None,
+) -> tuple[tuple[int, int, int], str, list[tuple[np.ndarray, float]]]:
+    """Primitive ``name`` on the face the robot with ``end_caps`` ``[6, 3]`` rests on:
+    the face, the canonical gait run there (roll directions swap on reversed faces), and
+    its phases as (rest-length targets ``[6]`` in m, hold in s), ending with the return to
+    the resting lengths (hold 0: the runner then waits until the robot is still)."""
+    face = ground_face(end_caps, params.side_faces() if faces is None else faces)
+    symmetry = symmetry_onto(CANONICAL_FACE, face)
+    gait_used = ON_REVERSED_FACE.get(name, name) if symmetry.swaps_ends else name
+    span = params.max_rest_length - params.min_rest_length
+    phases = []
+    for phase in library.gait(gait_used).phases:
+        canonical = params.min_rest_length + np.asarray(phase.targets) * span
+        actual = np.empty(NUM_ACTUATED_CABLES)
+        actual[list(symmetry.cable_map)] = canonical
+        phases.append((actual, phase.hold))
+    phases.append((params.initial_rest_lengths(), 0.0))
+    return face, gait_used, phases
+
+
 class PrimitiveRunner:
     """Runs primitive ``name`` from the observation given to ``start``."""
 
@@ -60,7 +85,6 @@ class PrimitiveRunner:
         self.params = params or RobotParameters()
         self._faces = self.params.side_faces()
         self._tracker = CableLengthTracker(self.library.tracking, self.params.control_period)
-        self._span = self.params.max_rest_length - self.params.min_rest_length
         self.done = False
         self.face: tuple[int, int, int] | None = None
         self.gait_used: str | None = None
@@ -73,20 +97,9 @@ class PrimitiveRunner:
 
     def start(self, observation: Observation) -> None:
         """Choose the cable roles from the face the robot rests on now."""
-        self.face = ground_face(observation.end_caps, self._faces)
-        symmetry = symmetry_onto(CANONICAL_FACE, self.face)
-        self.gait_used = (
-            ON_REVERSED_FACE.get(self.name, self.name) if symmetry.swaps_ends else self.name
+        self.face, self.gait_used, self._targets = gait_phases(
+            self.name, observation.end_caps, self.library, self.params, self._faces
         )
-        gait = self.library.gait(self.gait_used)
-        self._targets = []
-        for phase in gait.phases:
-            canonical = self.params.min_rest_length + np.asarray(phase.targets) * self._span
-            actual = np.empty(NUM_ACTUATED_CABLES)
-            actual[list(symmetry.cable_map)] = canonical
-            self._targets.append((actual, phase.hold))
-        # The final phase: back to the resting lengths, then wait until still.
-        self._targets.append((self.params.initial_rest_lengths(), 0.0))
         self._tracker.reset()
         self._phase = 0
         self._phase_time = self._held = self._still = 0.0

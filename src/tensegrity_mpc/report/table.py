@@ -130,6 +130,8 @@ def settings_label(result: dict) -> str:
         for key, name, unit, off in TIGHT_SPACES_LABELS
         if settings.get(key, off) != off
     ]
+    if settings.get("primitive_proposals", False):
+        extras.append("primitive proposals")
     return ", ".join([label, *extras])
 
 

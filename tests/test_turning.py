@@ -1,0 +1,208 @@
+"""MPPI that turns by itself: proposals in the generic MPPI, the primitives as open-loop
+plans, and the navigation MPPI that puts them among its candidates."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from conftest import run_cli
+
+from tensegrity_mpc import geometry
+from tensegrity_mpc.control.mppi import MPPI
+from tensegrity_mpc.control.proposals import PrimitiveProposals
+from tensegrity_mpc.courses import load_course
+from tensegrity_mpc.primitives import load_gait_library
+from tensegrity_mpc.primitives.plans import open_loop_plan
+from tensegrity_mpc.primitives.runner import gait_phases
+from tensegrity_mpc.robot import RobotParameters
+from tensegrity_mpc.sim import TensegritySim
+
+# A toy vehicle that rolls along its heading by ``ROLL`` x u_0 per step and turns by
+# ``TURN`` only on a coordinated pattern: every control <= -0.9 at one step, every one
+# >= 0.9 at the next (a Gaussian sample makes it with probability ~1e-6 per step pair).
+ROLL, TURN, CHANNELS, HORIZON = 0.1, math.pi / 6, 4, 6
+GOAL = torch.tensor([0.0, 1.0])
+
+
+def ratchet_dynamics(state: torch.Tensor, controls: torch.Tensor) -> torch.Tensor:
+    """``state`` ``[7]`` (x, y, heading, the last command ``[4]``), ``controls``
+    ``[M, T, 4]`` -> states ``[M, T, 7]``."""
+    samples, steps, _ = controls.shape
+    x = state[0].expand(samples).clone()
+    y = state[1].expand(samples).clone()
+    heading = state[2].expand(samples).clone()
+    previous = state[3:].expand(samples, CHANNELS)
+    path = []
+    for step in range(steps):  # a test's toy: a loop over 6 steps is fine here
+        command = controls[:, step]
+        pattern = (previous <= -0.9).all(dim=1) & (command >= 0.9).all(dim=1)
+        heading = heading + TURN * pattern.to(heading.dtype)
+        x = x + ROLL * command[:, 0] * torch.cos(heading)
+        y = y + ROLL * command[:, 0] * torch.sin(heading)
+        previous = command
+        path.append(torch.cat([torch.stack([x, y, heading], dim=1), command], dim=1))
+    return torch.stack(path, dim=1)
+
+
+def distance_cost(states: torch.Tensor, controls: torch.Tensor) -> torch.Tensor:
+    return (states[:, -1, :2] - GOAL).norm(dim=1) + (states[:, :, :2] - GOAL).norm(dim=2).mean(1)
+
+
+def turn_then_roll() -> torch.Tensor:
+    """The one proposal ``[1, T, 4]``: the turning pattern, then rolling forward."""
+    plan = torch.zeros(1, HORIZON, CHANNELS)
+    plan[0, 0] = -1.0
+    plan[0, 1] = 1.0
+    plan[0, 2:, 0] = 1.0
+    return plan
+
+
+def drive(proposals, solves: int = 40, seed: int = 0) -> torch.Tensor:
+    """Run the MPPI closed loop on the toy vehicle; its final state ``[7]``."""
+    mppi = MPPI(
+        dynamics=ratchet_dynamics,
+        cost=distance_cost,
+        nu=CHANNELS,
+        horizon=HORIZON,
+        num_samples=128,
+        temperature=0.01,
+        noise_sigma=1.0,
+        u_min=-1.0,
+        u_max=1.0,
+        seed=seed,
+        proposals=proposals,
+    )
+    state = torch.zeros(3 + CHANNELS)
+    for _ in range(solves):
+        plan = mppi.command(state)
+        state = ratchet_dynamics(state, plan[None, :1])[0, -1]
+    return state
+
+
+def test_proposals_let_the_generic_mppi_make_a_turn_gaussian_sampling_never_finds():
+    plain = drive(None)
+    with_proposal = drive(lambda state: turn_then_roll())
+    assert float((plain[:2] - GOAL).norm()) > 0.9, "Gaussian samples found the pattern"
+    assert abs(float(plain[2])) < 1e-6
+    assert float((with_proposal[:2] - GOAL).norm()) < 0.15
+    assert float(with_proposal[2]) == pytest.approx(3 * TURN)
+
+
+def test_proposals_take_the_last_samples_and_keep_the_random_stream():
+    def make() -> MPPI:
+        return MPPI(
+            dynamics=ratchet_dynamics,
+            cost=distance_cost,
+            nu=CHANNELS,
+            horizon=HORIZON,
+            num_samples=8,
+            temperature=0.01,
+            noise_sigma=0.5,
+            u_min=-1.0,
+            u_max=1.0,
+            seed=3,
+        )
+
+    proposal = turn_then_roll()
+    plain, proposed = make().candidates(), make().candidates(proposal)
+    assert torch.equal(proposed[-1], proposal[0])
+    assert torch.equal(plain[:-1], proposed[:-1]), "the other samples are the same draws"
+    assert torch.equal(proposed[0], torch.zeros(HORIZON, CHANNELS)), "sample 0 is the nominal"
+
+
+@pytest.mark.parametrize(
+    ("proposals", "message"),
+    [
+        (torch.zeros(2, HORIZON + 1, CHANNELS), r"proposals are \[P, 6, 4\]"),
+        (torch.zeros(HORIZON, CHANNELS), r"proposals are \[P, 6, 4\]"),
+        (torch.zeros(8, HORIZON, CHANNELS), "leave no room for the nominal"),
+        (torch.full((1, HORIZON, CHANNELS), math.nan), "finite"),
+    ],
+)
+def test_bad_proposals_are_refused(proposals, message):
+    mppi = MPPI(ratchet_dynamics, distance_cost, CHANNELS, HORIZON, 8, 0.01, 1.0, -1.0, 1.0)
+    with pytest.raises(ValueError, match=message):
+        mppi.command(torch.zeros(3 + CHANNELS), proposals)
+
+
+@pytest.fixture(scope="module")
+def resting() -> tuple[TensegritySim, object]:
+    sim = TensegritySim(load_course("flat"), seed=0)
+    return sim, sim.reset()
+
+
+@pytest.mark.parametrize(("name", "sign"), [("cw", -1.0), ("ccw", 1.0)])
+def test_a_turn_played_open_loop_on_half_second_knots_turns_in_mujoco(name, sign):
+    sim = TensegritySim(load_course("flat"), seed=0)
+    observation = sim.reset()
+    library, params = load_gait_library(), sim.params
+    _, _, phases = gait_phases(name, observation.end_caps, library, params)
+    plan = open_loop_plan(phases, observation.rest_lengths, 16, 0.5, library.tracking, params)
+    assert np.abs(plan).max() <= 1.0 and not plan[-1].any(), "ends at rest, holding still"
+    start = geometry.heading_angle(observation.end_caps)
+    for knot in plan:
+        for _ in range(50):
+            observation = sim.step(knot)
+    turned = float(geometry.wrap_angle(geometry.heading_angle(observation.end_caps) - start))
+    assert sign * turned > math.radians(20.0), math.degrees(turned)
+    moved = geometry.robot_center_of_mass(observation.end_caps)[:2]
+    assert np.linalg.norm(moved - sim.reset().end_caps.mean(0)[:2]) < 0.08, "turns in place"
+
+
+def test_later_phases_continue_a_pattern_under_way(resting):
+    sim, observation = resting
+    library, params = load_gait_library(), sim.params
+    _, _, phases = gait_phases("cw", observation.end_caps, library, params)
+    at_first_targets = phases[0][0]
+    rest = open_loop_plan(phases, at_first_targets, 8, 0.5, library.tracking, params, start_phase=1)
+    whole = open_loop_plan(phases, observation.rest_lengths, 16, 0.5, library.tracking, params)
+    first_phase_knots = int(np.argmax(np.abs(whole - rest[0]).max(axis=1) < 1e-9))
+    assert first_phase_knots > 0, "the second phase's first knot appears in the whole plan"
+    np.testing.assert_allclose(whole[first_phase_knots : first_phase_knots + 4], rest[:4])
+    with pytest.raises(ValueError, match="start_phase"):
+        open_loop_plan(phases, at_first_targets, 8, 0.5, library.tracking, params, start_phase=3)
+
+
+def test_primitive_proposals_follow_the_face_and_the_cable_lengths(resting):
+    _, observation = resting
+    proposals = PrimitiveProposals(knots=4, knot_steps=50, knot_duration=0.5)
+    plans = proposals(observation)
+    assert plans.shape == (8, 200, 6) and plans.dtype == torch.float32
+    assert float(plans.abs().max()) <= 1.0
+    assert torch.equal(plans, proposals(observation)), "deterministic"
+    # Each knot is constant over its 50 steps.
+    assert torch.equal(plans[:, ::50].repeat_interleave(50, dim=1), plans)
+    # On another face the same primitives drive other cables.
+    other = TensegritySim(load_course("flat"), seed=0, face=3).reset()
+    params = RobotParameters()
+    assert (
+        gait_phases("cw", other.end_caps, load_gait_library(), params)[0]
+        != gait_phases("cw", observation.end_caps, load_gait_library(), params)[0]
+    )
+    assert not torch.equal(proposals(other), plans)
+
+
+def test_mppi_with_primitive_proposals_is_mppi_only(tmp_path: Path):
+    result = run_cli(
+        "navigate",
+        "--course",
+        "flat_obstacles",
+        "--controller",
+        "mppi",
+        "--out",
+        str(tmp_path / "run"),
+        "--time-limit",
+        "1.5",
+        "--samples",
+        "16",
+        "--primitive-proposals",
+    )
+    assert result.returncode == 0, result.stderr
+    record = json.loads((tmp_path / "run" / "result.json").read_text())
+    assert record["mppi_settings"]["primitive_proposals"] is True
+    assert set(record["mode_counts"]) == {"mppi"}
