@@ -4,9 +4,8 @@
 part users choose (samples, horizon, clearance penalty, stall recovery, body and heading
 weights, footprint radius, noise correlation, primitive proposals), declared here once as
 a pydantic model: the command line, experiment files (its field names), loop files and
-dataset manifests
-(the same fields with an ``mppi_`` prefix, see ``prefixed_mppi_options``) all validate
-them through it. Options left out take their value from a **preset** (``PRESETS``):
+dataset manifests (the same fields with an ``mppi_`` prefix, see
+``prefixed_mppi_options``) all validate them through it. Options left out take their value from a **preset** (``PRESETS``):
 ``tuned``, the best settings measured (the default), or ``paper``, the paper's (and this
 project's settings before the tight-spaces work), so that ``preset = "paper"`` reproduces
 Table I's paper rows. A leaf module: it imports nothing of the project, so that a
