@@ -310,6 +310,7 @@ OPTION_VALUES = {
     "heading_weight": 0.25,
     "footprint_radius": 0.12,
     "noise_correlation": 0.3,
+    "primitive_proposals": True,
 }
 
 
@@ -327,6 +328,7 @@ def test_every_settings_source_maps_the_user_options_alike():
         heading_weight=0.25,
         footprint_radius=0.12,
         noise_correlation=0.3,
+        primitive_proposals=True,
         preset="paper",
     )
     assert mppi_settings("paper", **OPTION_VALUES) == expected

@@ -206,3 +206,41 @@ def test_mppi_with_primitive_proposals_is_mppi_only(tmp_path: Path):
     record = json.loads((tmp_path / "run" / "result.json").read_text())
     assert record["mppi_settings"]["primitive_proposals"] is True
     assert set(record["mode_counts"]) == {"mppi"}
+
+
+def test_the_turning_preset_is_tuned_with_proposals_heading_and_a_longer_horizon():
+    from tensegrity_mpc.control.settings import PRESETS, MPPIOptions
+
+    turning = MPPIOptions(preset="turning").settings()
+    tuned = MPPIOptions(preset="tuned").settings()
+    assert (turning.primitive_proposals, turning.heading_weight, turning.horizon) == (
+        True,
+        1.0,
+        4.0,
+    )
+    assert (turning.clearance_penalty, turning.stall_time) == (
+        tuned.clearance_penalty,
+        tuned.stall_time,
+    )
+    assert not PRESETS["paper"]["primitive_proposals"]
+    assert not PRESETS["tuned"]["primitive_proposals"]
+    # An option given explicitly wins over the preset.
+    assert not MPPIOptions(preset="turning", primitive_proposals=False).primitive_proposals
+
+
+def test_an_unknown_preset_is_refused_in_one_line(tmp_path: Path):
+    result = run_cli(
+        "navigate",
+        "--course",
+        "flat",
+        "--controller",
+        "mppi",
+        "--out",
+        str(tmp_path / "run"),
+        "--preset",
+        "turns",
+    )
+    assert result.returncode != 0
+    assert "Traceback" not in result.stderr
+    assert "--preset" in result.stderr and "turning" in result.stderr, result.stderr
+    assert not (tmp_path / "run").exists()

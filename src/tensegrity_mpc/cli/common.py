@@ -53,8 +53,9 @@ def _both(name: str, unit: str = "") -> str:
 PresetOption = Annotated[
     str,
     typer.Option(
-        help="Where the MPPI options not given come from: tuned (the best measured) or "
-        "paper (the paper's settings, as in Table I's paper rows)."
+        help="Where the MPPI options not given come from: tuned (the best measured), "
+        "paper (the paper's settings, as in Table I's paper rows) or turning (tuned, plus "
+        "primitive proposals, heading weight 1 and a 4 s horizon: MPPI that turns by itself)."
     ),
 ]
 SamplesOption = Annotated[

@@ -5,11 +5,12 @@ part users choose (samples, horizon, clearance penalty, stall recovery, body and
 weights, footprint radius, noise correlation, primitive proposals), declared here once as
 a pydantic model: the command line, experiment files (its field names), loop files and
 dataset manifests (the same fields with an ``mppi_`` prefix, see
-``prefixed_mppi_options``) all validate them through it. Options left out take their value from a **preset** (``PRESETS``):
-``tuned``, the best settings measured (the default), or ``paper``, the paper's (and this
-project's settings before the tight-spaces work), so that ``preset = "paper"`` reproduces
-Table I's paper rows. A leaf module: it imports nothing of the project, so that a
-dataset manifest can use it without loading a controller.
+``prefixed_mppi_options``) all validate them through it. Options left out take their
+value from a **preset** (``PRESETS``): ``tuned``, the best settings measured (the
+default), ``paper``, the paper's (and this project's settings before the tight-spaces
+work), so that ``preset = "paper"`` reproduces Table I's paper rows, or ``turning``,
+tuned with what makes MPPI alone turn. A leaf module: it imports nothing of the project,
+so that a dataset manifest can use it without loading a controller.
 """
 
 from __future__ import annotations
@@ -96,6 +97,15 @@ PRESETS: dict[str, dict[str, float | bool]] = {
 }
 # The tuned preset differs from the paper's only where a measurement says it should.
 PRESETS["tuned"] = {**PRESETS["paper"], "clearance_penalty": 2.0, "stall_recovery": 20.0}
+#: ``turning``: tuned, plus what made MPPI alone turn (docs/results/turning/README.md): the
+#: primitives' patterns among the candidates, the heading term, a 4 s horizon (a turn
+#: takes 5-6 s; at 2 s MPPI sees only its first half, whose heading it partly undoes).
+PRESETS["turning"] = {
+    **PRESETS["tuned"],
+    "primitive_proposals": True,
+    "heading_weight": 1.0,
+    "horizon": 4.0,
+}
 DEFAULT_PRESET = "tuned"
 
 
@@ -115,7 +125,7 @@ def fill_from_preset(data: object, prefix: str = "", default_preset: str = DEFAU
     return filled
 
 
-PresetName = Literal["paper", "tuned"]
+PresetName = Literal["paper", "tuned", "turning"]
 
 
 class MPPIOptions(BaseModel):
@@ -126,7 +136,9 @@ class MPPIOptions(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     preset: PresetName = Field(
-        DEFAULT_PRESET, description="tuned (the best measured) or paper (the paper's settings)"
+        DEFAULT_PRESET,
+        description="tuned (the best measured), paper (the paper's settings) or turning "
+        "(tuned with what makes MPPI alone turn)",
     )
     samples: int = Field(128, ge=1, le=SAMPLES_MAX, description="MPPI samples")
     horizon: Annotated[float, AfterValidator(whole_knots)] = Field(
