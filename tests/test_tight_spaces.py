@@ -179,7 +179,7 @@ def test_correlated_noise_has_the_asked_correlation_and_unit_variance():
         (("--heading-weight", "nan"), "--heading-weight:"),
         (("--footprint-radius", "2"), "--footprint-radius: Input should be less than or equal"),
         (("--noise-correlation", "1"), "--noise-correlation: Input should be less than 1"),
-        (("--preset", "fancy"), "--preset: Input should be 'paper' or 'tuned'"),
+        (("--preset", "fancy"), "--preset: Input should be 'paper', 'tuned' or 'turning'"),
     ],
 )
 def test_each_new_option_is_refused_in_one_line(arguments, message, tmp_path: Path):
