@@ -218,10 +218,8 @@ def test_the_turning_preset_is_tuned_with_proposals_heading_and_a_longer_horizon
         1.0,
         4.0,
     )
-    assert (turning.clearance_penalty, turning.stall_time) == (
-        tuned.clearance_penalty,
-        tuned.stall_time,
-    )
+    assert turning.clearance_penalty == tuned.clearance_penalty
+    assert turning.stall_time == 0.0, "no cable release MPPI did not choose"
     assert not PRESETS["paper"]["primitive_proposals"]
     assert not PRESETS["tuned"]["primitive_proposals"]
     # An option given explicitly wins over the preset.

@@ -55,7 +55,8 @@ PresetOption = Annotated[
     typer.Option(
         help="Where the MPPI options not given come from: tuned (the best measured), "
         "paper (the paper's settings, as in Table I's paper rows) or turning (tuned, plus "
-        "primitive proposals, heading weight 1 and a 4 s horizon: MPPI that turns by itself)."
+        "primitive proposals, heading weight 1 and a 4 s horizon, without stall recovery: "
+        "MPPI that turns by itself)."
     ),
 ]
 SamplesOption = Annotated[

@@ -99,12 +99,15 @@ PRESETS: dict[str, dict[str, float | bool]] = {
 PRESETS["tuned"] = {**PRESETS["paper"], "clearance_penalty": 2.0, "stall_recovery": 20.0}
 #: ``turning``: tuned, plus what made MPPI alone turn (docs/results/turning/README.md): the
 #: primitives' patterns among the candidates, the heading term, a 4 s horizon (a turn
-#: takes 5-6 s; at 2 s MPPI sees only its first half, whose heading it partly undoes).
+#: takes 5-6 s; at 2 s MPPI sees only its first half, whose heading it partly undoes);
+#: and no stall recovery, whose cable release is a command MPPI did not choose: with this
+#: preset every executed command comes out of MPPI's weighted update.
 PRESETS["turning"] = {
     **PRESETS["tuned"],
     "primitive_proposals": True,
     "heading_weight": 1.0,
     "horizon": 4.0,
+    "stall_recovery": 0.0,
 }
 DEFAULT_PRESET = "tuned"
 
