@@ -7,9 +7,10 @@ plays a gait's phases (``runner.gait_phases``) against the motor model alone (a 
 length moves by ``-u x max_cable_speed`` per second, within the winch limits), one knot
 of ``knot_duration`` s at a time, each knot's command the one that brings every cable as
 close to its target as the knot allows. The pattern is the runner's; the timing is the
-knot grid's. Measured in MuJoCo from rest on flat ground with 0.5 s knots: cw turns
-27 degrees, ccw 30 degrees, roll_forward rolls 0.26 m, each in 4.5-5 s (the closed-loop
-primitives: 27, 30 degrees and 0.26 m in 4.8-6.3 s).
+knot grid's. Measured in MuJoCo from rest on flat ground with 0.5 s knots
+(``benchmarks/open_loop_primitives.py``): cw turns 25.8 degrees, ccw 28.5, roll_forward
+rolls 0.264 m, in 5-6.5 s (the closed-loop primitives: 26.8, 30.2 degrees, 0.260 m, in
+4.5-6.3 s).
 """
 
 from __future__ import annotations
