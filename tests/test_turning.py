@@ -206,6 +206,8 @@ def test_mppi_with_primitive_proposals_is_mppi_only(tmp_path: Path):
     record = json.loads((tmp_path / "run" / "result.json").read_text())
     assert record["mppi_settings"]["primitive_proposals"] is True
     assert set(record["mode_counts"]) == {"mppi"}
+    shares = [decision["proposal_weight"] for decision in record["decisions"]]
+    assert shares and all(0.0 <= share <= 1.0 for share in shares)
 
 
 def test_the_turning_preset_is_tuned_with_proposals_heading_and_a_longer_horizon():

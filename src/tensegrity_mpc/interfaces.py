@@ -49,8 +49,9 @@ class Decision:
     time spent planning (s; ``None`` when nothing was planned) and, from a planner that
     predicts, ``plans``: the predicted CoM paths ``[k, T, 3]`` (m, world frame) of its
     best-weighted candidates, best first (drawn over videos), ``plan_weights`` ``[k]``
-    their importance weights (of all candidates' weights, which sum to 1), and ``costs``:
-    the best candidate's cost by term (m; for diagnosis)."""
+    their importance weights (of all candidates' weights, which sum to 1), ``costs``:
+    the best candidate's cost by term (m; for diagnosis), and ``proposal_weight``: the
+    share of the weight that fell on proposed candidates (``None`` without proposals)."""
 
     commands: np.ndarray
     mode: str
@@ -58,6 +59,7 @@ class Decision:
     plans: np.ndarray | None = None
     costs: dict[str, float] | None = None
     plan_weights: np.ndarray | None = None
+    proposal_weight: float | None = None
 
 
 class ObservationHistory:

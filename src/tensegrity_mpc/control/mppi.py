@@ -54,6 +54,7 @@ class SolveInfo:
     diverged: int  # samples with NaN or inf cost
     timings: dict[str, float] = field(default_factory=dict)
     states: object = None  # the dynamics' output for the M samples (as ``dynamics`` returns)
+    proposals: int = 0  # how many of the samples (the last ones) were proposals
 
 
 def _as_vector(value: float | torch.Tensor, nu: int, device, dtype) -> torch.Tensor:
@@ -210,6 +211,7 @@ class MPPI:
         if proposals is None and self.proposals is not None:
             proposals = self.proposals(state)
         samples, noise = self._sample_knots(proposals)
+        proposed = 0 if proposals is None else len(proposals)
         controls = self.knots_to_steps(samples)
         timings["sample"] = time.perf_counter() - begin
         begin = time.perf_counter()
@@ -240,6 +242,7 @@ class MPPI:
             diverged=int((~finite).sum()),
             timings=timings,
             states=states,
+            proposals=proposed,
         )
         plan = self.knots_to_steps(self.nominal)
         shift = self.execute_steps // self.knot_steps

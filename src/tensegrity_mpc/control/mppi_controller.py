@@ -99,6 +99,10 @@ class MPPIController(BaseController):
         elapsed = time.perf_counter() - begin
         commands = plan[: self.execute_steps].cpu().numpy().astype(float)
         plans, weights = self.best_plans_and_weights()
+        info = self.mppi.last
+        proposal_weight = (
+            float(info.weights[-info.proposals :].sum()) if info and info.proposals else None
+        )
         return Decision(
             commands,
             self.mode,
@@ -106,6 +110,7 @@ class MPPIController(BaseController):
             plans=plans,
             costs=self.best_cost_terms(),
             plan_weights=weights,
+            proposal_weight=proposal_weight,
         )
 
     def best_cost_terms(self) -> dict[str, float] | None:

@@ -208,7 +208,8 @@ def run_episode(
 def decision_record(observation: Observation, decision: Decision) -> dict:
     """What a planned decision saw and predicted: the time (s), the CoM (m), heading (rad)
     and height, the mode and solve time, the best candidate's predicted CoM once the
-    decision's commands are done (m) and its cost by term (m)."""
+    decision's commands are done (m), its cost by term (m) and, with proposals, the share
+    of the weight on them."""
     com = geometry.robot_center_of_mass(observation.end_caps)
     predicted = None
     if decision.plans is not None and len(decision.commands) <= decision.plans.shape[1]:
@@ -222,6 +223,7 @@ def decision_record(observation: Observation, decision: Decision) -> dict:
         "heading": float(geometry.heading_angle(observation.end_caps)),
         "predicted_com": predicted,
         "costs": decision.costs,
+        "proposal_weight": decision.proposal_weight,
     }
 
 
