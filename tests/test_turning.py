@@ -244,3 +244,47 @@ def test_an_unknown_preset_is_refused_in_one_line(tmp_path: Path):
     assert "Traceback" not in result.stderr
     assert "--preset" in result.stderr and "turning" in result.stderr, result.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_too_few_samples_for_the_proposals_is_refused_in_one_line(tmp_path: Path):
+    result = run_cli(
+        "navigate",
+        "--course",
+        "flat",
+        "--controller",
+        "mppi",
+        "--out",
+        str(tmp_path / "run"),
+        "--preset",
+        "turning",
+        "--samples",
+        "8",
+        "--time-limit",
+        "0.5",
+    )
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert "more than their 8 samples, got 8" in result.stderr, result.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_the_oracle_runs_the_same_controller_with_proposals(tmp_path: Path):
+    result = run_cli(
+        "navigate",
+        "--course",
+        "flat",
+        "--controller",
+        "oracle-mppi",
+        "--out",
+        str(tmp_path / "run"),
+        "--preset",
+        "turning",
+        "--samples",
+        "12",
+        "--time-limit",
+        "0.5",
+    )
+    assert result.returncode == 0, result.stderr
+    record = json.loads((tmp_path / "run" / "result.json").read_text())
+    assert set(record["mode_counts"]) == {"oracle-mppi"}, "MPPI's commands only"
+    assert record["decisions"][0]["proposal_weight"] is not None

@@ -17,6 +17,7 @@ import torch
 
 from tensegrity_mpc.interfaces import Observation
 from tensegrity_mpc.primitives import NAMES, GaitLibrary, load_gait_library
+from tensegrity_mpc.primitives.gaits import ON_REVERSED_FACE
 from tensegrity_mpc.primitives.plans import open_loop_plan
 from tensegrity_mpc.primitives.runner import gait_phases
 from tensegrity_mpc.robot import RobotParameters
@@ -42,6 +43,15 @@ class PrimitiveProposals:
         self.library = library or load_gait_library()
         self.params = params or RobotParameters()
         self._faces = self.params.side_faces()
+        # At most this many plans per call (a roll's gait swaps with its reverse on some
+        # faces, which a user's gait file may give another phase count).
+        self.count = sum(
+            max(
+                len(self.library.gait(gait).phases)
+                for gait in (name, ON_REVERSED_FACE.get(name, name))
+            )
+            for name in names
+        )
 
     def plans(self, observation: Observation) -> np.ndarray:
         """The proposals as knots ``[P, K, 6]``."""
