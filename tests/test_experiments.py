@@ -296,6 +296,7 @@ def test_experiment_over_loop_iterations_names_each_model(tmp_path: Path):
     config.write_text(
         'courses = ["flat_obstacles"]\ncontrollers = ["mppi", "oracle-mppi"]\ntrials = 1\n'
         f'time_limit = 0.5\nsamples = 4\nhorizon = 1.0\nstall_recovery = 30.0\nloop = "{loop}"\n'
+        'preset = "tuned"\n'
     )
     results = run_experiment(config, tmp_path / "run")
     labels = sorted((r["controller"], r["model_iteration"]) for r in results)

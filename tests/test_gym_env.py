@@ -163,6 +163,8 @@ def test_navigate_records_an_episode_for_rerun_and_it_reads_back(tmp_path):
         "flat_obstacles",
         "--controller",
         "mppi",
+        "--preset",
+        "tuned",
         "--samples",
         "8",
         "--time-limit",

@@ -123,6 +123,8 @@ def test_collect_drives_episodes_with_the_oracle_mppi(tmp_path: Path):
         "0.5",
         "--samples",
         "4",
+        "--preset",
+        "tuned",
         "--out",
         str(out),
     )

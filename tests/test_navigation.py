@@ -131,6 +131,8 @@ def test_oracle_mppi_episode_writes_results(tmp_path: Path):
         "flat",
         "--controller",
         "oracle-mppi",
+        "--preset",
+        "tuned",
         "--time-limit",
         "1.0",
         "--samples",

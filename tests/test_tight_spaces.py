@@ -226,7 +226,7 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
         "--time-limit",
         "0.5",
         "--samples",
-        "8",
+        "16",
         "--heading-weight",
         "0.5",
         "--body-weight",
@@ -235,10 +235,11 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
     assert result.returncode == 0, result.stderr
     record = json.loads((tmp_path / "run" / "result.json").read_text())
     settings = record["mppi_settings"]
-    assert settings["preset"] == "tuned"
+    assert settings["preset"] == "turning", "MPPI alone defaults to the turning preset"
     assert (settings["heading_weight"], settings["body_weight"], settings["samples"]) == (
         0.5,
         20.0,
-        8,
+        16,
     )
+    assert (settings["horizon"], settings["primitive_proposals"]) == (4.0, True)
     assert {"heading", "body"} <= set(record["decisions"][0]["costs"])

@@ -264,7 +264,7 @@ def test_too_few_samples_for_the_proposals_is_refused_in_one_line(tmp_path: Path
     )
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
-    assert "more than their 8 samples, got 8" in result.stderr, result.stderr
+    assert "--samples: primitive proposals take 8 of the samples" in result.stderr, result.stderr
     assert not (tmp_path / "run").exists()
 
 
@@ -288,3 +288,30 @@ def test_the_oracle_runs_the_same_controller_with_proposals(tmp_path: Path):
     record = json.loads((tmp_path / "run" / "result.json").read_text())
     assert set(record["mode_counts"]) == {"oracle-mppi"}, "MPPI's commands only"
     assert record["decisions"][0]["proposal_weight"] is not None
+
+
+def test_the_proposal_count_the_options_check_is_the_bundled_gaits_count():
+    from tensegrity_mpc.control.settings import PRIMITIVE_PROPOSAL_COUNT
+
+    proposals = PrimitiveProposals(knots=4, knot_steps=50, knot_duration=0.5)
+    assert proposals.count == PRIMITIVE_PROPOSAL_COUNT
+
+
+def test_each_controller_takes_its_own_default_preset_in_an_experiment(tmp_path: Path):
+    from tensegrity_mpc.experiments.grid import ExperimentConfig
+
+    config = ExperimentConfig(courses=["flat"], controllers=["hybrid", "mppi", "oracle-mppi"])
+    assert config.mppi_settings("hybrid").preset == "tuned"
+    assert config.mppi_settings("mppi").preset == "turning"
+    assert config.mppi_settings("oracle-mppi").preset == "turning"
+    named = ExperimentConfig(courses=["flat"], controllers=["mppi"], preset="tuned", samples=8)
+    assert (named.mppi_settings("mppi").preset, named.mppi_settings("mppi").samples) == (
+        "tuned",
+        8,
+    )
+    config_file = tmp_path / "experiment.toml"
+    config_file.write_text('courses = ["flat"]\ncontrollers = ["hybrid", "mppi"]\nsamples = 8\n')
+    result = run_cli("experiment", "--config", str(config_file), "--out", str(tmp_path / "run"))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "mppi: samples: primitive proposals take 8 of the samples" in result.stderr
+    assert not (tmp_path / "run").exists()

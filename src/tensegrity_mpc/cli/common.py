@@ -17,6 +17,7 @@ from tensegrity_mpc.control.settings import (
     PRESETS,
     MPPIOptions,
     MPPISettings,
+    default_preset,
 )
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.io import check_output_folder
@@ -51,12 +52,14 @@ def _both(name: str, unit: str = "") -> str:
 
 
 PresetOption = Annotated[
-    str,
+    str | None,
     typer.Option(
-        help="Where the MPPI options not given come from: tuned (the best measured), "
+        help="Where the MPPI options not given come from [default: turning for mppi and "
+        "oracle-mppi, tuned for the others]: tuned (the best measured), "
         "paper (the paper's settings, as in Table I's paper rows) or turning (tuned, plus "
         "primitive proposals, heading weight 1 and a 4 s horizon, without stall recovery: "
-        "MPPI that turns by itself)."
+        "MPPI that turns by itself).",
+        show_default=False,
     ),
 ]
 SamplesOption = Annotated[
@@ -141,15 +144,21 @@ def mppi_options(preset: str = DEFAULT_PRESET, **values: float | int | None) -> 
         return MPPIOptions(preset=preset, **given)
     except ValidationError as error:
         first = error.errors()[0]
-        option = "--" + str(first["loc"][0]).replace("_", "-")
-        raise UserError(f"{option}: {first['msg'].removeprefix('Value error, ')}") from None
+        message = first["msg"].removeprefix("Value error, ")
+        if first["loc"]:
+            name = str(first["loc"][0])
+        else:  # a check across options names the first as "NAME: ..."
+            name, _, message = message.partition(": ")
+        raise UserError(f"--{name.replace('_', '-')}: {message}") from None
 
 
 def mppi_options_of(arguments: dict[str, Any]) -> MPPIOptions:
-    """The MPPI options among a command's arguments (its ``locals()``): ``preset`` and
-    each of ``MPPIOptions``' fields, ``None`` where not given."""
+    """The MPPI options among a command's arguments (its ``locals()``): ``preset`` (``None``:
+    the ``controller``'s default preset) and each of ``MPPIOptions``' fields, ``None``
+    where not given."""
     names = [name for name in MPPI_OPTION_NAMES if name != "preset"]
-    return mppi_options(arguments["preset"], **{name: arguments[name] for name in names})
+    preset = arguments["preset"] or default_preset(arguments.get("controller"))
+    return mppi_options(preset, **{name: arguments[name] for name in names})
 
 
 def mppi_settings(preset: str = DEFAULT_PRESET, **values: float | int | None) -> MPPISettings:

@@ -9,7 +9,6 @@ import typer
 
 from tensegrity_mpc.cli.app import app
 from tensegrity_mpc.cli.common import (
-    DEFAULT_PRESET,
     SEED_MAX,
     BodyWeightOption,
     ClearancePenaltyOption,
@@ -48,7 +47,7 @@ def collect(
     model: Annotated[
         Path | None, typer.Option(help="GNN checkpoint for hybrid/mppi; default: bundled.")
     ] = None,
-    preset: PresetOption = DEFAULT_PRESET,
+    preset: PresetOption = None,
     samples: SamplesOption = None,
     horizon: HorizonOption = None,
     clearance_penalty: ClearancePenaltyOption = None,

@@ -9,7 +9,6 @@ import typer
 
 from tensegrity_mpc.cli.app import app
 from tensegrity_mpc.cli.common import (
-    DEFAULT_PRESET,
     SEED_MAX,
     BodyWeightOption,
     ClearancePenaltyOption,
@@ -64,7 +63,7 @@ def navigate(
     time_limit: Annotated[
         float | None, typer.Option(help="Stop earlier than the course's limit (s).", min=0.01)
     ] = None,
-    preset: PresetOption = DEFAULT_PRESET,
+    preset: PresetOption = None,
     samples: SamplesOption = None,
     clearance_penalty: ClearancePenaltyOption = None,
     horizon: HorizonOption = None,

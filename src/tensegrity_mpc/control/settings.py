@@ -30,6 +30,10 @@ SAMPLES_MAX = 65536  # MPPI samples: 512 x 2 s already takes seconds per solve h
 #: across it. The paper's map; with the body term on, a smaller radius leaves the CoM a
 #: wider strip and the end caps' own distances keep the body off the walls.
 FOOTPRINT_RADIUS = 0.16
+#: Candidates the primitive proposals take per solve with the bundled gaits (four
+#: primitives from each of their two phases; ``control.proposals``, a test checks it):
+#: MPPI needs more samples than this to keep its nominal and any noise at all.
+PRIMITIVE_PROPOSAL_COUNT = 8
 
 
 def whole_knots(horizon: float, knot: float = KNOT) -> float:
@@ -110,6 +114,15 @@ PRESETS["turning"] = {
     "stall_recovery": 0.0,
 }
 DEFAULT_PRESET = "tuned"
+#: The preset a controller runs with where none is named (``DEFAULT_PRESET`` for any
+#: other): MPPI alone with ``turning``, measured better than ``tuned`` for it
+#: (docs/results/turning/README.md); the oracle runs the same controller.
+CONTROLLER_PRESETS: dict[str, str] = {"mppi": "turning", "oracle-mppi": "turning"}
+
+
+def default_preset(controller: str | None = None) -> str:
+    """The preset ``controller`` runs with when none is named."""
+    return CONTROLLER_PRESETS.get(controller or "", DEFAULT_PRESET)
 
 
 def fill_from_preset(data: object, prefix: str = "", default_preset: str = DEFAULT_PRESET):
@@ -195,6 +208,16 @@ class MPPIOptions(BaseModel):
     @classmethod
     def _from_preset(cls, data: object) -> object:
         return fill_from_preset(data)
+
+    @model_validator(mode="after")
+    def _room_for_the_proposals(self) -> MPPIOptions:
+        if self.primitive_proposals and self.samples <= PRIMITIVE_PROPOSAL_COUNT:
+            raise ValueError(
+                f"samples: primitive proposals take {PRIMITIVE_PROPOSAL_COUNT} of the samples; "
+                f"give more than {PRIMITIVE_PROPOSAL_COUNT} (got {self.samples}) or turn "
+                "primitive_proposals off"
+            )
+        return self
 
     def settings(self) -> MPPISettings:
         """The full settings: these options, the rest at ``MPPISettings``' defaults."""

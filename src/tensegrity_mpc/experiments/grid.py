@@ -24,9 +24,14 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Literal
 
-from pydantic import ConfigDict, Field, field_validator, model_validator
+from pydantic import ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from tensegrity_mpc.control.settings import MPPIOptions, MPPISettings
+from tensegrity_mpc.control.settings import (
+    MPPI_OPTION_NAMES,
+    MPPIOptions,
+    MPPISettings,
+    default_preset,
+)
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments.controllers import CONTROLLERS
@@ -41,8 +46,11 @@ ASTAR_COURSES = ("flat_obstacles", "incline")  # as in the paper
 
 
 class ExperimentConfig(MPPIOptions):
-    """A grid of navigation trials; its ``samples``, ``horizon``, ``clearance_penalty`` and
-    ``stall_recovery`` are the ``MPPIOptions`` every MPPI-based trial runs with."""
+    """A grid of navigation trials; its ``MPPIOptions`` (``preset``, ``samples``,
+    ``horizon``, ...) are what every MPPI-based trial runs with. Options the file leaves
+    out come from its ``preset``, or, where it names none, from each controller's own
+    default preset (``control.settings.default_preset``: ``turning`` for ``mppi`` and
+    ``oracle-mppi``, ``tuned`` for ``hybrid``)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
@@ -84,9 +92,20 @@ class ExperimentConfig(MPPIOptions):
     def _known_controllers(cls, value: tuple[str, ...]) -> tuple[str, ...]:
         return known_names(value, tuple(CONTROLLERS), "controllers")
 
-    def mppi_settings(self) -> MPPISettings:
-        """The MPPI settings every MPPI-based trial of this experiment runs with."""
-        return self.settings()
+    @model_validator(mode="before")
+    @classmethod
+    def _from_preset(cls, data: object) -> object:
+        # Overrides MPPIOptions': options are filled from a preset per controller, in
+        # mppi_settings; here only what the file gives is kept (``model_fields_set``).
+        return data
+
+    def mppi_settings(self, controller: str | None = None) -> MPPISettings:
+        """The MPPI settings the trials of ``controller`` run with: the file's options, the
+        rest from its ``preset`` or else ``controller``'s default preset."""
+        given = {name: getattr(self, name) for name in MPPI_OPTION_NAMES}
+        given = {name: value for name, value in given.items() if name in self.model_fields_set}
+        given.setdefault("preset", default_preset(controller))
+        return MPPIOptions(**given).settings()
 
     @model_validator(mode="after")
     def _one_model_source(self) -> ExperimentConfig:
@@ -96,6 +115,12 @@ class ExperimentConfig(MPPIOptions):
             raise ValueError("iterations needs a loop run folder (loop = ...)")
         if self.seed + self.trials > SEED_LIMIT:
             raise ValueError("seed + trials must be <= 2**32 (trial k runs with seed + k)")
+        for controller in self.controllers:  # each controller's options, checked up front
+            try:
+                self.mppi_settings(controller)
+            except ValidationError as error:
+                message = error.errors()[0]["msg"].removeprefix("Value error, ")
+                raise ValueError(f"{controller}: {message}") from None
         return self
 
     def cells(self) -> list[tuple[str, str]]:
@@ -238,7 +263,7 @@ def run_experiment(
     write_text_atomic(stored, text)
     log_invocation(out, command or f"run_experiment({str(config_path)!r}, {str(out)!r})", parallel)
     last_label = list(models)[-1]
-    settings = config.mppi_settings()
+    settings = {controller: config.mppi_settings(controller) for controller in config.controllers}
     faces = len(RobotParameters().side_faces())
     tasks = []  # run_trial's arguments, one tuple per trial
     # Trial-major: a run stopped early holds every cell with fewer trials, not some cells.
@@ -257,7 +282,7 @@ def run_experiment(
                         model_path,
                         config.seed + trial,
                         config.time_limit,
-                        settings,
+                        settings[controller],
                         config.primitive_effects,
                         video,
                         trial % faces if config.start_faces == "cycle" else None,
