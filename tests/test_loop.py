@@ -177,6 +177,21 @@ def test_a_config_with_more_iterations_continues_a_finished_loop(tmp_path: Path,
     assert set(first["iterations"]) == {"0"} and set(status["iterations"]) == {"0", "1"}
     assert (out / "iteration-0" / "model" / "best.pt").read_bytes() == trained
     assert "iterations = 2" in (out / "loop.toml").read_text()
+    # The planning evaluation added to the finished loop: models kept, each one evaluated.
+    planned = run_loop(
+        write_config(
+            tmp_path,
+            heldout,
+            iterations=2,
+            planning_states=1,
+            planning_courses='["flat"]',
+            planning_samples=4,
+            planning_seconds=5.0,
+        ),
+        out,
+    )
+    assert (out / "iteration-0" / "model" / "best.pt").read_bytes() == trained
+    assert all(planned["iterations"][k]["planning"]["flat"]["states"] == 1 for k in ("0", "1"))
 
 
 def test_bad_loop_configs_are_refused(tmp_path: Path, heldout: Path):
@@ -185,6 +200,9 @@ def test_bad_loop_configs_are_refused(tmp_path: Path, heldout: Path):
         run_loop(config, tmp_path / "out")
     config = write_config(tmp_path, heldout, courses='["obstacle_course_3d"]')
     with pytest.raises(UserError, match="kept out of training"):
+        run_loop(config, tmp_path / "out")
+    config = write_config(tmp_path, heldout, planning_courses='["atlantis"]')
+    with pytest.raises(UserError, match="atlantis"):
         run_loop(config, tmp_path / "out")
     config = write_config(tmp_path, heldout, mppi_horizon=1.3)
     with pytest.raises(UserError, match=r"mppi_horizon.*not a whole number of 0\.5 s knots"):
@@ -197,7 +215,16 @@ def test_the_loop_on_ray_with_a_baseline_and_its_report(tmp_path: Path, heldout:
 
     from tensegrity_mpc.parallel import ParallelSettings
 
-    config = write_config(tmp_path, heldout, controller_episodes=2, baselines='["flat_ground"]')
+    config = write_config(
+        tmp_path,
+        heldout,
+        controller_episodes=2,
+        baselines='["flat_ground"]',
+        planning_states=2,
+        planning_courses='["flat"]',
+        planning_samples=6,
+        planning_seconds=5.0,
+    )
     out = tmp_path / "run"
     status = run_loop(config, out, parallel=ParallelSettings(workers=2))
     for iteration in ("0", "1"):
@@ -211,5 +238,16 @@ def test_the_loop_on_ray_with_a_baseline_and_its_report(tmp_path: Path, heldout:
     assert report.returncode == 0, report.stderr
     summary = (out / "report" / "summary.md").read_text()
     assert "| 1 | flat_ground |" in summary
+    # Planning-relevant accuracy of every iteration's model and baseline, on one set of
+    # recorded states.
+    for iteration in ("0", "1"):
+        record = status["iterations"][iteration]
+        for planning in (record["planning"], record["baselines"]["flat_ground"]["planning"]):
+            assert planning["flat"]["states"] == 2
+            assert -1.0 <= planning["flat"]["spearman"] <= 1.0 and planning["flat"]["regret"] >= 0
+        assert (out / f"iteration-{iteration}" / "planning" / "planning.md").is_file()
+    assert len(read_manifest(out / "planning-states").episodes) == 1
+    assert "## Planning-relevant accuracy per loop iteration" in summary
+    assert "| 1 | flat_ground | flat | 2 |" in summary
     figure = out / "report" / "figures" / "model_error_per_iteration.png"
     assert figure.read_bytes()[:4] == b"\x89PNG"

@@ -3,12 +3,16 @@
 Iteration 0 collects the motion-primitive dataset, trains the model on it and evaluates
 it on the fixed held-out set. Each next iteration collects episodes with the navigation
 controllers (hybrid, MPPI) driven by the previous iteration's model, retrains on every
-dataset so far (from scratch, or fine-tuned from the previous model) and evaluates. Every
-artefact stays under ``DIR/iteration-K/`` (``data-CONTROLLER/``, ``model/``,
-``evaluation/``); ``DIR/loop.json`` says what is done. Each step resumes where it
-stopped: collection skips finished episodes, training continues from ``latest.pt``, a
-finished step is not redone. A config that differs only by a larger ``iterations``
-continues a finished run with more iterations.
+dataset so far (from scratch, or fine-tuned from the previous model) and evaluates: the
+held-out errors, and with ``planning_states > 0`` the planning-relevant accuracy
+(``experiments.planning``: how the model ranks MPPI's candidates against MuJoCo, at
+states of hybrid episodes recorded once into ``DIR/planning-states/`` and reused by every
+iteration). Every artefact stays under ``DIR/iteration-K/`` (``data-CONTROLLER/``,
+``model/``, ``evaluation/``, ``planning/``); ``DIR/loop.json`` says what is done.
+Each step resumes where it stopped: collection skips finished episodes, training
+continues from ``latest.pt``, a finished step is not redone. A config that differs only
+by a larger ``iterations``, more ``baselines`` or its ``planning_*`` settings continues a
+finished run (so a planning evaluation can be added to a loop that has none).
 """
 
 from __future__ import annotations
@@ -70,6 +74,23 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
         description="model variants also trained and evaluated on each iteration's data "
         "(e.g. flat_ground, the paper's baseline); they never drive the controllers",
     )
+    planning_states: int = Field(
+        0,
+        ge=0,
+        le=10_000,
+        description="states per course at which each model's ranking of MPPI's candidates "
+        "is checked against MuJoCo's (evaluate-planning); 0: off",
+    )
+    planning_courses: tuple[str, ...] = Field(
+        ("flat_obstacles", "narrow_passage", "low_clearance", "obstacle_course_3d"),
+        min_length=1,
+        description="courses of the planning evaluation (held-out ones allowed: its states "
+        "are never trained on)",
+    )
+    planning_samples: int = Field(64, ge=2, le=4096, description="candidates per state")
+    planning_seconds: float = Field(
+        60.0, ge=5.0, le=3600.0, description="s of hybrid episode recorded per course"
+    )
 
     @field_validator("baselines")
     @classmethod
@@ -82,6 +103,13 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
     @classmethod
     def _known(cls, value: tuple[str, ...]) -> tuple[str, ...]:
         return known_names(value, LOOP_CONTROLLERS, "controllers")
+
+    @field_validator("planning_courses")
+    @classmethod
+    def _loadable(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        for course in value:
+            load_course(course)  # a one-line error for a course that is not one
+        return value
 
 
 def collection_mppi_settings(settings: CollectionSettings) -> MPPISettings:
@@ -143,10 +171,15 @@ def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
 
 
 def check_extension(config: LoopConfig, stored: Path, out: Path) -> None:
-    """Allow a config that only raises ``iterations`` or adds ``baselines`` to continue a
-    run; refuse any other."""
+    """Allow a config that only raises ``iterations``, adds ``baselines`` or changes the
+    ``planning_*`` settings (evaluated where not yet) to continue a run; refuse any other."""
     previous = parse_toml_model(LoopConfig, stored.read_text(encoding="utf-8"), str(stored))
     grown = {"iterations": config.iterations, "baselines": config.baselines}
+    grown |= {
+        name: getattr(config, name)
+        for name in LoopConfig.model_fields
+        if name.startswith("planning_")
+    }
     same_otherwise = previous.model_copy(update=grown) == config
     if (
         not same_otherwise
@@ -248,6 +281,18 @@ def _run_iterations(
             status,
             say,
         )
+        _evaluate_planning(
+            f"iteration {iteration}",
+            f"iteration-{iteration}",
+            previous_model,
+            folder,
+            out,
+            record,
+            config,
+            status_path,
+            status,
+            say,
+        )
         for variant in config.baselines:
             baseline_record = record.setdefault("baselines", {}).setdefault(variant, {})
             initial = previous_baselines.get(variant) if config.fine_tune else None
@@ -258,6 +303,18 @@ def _run_iterations(
                 TrainConfig.model_validate({**training.model_dump(), "variant": variant}),
                 datasets,
                 initial,
+                baseline_record,
+                config,
+                status_path,
+                status,
+                say,
+            )
+            _evaluate_planning(
+                f"iteration {iteration} baseline {variant}",
+                f"iteration-{iteration}-{variant}",
+                previous_baselines[variant],
+                folder / f"baseline-{variant}",
+                out,
                 baseline_record,
                 config,
                 status_path,
@@ -308,3 +365,45 @@ def _train_and_evaluate(
         record.update(evaluated=True, e_pos=overall["e_pos"], e_rot=overall["e_rot"])
         write_json_atomic(status_path, status)
     return best
+
+
+def _evaluate_planning(
+    title: str,
+    label: str,
+    model: Path,
+    folder: Path,
+    out: Path,
+    record: dict,
+    config: LoopConfig,
+    status_path: Path,
+    status: dict,
+    say: Callable[[str], None],
+) -> None:
+    """With ``config.planning_states``: the planning-relevant accuracy of ``model`` into
+    ``folder/planning``, its medians per course in ``record["planning"]``."""
+    if not config.planning_states or "planning" in record:
+        return
+    from tensegrity_mpc.experiments.planning import (
+        checkpoint_factory,
+        evaluate_planning,
+        record_states,
+        write_planning,
+    )
+
+    say(f"{title}: planning-relevant accuracy")
+    states = record_states(
+        list(config.planning_courses),
+        out / "planning-states",
+        config.planning_seconds,
+        config.seed,
+    )
+    results = evaluate_planning(
+        {label: checkpoint_factory(model, config.planning_samples)},
+        states,
+        states=config.planning_states,
+        samples=config.planning_samples,
+        seed=config.seed,
+    )
+    write_planning(results, folder / "planning")
+    record["planning"] = results["models"][label]
+    write_json_atomic(status_path, status)

@@ -85,6 +85,26 @@ def _loop_table(status: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _planning_table(status: dict) -> str | None:
+    """Planning-relevant accuracy per iteration and model (``None`` if the loop has none)."""
+    lines = [
+        "| iteration | model | course | states | Spearman | top-1 regret (m) | "
+        "choice in the true best 10 % |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for k in sorted(status["iterations"], key=int):
+        record = status["iterations"][k]
+        models = [("full", record), *sorted(record.get("baselines", {}).items())]
+        for name, model_record in models:
+            for course, metrics in sorted(model_record.get("planning", {}).items()):
+                lines.append(
+                    f"| {k} | {name} | {course} | {metrics['states']} | "
+                    f"{metrics['spearman']:.2f} | {metrics['regret']:.3f} | "
+                    f"{100 * metrics['top10']:.0f} % |"
+                )
+    return "\n".join(lines) + "\n" if len(lines) > 2 else None
+
+
 def write_report(
     runs: Path | Sequence[Path],
     ablation: Path | None = None,
@@ -226,6 +246,14 @@ def write_report(
             _loop_table(status),
             f"\n![model error per iteration]({loop_figures[0].relative_to(report)})\n",
         ]
+        planning = _planning_table(status)
+        if planning is not None:
+            sections += [
+                "## Planning-relevant accuracy per loop iteration\n",
+                "How each model ranks MPPI's candidates against MuJoCo's "
+                "(`iteration-K/planning/`; medians over states):\n",
+                planning,
+            ]
     if ablation is not None:
         bars = figures.ablation_bars(
             _read_json(ablation, "ablation evaluation"), report / "figures" / "ablation.png"
