@@ -43,13 +43,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="simulated s per run")
     parser.add_argument("--repeats", type=int, default=3, help="runs per scenario (seeds)")
+    parser.add_argument(
+        "--courses",
+        nargs="+",
+        default=["flat", "flat_obstacles", "incline", "low_clearance", "rough", "rough_hill"],
+        help="courses to time (names or TOML paths)",
+    )
     arguments = parser.parse_args()
     print(
         f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}"
     )
     print(f"{arguments.seconds:.0f} s simulated per run, {arguments.repeats} runs (seeds) each\n")
     print(f"{'course':20s} {'commands':18s} {'real-time factor (min / median / max)':>40s}")
-    for course_name in ("flat", "flat_obstacles", "incline", "low_clearance"):
+    for course_name in arguments.courses:
         for kind in ("rest", "held 0.5 s", "random each step"):
             factors = [
                 real_time_factor(course_name, kind, arguments.seconds, seed)

@@ -35,7 +35,10 @@ PAPER_COURSES = (
 
 def test_the_bundled_courses_are_there():
     names = bundled_course_names()
-    assert set(names) == {"flat", *PAPER_COURSES}
+    assert set(names) == {"flat", *PAPER_COURSES, "rough", "rough_hill"}
+    for rough in ("rough", "rough_hill"):
+        course = load_course(rough)
+        assert course.terrain is not None and not course.training, "evaluation terrain"
     limits = {name: load_course(name).time_limit for name in PAPER_COURSES}
     assert limits == {
         "flat_obstacles": 1200.0,

@@ -23,6 +23,31 @@ def draw_course(course: Course, axes, over_cost_map: bool = False) -> None:
     from matplotlib.patches import Circle, Polygon, Rectangle
 
     xmin, xmax, ymin, ymax = course.bounds
+    field = course.heightfield()
+    if field is not None:
+        # The terrain's heights: shaded (with a colour bar) on a plain picture, contour
+        # lines over a cost map (which has its own colours).
+        x0, x1, y0, y1 = field.extent
+        if over_cost_map:
+            x = np.linspace(x0, x1, field.shape[1])
+            y = np.linspace(y0, y1, field.shape[0])
+            axes.contour(x, y, field.heights, levels=8, colors="0.25", linewidths=0.5)
+        else:
+            image = axes.imshow(
+                field.heights,
+                extent=(x0, x1, y0, y1),
+                origin="lower",
+                cmap="terrain",
+                interpolation="bilinear",
+            )
+            axes.figure.colorbar(
+                image,
+                ax=axes,
+                label="terrain height (m)",
+                location="bottom",
+                fraction=0.05,
+                pad=0.15,
+            )
     axes.add_patch(
         Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, fill=False, ls="--", color="0.3")
     )

@@ -7,7 +7,9 @@ Limits (each refused with the limit named; ``tensegrity-mpc`` states them in its
 every number finite; names a plain word (``NAME_PATTERN``: letters, digits, ``_ . -``, at
 most 64 characters), since names become file and MJCF names; coordinates within
 ``COORDINATE_LIMIT`` of the origin; box half sizes within (0, ``COORDINATE_LIMIT``];
-``time_limit`` within (0, ``TIME_LIMIT_MAX``]; at most ``MAX_BOXES`` boxes.
+``time_limit`` within (0, ``TIME_LIMIT_MAX``]; at most ``MAX_BOXES`` boxes; an optional
+``[terrain]`` table (``courses.terrain``: bump amplitude, feature size, slope in degrees,
+resolution) of at most ``MAX_TERRAIN_SAMPLES`` height samples over the bounds.
 """
 
 from __future__ import annotations
@@ -16,6 +18,14 @@ from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from tensegrity_mpc.courses.terrain import (
+    MAX_TERRAIN_SAMPLES,
+    Heightfield,
+    TerrainSpec,
+    make_heightfield,
+    sample_counts,
+)
 
 BoxKind = Literal["wall", "ramp", "ceiling", "floor"]
 
@@ -139,6 +149,7 @@ class Course(_Strict):
     start: Start
     goal: Goal
     boxes: tuple[Box, ...] = Field((), max_length=MAX_BOXES)
+    terrain: TerrainSpec | None = Field(None, description="rough ground (courses.terrain)")
     training: bool = Field(default=True, description="may be used to collect training data")
 
     @field_validator("bounds")
@@ -148,6 +159,29 @@ class Course(_Strict):
         if not (xmin < xmax and ymin < ymax):
             raise ValueError("need xmin < xmax and ymin < ymax")
         return value
+
+    @model_validator(mode="after")
+    def _terrain_within_limits(self) -> Course:
+        if self.terrain is not None:
+            rows, columns = sample_counts(self.terrain, self.bounds)
+            if rows * columns > MAX_TERRAIN_SAMPLES:
+                raise ValueError(
+                    f"terrain: {rows} x {columns} height samples exceed {MAX_TERRAIN_SAMPLES:,}; "
+                    "use a coarser resolution or smaller bounds"
+                )
+        return self
+
+    def heightfield(self) -> Heightfield | None:
+        """The terrain's heights (``None`` on level ground)."""
+        return None if self.terrain is None else make_heightfield(self.terrain, self.bounds)
+
+    def ground_height(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
+        """Height (m) of the ground itself at plane points (0 without terrain; boxes not
+        counted)."""
+        field = self.heightfield()
+        if field is None:
+            return np.zeros(np.broadcast(np.asarray(x), np.asarray(y)).shape)
+        return field.height_at(x, y)
 
     @model_validator(mode="after")
     def _start_and_goal_are_reachable_places(self) -> Course:

@@ -23,6 +23,7 @@ class CourseSummary:
     smallest_wall_gap: float | None  # narrowest opening between two walls that do not touch
     lowest_clearance: float | None  # smallest height of a ceiling's underside over the terrain
     steepest_slope: float | None  # degrees, of the ramps
+    terrain: str | None = None  # the [terrain] table in words
 
     def lines(self, robot_width: float, robot_height: float) -> list[str]:
         """Human-readable lines, with ratios to the robot's resting width and height."""
@@ -44,6 +45,8 @@ class CourseSummary:
             )
         if self.steepest_slope is not None:
             out.append(f"  steepest ramp {self.steepest_slope:.1f} degrees")
+        if self.terrain is not None:
+            out.append(f"  terrain: {self.terrain}")
         return out
 
 
@@ -131,4 +134,15 @@ def summarize_course(course: Course) -> CourseSummary:
         smallest_wall_gap=min(gaps) if gaps else None,
         lowest_clearance=min(clearances) if clearances else None,
         steepest_slope=max(slopes) if slopes else None,
+        terrain=None if course.terrain is None else _terrain_words(course),
+    )
+
+
+def _terrain_words(course: Course) -> str:
+    spec, field = course.terrain, course.heightfield()
+    return (
+        f"{100 * spec.amplitude:.0f} cm bumps about {spec.feature_size:.2f} m wide, slope "
+        f"{spec.slope:g} degrees, heights {field.heights.min():.3f} to "
+        f"{field.heights.max():.3f} m ({field.shape[0]} x {field.shape[1]} samples, "
+        f"{spec.resolution:g} m apart)"
     )

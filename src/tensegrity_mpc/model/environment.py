@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from tensegrity_mpc.courses import Course
+from tensegrity_mpc.errors import UserError
 
 KINDS = ("plane", "wall", "ramp", "ceiling", "floor")
 
@@ -72,7 +73,15 @@ def environment_tensors(
     """The surfaces of ``course`` (just the plane if ``flat_ground_only`` or no course).
 
     ``surfaces`` pads (with masked rows) to a fixed count so that courses batch together.
+    A course with terrain is refused: the GNN's contact features do not read a heightfield
+    yet (``model.terrain_contact`` computes them; wiring them in is the next step), and a
+    model that silently saw level ground there would mislead a planner.
     """
+    if course is not None and course.terrain is not None and not flat_ground_only:
+        raise UserError(
+            f"course {course.name} has terrain, which the GNN does not model yet; "
+            "use the MuJoCo oracle (oracle-mppi) or the primitives there"
+        )
     boxes = [] if (course is None or flat_ground_only) else list(course.boxes)
     count = 1 + len(boxes)
     total = count if surfaces is None else surfaces

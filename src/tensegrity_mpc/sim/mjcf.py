@@ -36,6 +36,8 @@ BOX_COLORS = {
     "floor": "0.5 0.5 0.5 1",
 }
 GOAL_MARKER_RADIUS = 0.06  # m, the green sphere drawn at the goal
+TERRAIN_BASE = 0.1  # m of solid MuJoCo puts under a heightfield's lowest sample
+TERRAIN_COLOR = "0.62 0.58 0.5 1"
 
 
 def end_cap_site(index: int) -> str:
@@ -82,6 +84,32 @@ def _box_xml(box: Box) -> str:
     )
 
 
+def _terrain_xml(course: Course) -> tuple[str, str, float]:
+    """The course's heightfield as an MJCF asset and geom, and the height (m) to put the
+    floor plane at (below the terrain, so that only the terrain is touched); no terrain:
+    two empty strings and 0."""
+    field = course.heightfield()
+    if field is None:
+        return "", "", 0.0
+    xmin, xmax, ymin, ymax = field.extent
+    low, high = float(field.heights.min()), float(field.heights.max())
+    rows, columns = field.shape
+    span = max(high - low, 1e-6)  # MuJoCo rescales the samples to [0, span]
+    # MuJoCo reads ``elevation`` as an image: its first row is the grid's last (+y).
+    elevation = _numbers((field.heights[::-1] - low).ravel())
+    asset = (
+        f'<hfield name="terrain" nrow="{rows}" ncol="{columns}" '
+        f'size="{(xmax - xmin) / 2:.9g} {(ymax - ymin) / 2:.9g} {span:.9g} {TERRAIN_BASE:.9g}" '
+        f'elevation="{elevation}"/>'
+    )
+    geom = (
+        f'<geom name="terrain" type="hfield" hfield="terrain" '
+        f'pos="{(xmin + xmax) / 2:.9g} {(ymin + ymax) / 2:.9g} {low:.9g}" '
+        f'rgba="{TERRAIN_COLOR}" class="environment"/>'
+    )
+    return asset, geom, low - TERRAIN_BASE - 0.01
+
+
 def build_mjcf(params: RobotParameters, course: Course | None = None) -> str:
     """MJCF text of the robot (in its design pose at the origin) on ``course``.
 
@@ -95,6 +123,7 @@ def build_mjcf(params: RobotParameters, course: Course | None = None) -> str:
         xmin, xmax, ymin, ymax = -2.0, 2.0, -2.0, 2.0
     floor_center = ((xmin + xmax) / 2, (ymin + ymax) / 2)
     floor_half = ((xmax - xmin) / 2 + 1.0, (ymax - ymin) / 2 + 1.0)
+    terrain_asset, terrain_geom, floor_z = ("", "", 0.0) if course is None else _terrain_xml(course)
 
     rods = []
     for rod in range(NUM_RODS):
@@ -188,13 +217,14 @@ def build_mjcf(params: RobotParameters, course: Course | None = None) -> str:
     <texture name="grid" type="2d" builtin="checker" rgb1="0.82 0.82 0.8" rgb2="0.72 0.72 0.7"
              width="512" height="512"/>
     <material name="grid" texture="grid" texrepeat="1 1" texuniform="true" reflectance="0"/>
+    {terrain_asset}
   </asset>
   <worldbody>
     <light pos="1 -1 6" dir="-0.15 0.15 -1" directional="true" diffuse="0.5 0.5 0.5"
            castshadow="true"/>
-    <geom name="floor" type="plane" pos="{floor_center[0]:.9g} {floor_center[1]:.9g} 0"
+    <geom name="floor" type="plane" pos="{floor_center[0]:.9g} {floor_center[1]:.9g} {floor_z:.9g}"
           size="{floor_half[0]:.9g} {floor_half[1]:.9g} 0.05" material="grid" class="environment"/>
-    {"".join(boxes)}{goal}{"".join(rods)}
+    {terrain_geom}{"".join(boxes)}{goal}{"".join(rods)}
   </worldbody>
   <tendon>{"".join(tendons)}
   </tendon>

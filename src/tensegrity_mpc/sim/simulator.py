@@ -141,11 +141,12 @@ class TensegritySim:
         return [face for face, _ in self._rest_poses]
 
     def terrain_height(self, x: float, y: float) -> float:
-        """Height (m) of the walkable surface under (x, y): the floor or a box top.
+        """Height (m) of the walkable surface under (x, y): the ground (terrain) or a box
+        top.
 
         Ceilings are ignored (the robot goes under them).
         """
-        height = 0.0
+        height = float(self.course.ground_height(x, y))
         for box in self.course.boxes:
             if box.kind == "ceiling":
                 continue

@@ -1,0 +1,224 @@
+"""Rough terrain: the ``[terrain]`` table, the heightfield in MuJoCo, and the
+differentiable contact against it (against brute force and against MuJoCo's own)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+from conftest import run_cli
+
+from tensegrity_mpc.courses import load_course
+from tensegrity_mpc.courses.terrain import TerrainSpec, make_heightfield
+from tensegrity_mpc.model.terrain_contact import (
+    TerrainTensors,
+    capsule_terrain,
+    point_terrain,
+    sphere_terrain,
+)
+from tensegrity_mpc.sim import TensegritySim
+from tensegrity_mpc.sim.mjcf import _terrain_xml
+
+BOUNDS = (-0.5, 1.5, -0.6, 0.6)
+
+
+@pytest.fixture(scope="module")
+def rough():
+    course = load_course("rough")
+    field = course.heightfield()
+    return course, field, TerrainTensors.from_heightfield(field, dtype=torch.float64)
+
+
+def test_the_heightfield_has_the_asked_bumps_slope_and_seed():
+    level = make_heightfield(TerrainSpec(seed=4, amplitude=0.06, feature_size=0.3), BOUNDS)
+    assert level.heights.min() == pytest.approx(0.0) and level.heights.max() == pytest.approx(0.06)
+    again = make_heightfield(TerrainSpec(seed=4, amplitude=0.06, feature_size=0.3), BOUNDS)
+    assert np.array_equal(level.heights, again.heights), "the same seed, the same ground"
+    other = make_heightfield(TerrainSpec(seed=5, amplitude=0.06, feature_size=0.3), BOUNDS)
+    assert not np.array_equal(level.heights, other.heights)
+    hill = make_heightfield(TerrainSpec(seed=4, amplitude=0.0, slope=10.0), BOUNDS)
+    rise = hill.height_at(1.0, 0.0) - hill.height_at(0.0, 0.0)
+    assert rise == pytest.approx(np.tan(np.radians(10.0)), rel=1e-6)
+    # Bilinear between samples: exact at the samples, linear along an edge.
+    x0, y0 = level.origin
+    r = level.resolution
+    assert level.height_at(x0 + 3 * r, y0 + 2 * r) == pytest.approx(level.heights[2, 3])
+    middle = level.height_at(x0 + 3.5 * r, y0 + 2 * r)
+    assert middle == pytest.approx(0.5 * (level.heights[2, 3] + level.heights[2, 4]))
+
+
+def test_mujoco_sees_the_same_surface_and_the_robot_rests_on_it(rough):
+    course, field, _ = rough
+    sim = TensegritySim(course, seed=0)
+    observation = sim.reset()
+    rng = np.random.default_rng(0)
+    errors = []
+    for _ in range(50):
+        x, y = rng.uniform(1.0, 4.0), rng.uniform(-0.9, 0.9)  # away from the robot at 0, 0
+        geom = np.zeros(1, np.int32)
+        down = mujoco.mj_ray(
+            sim.model,
+            sim.data,
+            np.array([x, y, 2.0]),
+            np.array([0.0, 0.0, -1.0]),
+            None,
+            1,
+            -1,
+            geom,
+        )
+        errors.append(abs((2.0 - down) - float(field.height_at(x, y))))
+    assert max(errors) < 1e-4, "MuJoCo's triangles and the bilinear surface agree"
+    ground = course.ground_height(observation.end_caps[:, 0], observation.end_caps[:, 1])
+    lowest = np.sort(observation.end_caps[:, 2] - ground)[:3]
+    radius = sim.params.end_cap_radius
+    assert np.all(np.abs(lowest - radius) < 0.005), "three end caps rest on the bumps"
+    for _ in range(200):
+        observation = sim.step(np.zeros(6))
+    assert not sim.unstable
+
+
+def test_a_terrain_course_renders_its_heights(tmp_path: Path):
+    result = run_cli("courses", "show", "rough_hill", "--out", str(tmp_path / "hill.png"))
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "hill.png").read_bytes()[:4] == b"\x89PNG"
+    assert "terrain: 5 cm bumps about 0.40 m wide, slope 7 degrees" in result.stdout
+
+
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [
+        ("amplitude = -0.1", "amplitude"),
+        ("amplitude = 0.05\nslope = 45.0", "slope"),
+        ("amplitude = 0.05\nresolution = 0.0", "resolution"),
+        ("amplitude = 0.05\nroughness = 2", "roughness"),
+        ("amplitude = nan", "amplitude"),
+        ("amplitude = 0.05\nresolution = 0.005", "height samples exceed"),
+    ],
+)
+def test_bad_terrain_tables_are_refused_in_one_line(table: str, message: str, tmp_path: Path):
+    course = tmp_path / "bad.toml"
+    course.write_text(
+        'name = "bad"\ntime_limit = 10.0\nbounds = [-5.0, 5.0, -5.0, 5.0]\n'
+        "[start]\nx = 0.0\ny = 0.0\nheading = 0.0\n[goal]\nx = 1.0\ny = 0.0\nradius = 0.3\n"
+        f"[terrain]\n{table}\n"
+    )
+    result = run_cli("courses", "show", str(course), "--out", str(tmp_path / "bad.png"))
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "bad.png").exists()
+
+
+def test_the_gnn_refuses_terrain_it_does_not_model(tmp_path: Path):
+    result = run_cli(
+        "navigate", "--course", "rough", "--controller", "hybrid", "--out", str(tmp_path / "run")
+    )
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "has terrain, which the GNN does not model yet" in result.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def brute_force_distance(field, point: np.ndarray, reach: float = 0.12) -> float:
+    """Distance (m) from ``point`` to the bilinear surface, by dense sampling near it."""
+    x, y = np.meshgrid(
+        np.linspace(point[0] - reach, point[0] + reach, 241),
+        np.linspace(point[1] - reach, point[1] + reach, 241),
+    )
+    z = field.height_at(x, y)
+    return float(np.sqrt((x - point[0]) ** 2 + (y - point[1]) ** 2 + (z - point[2]) ** 2).min())
+
+
+def test_point_distances_match_brute_force(rough):
+    _, field, terrain = rough
+    rng = np.random.default_rng(1)
+    points = []
+    for _ in range(20):
+        x, y = rng.uniform(0.5, 3.5), rng.uniform(-0.7, 0.7)
+        points.append([x, y, float(field.height_at(x, y)) + rng.uniform(0.0, 0.08)])
+    points = np.array(points)
+    distances = point_terrain(torch.tensor(points), terrain).distance.numpy()  # batched
+    brute = np.array([brute_force_distance(field, p) for p in points])
+    np.testing.assert_allclose(distances, brute, atol=5e-5)
+    below = points.copy()
+    below[:, 2] -= 0.1
+    assert np.all(point_terrain(torch.tensor(below), terrain).distance.numpy() < 0), "signed"
+
+
+def test_resting_spheres_match_mujocos_contacts(rough):
+    """Penetration depth and normal of spheres pressed 1-8 mm into the terrain, against
+    MuJoCo's own contact on the same hfield (tolerances: 0.1 mm and 1 degree)."""
+    course, field, terrain = rough
+    asset, geom, _ = _terrain_xml(course)
+    radius = 0.02
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        x, y = rng.uniform(0.5, 3.5), rng.uniform(-0.7, 0.7)
+        z = float(field.height_at(x, y)) + radius - rng.uniform(0.001, 0.008)
+        xml = (
+            f"<mujoco><asset>{asset}</asset><worldbody>{geom}"
+            f'<body pos="{x} {y} {z}"><freejoint/><geom type="sphere" size="{radius}"/></body>'
+            "</worldbody><default><default class='environment'/></default></mujoco>"
+        )
+        model = mujoco.MjModel.from_xml_string(xml)
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        assert data.ncon >= 1
+        contact = min((data.contact[i] for i in range(data.ncon)), key=lambda c: c.dist)
+        ours = sphere_terrain(
+            torch.tensor([x, y, z], dtype=torch.float64),
+            torch.tensor(radius, dtype=torch.float64),
+            terrain,
+        )
+        mujoco_normal = contact.frame[:3] * np.sign(contact.frame[2])
+        assert float(ours.distance) == pytest.approx(contact.dist, abs=1e-4)
+        angle = np.degrees(np.arccos(np.clip(mujoco_normal @ ours.normal.numpy(), -1.0, 1.0)))
+        assert angle < 1.0
+
+
+def test_a_capsule_takes_its_lowest_axis_point(rough):
+    _, field, terrain = rough
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        x, y, turn = rng.uniform(0.5, 3.5), rng.uniform(-0.7, 0.7), rng.uniform(0, np.pi)
+        a0 = np.array([x, y, float(field.height_at(x, y)) + rng.uniform(0.02, 0.06)])
+        a1 = a0 + 0.33 * np.array([np.cos(turn), np.sin(turn), rng.uniform(-0.3, 0.3)])
+        ours = capsule_terrain(
+            torch.tensor(a0), torch.tensor(a1), torch.tensor(0.01, dtype=torch.float64), terrain
+        )
+        along = a0 + np.linspace(0.0, 1.0, 2001)[:, None] * (a1 - a0)
+        dense = point_terrain(torch.tensor(along), terrain).distance.numpy().min() - 0.01
+        assert float(ours.distance) == pytest.approx(dense, abs=2e-5)
+
+
+def test_terrain_contact_gradients_pass_gradcheck():
+    field = make_heightfield(TerrainSpec(seed=7, amplitude=0.05, feature_size=0.3), BOUNDS)
+    terrain = TerrainTensors.from_heightfield(field, dtype=torch.float64)
+    # Points and capsules away from cell edges (the surface is smooth inside a cell).
+    r = field.resolution
+    center = torch.tensor(
+        [[0.31 * r + 0.3, 0.37 * r + 0.1, 0.06], [0.62 * r + 0.7, 0.41 * r - 0.2, 0.05]],
+        dtype=torch.float64,
+        requires_grad=True,
+    )
+    radius = torch.tensor([0.02, 0.015], dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(
+        lambda c, rad: sphere_terrain(c, rad, terrain).distance, (center, radius)
+    )
+    # The gradient with respect to the heights themselves, on a small patch of samples.
+    patch = torch.tensor(field.heights[:6, :6], dtype=torch.float64, requires_grad=True)
+    origin = torch.tensor(field.origin, dtype=torch.float64)
+    inside = torch.tensor(
+        [
+            [origin[0] + 2.3 * r, origin[1] + 1.6 * r, 0.05],
+            [origin[0] + 3.7 * r, origin[1] + 3.2 * r, 0.04],
+        ],
+        dtype=torch.float64,
+    )
+
+    def by_heights(heights: torch.Tensor) -> torch.Tensor:
+        return sphere_terrain(inside, radius.detach(), TerrainTensors(heights, origin, r)).distance
+
+    assert torch.autograd.gradcheck(by_heights, (patch,))
