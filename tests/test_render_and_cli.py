@@ -75,7 +75,8 @@ def test_unknown_course_on_the_cli_lists_known_ones():
     assert result.stderr.strip() == (
         "error: unknown course 'atlantis'; known courses: flat, flat_obstacles, incline, "
         "low_clearance, narrow_passage, obstacle_course_3d, rough, rough_hill, "
-        "flat_obstacles_random, incline_random, narrow_passage_random, low_clearance_random"
+        "flat_obstacles_random, incline_random, narrow_passage_random, low_clearance_random, "
+        "rough_random"
     )
 
 

@@ -222,3 +222,16 @@ def test_terrain_contact_gradients_pass_gradcheck():
         return sphere_terrain(inside, radius.detach(), TerrainTensors(heights, origin, r)).distance
 
     assert torch.autograd.gradcheck(by_heights, (patch,))
+
+
+def test_rough_random_draws_new_ground_for_training_at_every_seed():
+    from tensegrity_mpc.courses.variants import TERRAIN_AMPLITUDE, TERRAIN_SEED_FLOOR, TERRAIN_SLOPE
+
+    variants = [load_course("rough_random", variant_seed=seed) for seed in range(5)]
+    assert all(course.training for course in variants), "training ground, unlike rough"
+    seeds = {course.terrain.seed for course in variants}
+    assert len(seeds) == 5 and min(seeds) >= TERRAIN_SEED_FLOOR
+    for course in variants:
+        assert TERRAIN_AMPLITUDE[0] <= course.terrain.amplitude <= TERRAIN_AMPLITUDE[1]
+        assert TERRAIN_SLOPE[0] <= course.terrain.slope <= TERRAIN_SLOPE[1]
+    assert load_course("rough_random", variant_seed=3) == variants[3]

@@ -8,6 +8,10 @@ start position is jittered and its heading drawn uniformly. The start keeps
 ``START_CLEARANCE`` and the goal ``GOAL_CLEARANCE`` from every wall, so that MPPI's cost
 map can plan on every variant.
 Ramps and floors stay where they are (moving them would open steps in the terrain).
+A course with terrain (``rough``) gets new ground at every seed: its own bumps (a terrain
+seed of at least ``TERRAIN_SEED_FLOOR``, never one of the bundled courses' own), an
+amplitude within ``TERRAIN_AMPLITUDE`` and a slope within ``TERRAIN_SLOPE``; its variants
+are training courses although ``rough`` itself is kept out of training.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from tensegrity_mpc.courses.summary import distance_to_footprint
 
 VARIANT_SUFFIX = "_random"
 #: Courses with randomised variants (the paper's four training courses).
-RANDOMIZED_BASES = ("flat_obstacles", "incline", "narrow_passage", "low_clearance")
+RANDOMIZED_BASES = ("flat_obstacles", "incline", "narrow_passage", "low_clearance", "rough")
 
 COMMON_SHIFT = 0.15  # m, largest shift of all walls and ceilings together, in x and y
 OWN_SHIFT = 0.02  # m, largest further shift of each wall or ceiling, in x and y
@@ -35,6 +39,9 @@ GOAL_CLEARANCE = 0.175
 ANYWHERE_CLEARANCE = 0.25  # m, from walls and ceilings, for starts drawn over the bounds
 ANYWHERE_MARGIN = 0.3  # m, from the bounds, for starts drawn over the bounds
 MAX_ATTEMPTS = 100
+TERRAIN_SEED_FLOOR = 10_000  # the bundled terrain courses use seeds below this
+TERRAIN_AMPLITUDE = (0.03, 0.06)  # m, the issue's 3-6 cm bumps
+TERRAIN_SLOPE = (0.0, 8.0)  # degrees, level ground to a hill steeper than rough_hill's 7
 
 
 def _jitter_box(box: Box, common: np.ndarray, rng: np.random.Generator) -> Box:
@@ -135,6 +142,14 @@ def randomize_course(course: Course, seed: int) -> Course:
             start=start,
             goal=goal,
         )
+        if course.terrain is not None:
+            data["terrain"] = dict(
+                data["terrain"],
+                seed=int(rng.integers(TERRAIN_SEED_FLOOR, 2**31)),
+                amplitude=float(rng.uniform(*TERRAIN_AMPLITUDE)),
+                slope=float(rng.uniform(*TERRAIN_SLOPE)),
+            )
+            data["training"] = True
         try:
             variant = Course.model_validate(data)
         except ValidationError:
