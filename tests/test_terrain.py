@@ -235,3 +235,37 @@ def test_rough_random_draws_new_ground_for_training_at_every_seed():
         assert TERRAIN_AMPLITUDE[0] <= course.terrain.amplitude <= TERRAIN_AMPLITUDE[1]
         assert TERRAIN_SLOPE[0] <= course.terrain.slope <= TERRAIN_SLOPE[1]
     assert load_course("rough_random", variant_seed=3) == variants[3]
+
+
+def test_the_cost_map_charges_slopes_by_the_measured_loss_of_progress():
+    from tensegrity_mpc.control.costmap import (
+        CLIMB_LIMIT,
+        CLIMB_WEIGHT_MAX,
+        CostMap,
+        terrain_step_weight,
+    )
+    from tensegrity_mpc.courses.schema import Course
+
+    assert terrain_step_weight(np.array([0.0]))[0] == 1.0
+    assert terrain_step_weight(np.array([CLIMB_LIMIT / 2]))[0] == pytest.approx(2.0)
+    assert terrain_step_weight(np.array([-CLIMB_LIMIT / 2]))[0] == pytest.approx(2.0)
+    assert terrain_step_weight(np.array([30.0]))[0] == CLIMB_WEIGHT_MAX
+
+    def hill(slope: float) -> Course:
+        return Course.model_validate(
+            {
+                "name": "hill",
+                "time_limit": 60.0,
+                "bounds": [-0.5, 2.5, -0.5, 0.5],
+                "start": {"x": 0.0, "y": 0.0, "heading": 0.0},
+                "goal": {"x": 2.0, "y": 0.0, "radius": 0.3},
+                "terrain": {"amplitude": 0.0, "slope": slope, "resolution": 0.05},
+            }
+        )
+
+    level = CostMap.from_course(hill(0.0), 0.02).value_at(0.0, 0.0)
+    steep = CostMap.from_course(hill(CLIMB_LIMIT / 2), 0.02).value_at(0.0, 0.0)
+    assert level == pytest.approx(2.0, abs=0.02)
+    assert steep == pytest.approx(2 * level, rel=0.02), "half the progress, twice the cost"
+    hill_map = CostMap.from_course(load_course("rough_hill"), 0.02)
+    assert np.isfinite(hill_map.value_at(0.0, 0.0)) and not hill_map.blocked.any()

@@ -10,6 +10,12 @@ blocked or unreachable).
 With ``clearance_penalty`` > 0 each step costs ``length * (1 + clearance_penalty *
 exp(-d / CLEARANCE_SCALE))``, ``d`` the distance from the step's end to the nearest
 blocked cell: paths keep away from walls and the values are no longer pure metres.
+
+On a course with terrain, the slope under the robot (the heights smoothed over its
+footprint) weighs each step by how much slower the robot climbs it
+(``terrain_step_weight``): steep ground costs up to ``CLIMB_WEIGHT_MAX`` times level
+ground, never blocks (a blocked band across a hill would leave no finite value at the
+start, and MPPI nothing to descend).
 """
 
 from __future__ import annotations
@@ -42,6 +48,37 @@ DESCENT_SMOOTHING = 0.1
 #: exhausting memory (bounds of +-1000 m at 2 cm would need 10^10 cells).
 MAX_CELLS = 2_000_000
 NEIGHBOURS = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dy, dx) != (0, 0)]
+#: The slope (degrees) at which the roll primitives stop gaining ground: measured with
+#: ``benchmarks/climbable_slope.py`` (best of roll_forward and roll_backward, six faces,
+#: 3 rolls): median 0.179, 0.140, 0.104, 0.087 and 0.025 m per roll at 0, 2, 4, 5 and 8
+#: degrees, no face gaining 5 cm at 9 degrees or more; a line through the progress
+#: reaches zero at about 9.4 degrees.
+CLIMB_LIMIT = 9.4
+#: The most a step on steep ground costs, in level-ground steps (reached 0.5 degrees short
+#: of ``CLIMB_LIMIT``).
+CLIMB_WEIGHT_MAX = 20.0
+
+
+def terrain_step_weight(slope_degrees: np.ndarray) -> np.ndarray:
+    """How many times longer a metre takes on ``slope_degrees`` than on level ground, from
+    the measured progress per roll falling linearly to zero at ``CLIMB_LIMIT``, at most
+    ``CLIMB_WEIGHT_MAX``. Uphill and downhill alike: the wavefront has no direction."""
+    slope = np.abs(np.asarray(slope_degrees, dtype=float))
+    return np.minimum(1.0 / np.maximum(1.0 - slope / CLIMB_LIMIT, 1e-9), CLIMB_WEIGHT_MAX)
+
+
+def terrain_slopes(course: Course, xs: np.ndarray, ys: np.ndarray, footprint: float) -> np.ndarray:
+    """Slope (degrees) ``[ny, nx]`` of the course's terrain at the cells ``xs``, ``ys``
+    (m), the heights first smoothed by a Gaussian of ``footprint / 2`` m: the robot
+    spans its footprint and does not feel a bump smaller than itself as a slope."""
+    from scipy.ndimage import gaussian_filter
+
+    grid_x, grid_y = np.meshgrid(xs, ys)
+    heights = course.ground_height(grid_x, grid_y)
+    spacing = float(xs[1] - xs[0]) if len(xs) > 1 else 1.0
+    smooth = gaussian_filter(heights, sigma=max(footprint / 2.0 / spacing, 1e-9), mode="nearest")
+    dh_dy, dh_dx = np.gradient(smooth, spacing)
+    return np.degrees(np.arctan(np.hypot(dh_dx, dh_dy)))
 
 
 @dataclass
@@ -81,6 +118,11 @@ class CostMap:
         for box in course.boxes:
             if box.kind == "wall" or (box.kind == "ceiling" and block_ceilings):
                 blocked |= _inside_inflated_footprint(points, box, footprint_radius).reshape(ny, nx)
+        climb_weight = np.ones((ny, nx))
+        if course.terrain is not None:
+            climb_weight = terrain_step_weight(
+                terrain_slopes(course, xs, ys, max(footprint_radius, resolution))
+            )
         cost_map = cls(np.full((ny, nx), np.inf), (float(xmin), float(ymin)), resolution, blocked)
         goal = cost_map.cell_of(course.goal.x, course.goal.y)
         if blocked[goal]:
@@ -91,7 +133,7 @@ class CostMap:
 
             clearance = distance_transform_edt(~blocked) * resolution
             step_weight = 1.0 + clearance_penalty * np.exp(-clearance / CLEARANCE_SCALE)
-        cost_map.values = wavefront(blocked, goal, resolution, step_weight)
+        cost_map.values = wavefront(blocked, goal, resolution, step_weight * climb_weight)
         return cost_map
 
     @classmethod
