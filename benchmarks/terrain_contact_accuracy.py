@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 
-import mujoco
 import numpy as np
 import torch
 
@@ -26,7 +25,7 @@ from tensegrity_mpc.model.terrain_contact import (
     point_terrain,
     sphere_terrain,
 )
-from tensegrity_mpc.sim.mjcf import _terrain_xml
+from tensegrity_mpc.sim.contacts import sphere_terrain_contact
 
 
 def main() -> None:
@@ -51,37 +50,23 @@ def main() -> None:
         x, y = place()
         z = float(field.height_at(x, y)) + rng.uniform(0.0, 0.08)
         ours = float(point_terrain(torch.tensor([x, y, z], dtype=torch.float64), terrain).distance)
-        gx, gy = np.meshgrid(
-            np.linspace(x - 0.12, x + 0.12, 241), np.linspace(y - 0.12, y + 0.12, 241)
-        )
-        gz = field.height_at(gx, gy)
-        brute = np.sqrt((gx - x) ** 2 + (gy - y) ** 2 + (gz - z) ** 2).min()
-        point_errors.append(abs(ours - brute))
+        point_errors.append(abs(ours - field.dense_distance(np.array([x, y, z]))))
 
-    asset, geom, _ = _terrain_xml(course)
     radius = 0.02
     depth_errors, normal_errors = [], []
     for _ in range(arguments.count):
         x, y = place()
         z = float(field.height_at(x, y)) + radius - rng.uniform(0.001, 0.008)
-        xml = (
-            f"<mujoco><asset>{asset}</asset><worldbody>{geom}"
-            f'<body pos="{x} {y} {z}"><freejoint/><geom type="sphere" size="{radius}"/></body>'
-            "</worldbody><default><default class='environment'/></default></mujoco>"
-        )
-        model = mujoco.MjModel.from_xml_string(xml)
-        data = mujoco.MjData(model)
-        mujoco.mj_forward(model, data)
-        if data.ncon == 0:
+        found = sphere_terrain_contact(course, np.array([x, y, z]), radius)
+        if found is None:
             continue
-        contact = min((data.contact[i] for i in range(data.ncon)), key=lambda c: c.dist)
+        mujoco_distance, normal = found
         ours = sphere_terrain(
             torch.tensor([x, y, z], dtype=torch.float64),
             torch.tensor(radius, dtype=torch.float64),
             terrain,
         )
-        normal = contact.frame[:3] * np.sign(contact.frame[2])
-        depth_errors.append(abs(float(ours.distance) - contact.dist))
+        depth_errors.append(abs(float(ours.distance) - mujoco_distance))
         normal_errors.append(np.degrees(np.arccos(np.clip(normal @ ours.normal.numpy(), -1, 1))))
 
     capsule_errors = []

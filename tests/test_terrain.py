@@ -20,7 +20,7 @@ from tensegrity_mpc.model.terrain_contact import (
     sphere_terrain,
 )
 from tensegrity_mpc.sim import TensegritySim
-from tensegrity_mpc.sim.mjcf import _terrain_xml
+from tensegrity_mpc.sim.contacts import sphere_terrain_contact
 
 BOUNDS = (-0.5, 1.5, -0.6, 0.6)
 
@@ -121,16 +121,6 @@ def test_the_gnn_refuses_terrain_it_does_not_model(tmp_path: Path):
     assert not (tmp_path / "run").exists()
 
 
-def brute_force_distance(field, point: np.ndarray, reach: float = 0.12) -> float:
-    """Distance (m) from ``point`` to the bilinear surface, by dense sampling near it."""
-    x, y = np.meshgrid(
-        np.linspace(point[0] - reach, point[0] + reach, 241),
-        np.linspace(point[1] - reach, point[1] + reach, 241),
-    )
-    z = field.height_at(x, y)
-    return float(np.sqrt((x - point[0]) ** 2 + (y - point[1]) ** 2 + (z - point[2]) ** 2).min())
-
-
 def test_point_distances_match_brute_force(rough):
     _, field, terrain = rough
     rng = np.random.default_rng(1)
@@ -140,7 +130,7 @@ def test_point_distances_match_brute_force(rough):
         points.append([x, y, float(field.height_at(x, y)) + rng.uniform(0.0, 0.08)])
     points = np.array(points)
     distances = point_terrain(torch.tensor(points), terrain).distance.numpy()  # batched
-    brute = np.array([brute_force_distance(field, p) for p in points])
+    brute = np.array([field.dense_distance(p) for p in points])
     np.testing.assert_allclose(distances, brute, atol=5e-5)
     below = points.copy()
     below[:, 2] -= 0.1
@@ -151,29 +141,20 @@ def test_resting_spheres_match_mujocos_contacts(rough):
     """Penetration depth and normal of spheres pressed 1-8 mm into the terrain, against
     MuJoCo's own contact on the same hfield (tolerances: 0.1 mm and 1 degree)."""
     course, field, terrain = rough
-    asset, geom, _ = _terrain_xml(course)
     radius = 0.02
     rng = np.random.default_rng(2)
     for _ in range(10):
         x, y = rng.uniform(0.5, 3.5), rng.uniform(-0.7, 0.7)
         z = float(field.height_at(x, y)) + radius - rng.uniform(0.001, 0.008)
-        xml = (
-            f"<mujoco><asset>{asset}</asset><worldbody>{geom}"
-            f'<body pos="{x} {y} {z}"><freejoint/><geom type="sphere" size="{radius}"/></body>'
-            "</worldbody><default><default class='environment'/></default></mujoco>"
-        )
-        model = mujoco.MjModel.from_xml_string(xml)
-        data = mujoco.MjData(model)
-        mujoco.mj_forward(model, data)
-        assert data.ncon >= 1
-        contact = min((data.contact[i] for i in range(data.ncon)), key=lambda c: c.dist)
+        found = sphere_terrain_contact(course, np.array([x, y, z]), radius)
+        assert found is not None
+        mujoco_distance, mujoco_normal = found
         ours = sphere_terrain(
             torch.tensor([x, y, z], dtype=torch.float64),
             torch.tensor(radius, dtype=torch.float64),
             terrain,
         )
-        mujoco_normal = contact.frame[:3] * np.sign(contact.frame[2])
-        assert float(ours.distance) == pytest.approx(contact.dist, abs=1e-4)
+        assert float(ours.distance) == pytest.approx(mujoco_distance, abs=1e-4)
         angle = np.degrees(np.arccos(np.clip(mujoco_normal @ ours.normal.numpy(), -1.0, 1.0)))
         assert angle < 1.0
 

@@ -62,21 +62,26 @@ def turn_then_roll() -> torch.Tensor:
     return plan
 
 
-def drive(proposals, solves: int = 40, seed: int = 0) -> torch.Tensor:
-    """Run the MPPI closed loop on the toy vehicle; its final state ``[7]``."""
-    mppi = MPPI(
+def toy_mppi(samples: int = 8, noise_sigma: float = 1.0, seed: int = 0, proposals=None) -> MPPI:
+    """The generic MPPI on the toy vehicle (``HORIZON`` steps, controls in [-1, 1])."""
+    return MPPI(
         dynamics=ratchet_dynamics,
         cost=distance_cost,
         nu=CHANNELS,
         horizon=HORIZON,
-        num_samples=128,
+        num_samples=samples,
         temperature=0.01,
-        noise_sigma=1.0,
+        noise_sigma=noise_sigma,
         u_min=-1.0,
         u_max=1.0,
         seed=seed,
         proposals=proposals,
     )
+
+
+def drive(proposals, solves: int = 40, seed: int = 0) -> torch.Tensor:
+    """Run the MPPI closed loop on the toy vehicle; its final state ``[7]``."""
+    mppi = toy_mppi(128, seed=seed, proposals=proposals)
     state = torch.zeros(3 + CHANNELS)
     for _ in range(solves):
         plan = mppi.command(state)
@@ -94,22 +99,9 @@ def test_proposals_let_the_generic_mppi_make_a_turn_gaussian_sampling_never_find
 
 
 def test_proposals_take_the_last_samples_and_keep_the_random_stream():
-    def make() -> MPPI:
-        return MPPI(
-            dynamics=ratchet_dynamics,
-            cost=distance_cost,
-            nu=CHANNELS,
-            horizon=HORIZON,
-            num_samples=8,
-            temperature=0.01,
-            noise_sigma=0.5,
-            u_min=-1.0,
-            u_max=1.0,
-            seed=3,
-        )
-
     proposal = turn_then_roll()
-    plain, proposed = make().candidates(), make().candidates(proposal)
+    plain = toy_mppi(noise_sigma=0.5, seed=3).candidates()
+    proposed = toy_mppi(noise_sigma=0.5, seed=3).candidates(proposal)
     assert torch.equal(proposed[-1], proposal[0])
     assert torch.equal(plain[:-1], proposed[:-1]), "the other samples are the same draws"
     assert torch.equal(proposed[0], torch.zeros(HORIZON, CHANNELS)), "sample 0 is the nominal"
@@ -125,7 +117,7 @@ def test_proposals_take_the_last_samples_and_keep_the_random_stream():
     ],
 )
 def test_bad_proposals_are_refused(proposals, message):
-    mppi = MPPI(ratchet_dynamics, distance_cost, CHANNELS, HORIZON, 8, 0.01, 1.0, -1.0, 1.0)
+    mppi = toy_mppi()
     with pytest.raises(ValueError, match=message):
         mppi.command(torch.zeros(3 + CHANNELS), proposals)
 
@@ -187,20 +179,26 @@ def test_primitive_proposals_follow_the_face_and_the_cable_lengths(resting):
     assert not torch.equal(proposals(other), plans)
 
 
-def test_mppi_with_primitive_proposals_is_mppi_only(tmp_path: Path):
-    result = run_cli(
+def navigate(tmp_path: Path, course: str, controller: str, *options: str):
+    """``tensegrity-mpc navigate`` into ``tmp_path/run``: the CLI result."""
+    return run_cli(
         "navigate",
         "--course",
-        "flat_obstacles",
+        course,
         "--controller",
-        "mppi",
+        controller,
         "--out",
         str(tmp_path / "run"),
-        "--time-limit",
-        "1.5",
-        "--samples",
-        "16",
-        "--primitive-proposals",
+        *options,
+    )
+
+
+def test_mppi_with_primitive_proposals_is_mppi_only(tmp_path: Path):
+    result = navigate(
+        tmp_path,
+        "flat_obstacles",
+        "mppi",
+        *("--time-limit", "1.5", "--samples", "16", "--primitive-proposals"),
     )
     assert result.returncode == 0, result.stderr
     record = json.loads((tmp_path / "run" / "result.json").read_text())
@@ -229,17 +227,7 @@ def test_the_turning_preset_is_tuned_with_proposals_heading_and_a_longer_horizon
 
 
 def test_an_unknown_preset_is_refused_in_one_line(tmp_path: Path):
-    result = run_cli(
-        "navigate",
-        "--course",
-        "flat",
-        "--controller",
-        "mppi",
-        "--out",
-        str(tmp_path / "run"),
-        "--preset",
-        "turns",
-    )
+    result = navigate(tmp_path, "flat", "mppi", "--preset", "turns")
     assert result.returncode != 0
     assert "Traceback" not in result.stderr
     assert "--preset" in result.stderr and "turning" in result.stderr, result.stderr
@@ -247,20 +235,8 @@ def test_an_unknown_preset_is_refused_in_one_line(tmp_path: Path):
 
 
 def test_too_few_samples_for_the_proposals_is_refused_in_one_line(tmp_path: Path):
-    result = run_cli(
-        "navigate",
-        "--course",
-        "flat",
-        "--controller",
-        "mppi",
-        "--out",
-        str(tmp_path / "run"),
-        "--preset",
-        "turning",
-        "--samples",
-        "8",
-        "--time-limit",
-        "0.5",
+    result = navigate(
+        tmp_path, "flat", "mppi", *("--preset", "turning", "--samples", "8", "--time-limit", "0.5")
     )
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
@@ -269,20 +245,11 @@ def test_too_few_samples_for_the_proposals_is_refused_in_one_line(tmp_path: Path
 
 
 def test_the_oracle_runs_the_same_controller_with_proposals(tmp_path: Path):
-    result = run_cli(
-        "navigate",
-        "--course",
+    result = navigate(
+        tmp_path,
         "flat",
-        "--controller",
         "oracle-mppi",
-        "--out",
-        str(tmp_path / "run"),
-        "--preset",
-        "turning",
-        "--samples",
-        "12",
-        "--time-limit",
-        "0.5",
+        *("--preset", "turning", "--samples", "12", "--time-limit", "0.5"),
     )
     assert result.returncode == 0, result.stderr
     record = json.loads((tmp_path / "run" / "result.json").read_text())
@@ -315,3 +282,12 @@ def test_each_controller_takes_its_own_default_preset_in_an_experiment(tmp_path:
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert "mppi: samples: primitive proposals take 8 of the samples" in result.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_the_help_names_every_presets_value():
+    import re
+
+    result = run_cli("navigate", "--help")
+    text = " ".join(re.sub(r"[│╭╮╰╯─]", " ", result.stdout).split())
+    assert "(paper off; tuned off; turning on)" in text, "brackets were swallowed as markup"
+    assert "(paper 2 s; tuned 2 s; turning 4 s)" in text

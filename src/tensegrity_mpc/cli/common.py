@@ -41,14 +41,18 @@ SEED_MAX = 2**32 - 1  # seeds are 32-bit (validation.SEED_LIMIT)
 CourseArgument = Annotated[str, typer.Argument(help="A bundled course name or a course TOML path.")]
 
 # The MPPI options of navigate and collect: control.settings.MPPIOptions. Each defaults to
-# None, "take it from the preset" (--preset, default tuned); the help names both presets'
-# values, so that a user sees what the plain command runs with.
-_TUNED = PRESETS["tuned"]
-_PAPER = PRESETS["paper"]
+# None, "take it from the preset" (--preset; by default turning for mppi and oracle-mppi,
+# tuned for the others); the help names every preset's value, so that a user sees what
+# the plain command runs with.
 
 
 def _both(name: str, unit: str = "") -> str:
-    return f"[default: {_TUNED[name]:g}{unit}; paper: {_PAPER[name]:g}{unit}]"
+    def shown(value: float | bool) -> str:
+        return ("on" if value else "off") if isinstance(value, bool) else f"{value:g}{unit}"
+
+    # Parentheses, not brackets: the help is Rich markup, where "[tuned: 2; ...]" reads as
+    # a style tag and vanishes.
+    return "(" + "; ".join(f"{preset} {shown(PRESETS[preset][name])}" for preset in PRESETS) + ")"
 
 
 PresetOption = Annotated[
@@ -127,8 +131,7 @@ PrimitiveProposalsOption = Annotated[
     typer.Option(
         "--primitive-proposals/--no-primitive-proposals",
         help="Put the motion primitives' cable patterns among MPPI's candidates. "
-        f"[default: {'on' if _TUNED['primitive_proposals'] else 'off'}; "
-        f"paper: {'on' if _PAPER['primitive_proposals'] else 'off'}]",
+        + _both("primitive_proposals"),
         show_default=False,
     ),
 ]

@@ -20,7 +20,6 @@ from tensegrity_mpc.control.mppi import MPPI
 from tensegrity_mpc.control.proposals import PrimitiveProposals
 from tensegrity_mpc.control.settings import MPPISettings
 from tensegrity_mpc.courses import Course
-from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.interfaces import (
     BatchedDynamics,
     Decision,
@@ -80,11 +79,6 @@ class MPPIController(BaseController):
             if settings.primitive_proposals
             else None
         )
-        if self.proposals is not None and settings.samples <= self.proposals.count:
-            raise UserError(
-                f"samples: with primitive proposals MPPI needs more than their "
-                f"{self.proposals.count} samples, got {settings.samples}"
-            )
 
     def reset(self, observation: Observation) -> None:
         self.history.reset(observation)

@@ -86,6 +86,17 @@ class Heightfield:
             + h[r0 + 1, c0 + 1] * fu * fv
         )
 
+    def dense_distance(self, point: np.ndarray, reach: float = 0.12, samples: int = 241) -> float:
+        """Distance (m) from ``point [3]`` to the surface, by brute force: the nearest of
+        ``samples x samples`` surface points within ``reach`` m in x and y (a reference
+        for ``model.terrain_contact``; exact to about ``reach / samples``)."""
+        x, y = np.meshgrid(
+            np.linspace(point[0] - reach, point[0] + reach, samples),
+            np.linspace(point[1] - reach, point[1] + reach, samples),
+        )
+        z = self.height_at(x, y)
+        return float(np.sqrt((x - point[0]) ** 2 + (y - point[1]) ** 2 + (z - point[2]) ** 2).min())
+
 
 def sample_counts(spec: TerrainSpec, bounds: tuple[float, float, float, float]) -> tuple[int, int]:
     """Rows and columns of the grid ``spec`` makes over ``bounds`` (plus the margin)."""

@@ -107,6 +107,11 @@ class ExperimentConfig(MPPIOptions):
         given.setdefault("preset", default_preset(controller))
         return MPPIOptions(**given).settings()
 
+    def settings(self) -> MPPISettings:
+        """``mppi_settings()`` (the options here are not filled from a preset: the inherited
+        ``settings`` would read the unfilled ones)."""
+        return self.mppi_settings()
+
     @model_validator(mode="after")
     def _one_model_source(self) -> ExperimentConfig:
         if self.model is not None and self.loop is not None:
