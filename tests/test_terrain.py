@@ -112,15 +112,6 @@ def test_bad_terrain_tables_are_refused_in_one_line(table: str, message: str, tm
     assert not (tmp_path / "bad.png").exists()
 
 
-def test_the_gnn_refuses_terrain_it_does_not_model(tmp_path: Path):
-    result = run_cli(
-        "navigate", "--course", "rough", "--controller", "hybrid", "--out", str(tmp_path / "run")
-    )
-    assert result.returncode == 2 and "Traceback" not in result.stderr
-    assert "has terrain, which the GNN does not model yet" in result.stderr
-    assert not (tmp_path / "run").exists()
-
-
 def test_point_distances_match_brute_force(rough):
     _, field, terrain = rough
     rng = np.random.default_rng(1)

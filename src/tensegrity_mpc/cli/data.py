@@ -71,6 +71,13 @@ def collect(
     ] = 1,
     ray_address: RayAddressOption = None,
     retries: RetriesOption = 2,
+    evaluation: Annotated[
+        bool,
+        typer.Option(
+            help="Evaluation data (held-out errors of `evaluate`): courses kept out of "
+            "training are allowed; `train` refuses such episodes."
+        ),
+    ] = False,
 ) -> None:
     """Collect a trajectory dataset; restarting the same command resumes it."""
     from tensegrity_mpc.data.collect import collect as run_collection
@@ -109,7 +116,7 @@ def collect(
     from tensegrity_mpc.experiments.loop import navigation_runners
 
     runners = navigation_runners()
-    validate_settings(settings, out, runners)
+    validate_settings(settings, out, runners, training=not evaluation)
     with progress_bar(
         "collecting episodes",
         episodes,
@@ -128,6 +135,7 @@ def collect(
             progress=report,
             runners=runners,
             parallel=parallel_settings(workers, ray_address, retries),
+            training=not evaluation,
         )
     hours = sum(entry.sim_time for entry in manifest.episodes) / 3600.0
     size = sum(entry.bytes for entry in manifest.episodes)

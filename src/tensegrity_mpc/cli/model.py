@@ -26,7 +26,11 @@ def train(
     out: Annotated[Path, typer.Option(help="Run folder: best.pt, latest.pt, history.json.")],
     config: Annotated[Path | None, typer.Option(help="Training config TOML.")] = None,
     variant: Annotated[
-        str | None, typer.Option(help="flat_ground, edges_only, distances_only or full.")
+        str | None,
+        typer.Option(
+            help="flat_ground, edges_only, distances_only, full, or planar_only (full "
+            "without heightfield contact: the rough-terrain baseline)."
+        ),
     ] = None,
     steps: Annotated[int | None, typer.Option(help="Override the config's steps.", min=1)] = None,
     seed: Annotated[

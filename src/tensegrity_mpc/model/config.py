@@ -6,6 +6,8 @@ from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from tensegrity_mpc.courses import Course
+from tensegrity_mpc.model.environment import EnvironmentTensors, environment_tensors
 from tensegrity_mpc.model.graph import GraphSettings
 from tensegrity_mpc.validation import Seed, parse_toml, require_file, validate
 
@@ -26,7 +28,16 @@ class ModelConfig(_Strict):
     nearest_surfaces: int = Field(3, ge=1, description="k smallest distances per node")
     contact_edges: bool = True
     distance_features: bool = True
-    flat_ground_only: bool = Field(False, description="see only the plane z = 0 (baseline)")
+    flat_ground_only: bool = Field(False, description="see only the ground, no boxes (baseline)")
+    terrain_contact: bool = Field(
+        True,
+        description="ground contact against a course's heightfield; false: the plane z = 0 "
+        "everywhere (the planar-only baseline of rough terrain)",
+    )
+
+    def environment(self, course: Course | None, surfaces: int | None = None) -> EnvironmentTensors:
+        """The surfaces this model sees of ``course`` (``model.environment``)."""
+        return environment_tensors(course, self.flat_ground_only, surfaces, self.terrain_contact)
 
     def graph_settings(self) -> GraphSettings:
         return GraphSettings(
@@ -41,17 +52,41 @@ class ModelConfig(_Strict):
         )
 
 
-#: The paper's four variants: (a) the flat-ground baseline of the earlier GNN, (b)
-#: contact edges only, (c) distance-to-contact node features only, (d) both.
+#: The paper's four variants: (a) the flat-ground baseline of the earlier GNN (the plane
+#: z = 0 only, even on terrain), (b) contact edges only, (c) distance-to-contact node
+#: features only, (d) both; and (e) the rough-terrain baseline: (d) with planar-only
+#: contact (boxes and the plane z = 0, never the heightfield).
 VARIANTS: dict[str, dict[str, bool]] = {
-    "flat_ground": {"contact_edges": True, "distance_features": True, "flat_ground_only": True},
-    "edges_only": {"contact_edges": True, "distance_features": False, "flat_ground_only": False},
+    "flat_ground": {
+        "contact_edges": True,
+        "distance_features": True,
+        "flat_ground_only": True,
+        "terrain_contact": False,
+    },
+    "edges_only": {
+        "contact_edges": True,
+        "distance_features": False,
+        "flat_ground_only": False,
+        "terrain_contact": True,
+    },
     "distances_only": {
         "contact_edges": False,
         "distance_features": True,
         "flat_ground_only": False,
+        "terrain_contact": True,
     },
-    "full": {"contact_edges": True, "distance_features": True, "flat_ground_only": False},
+    "full": {
+        "contact_edges": True,
+        "distance_features": True,
+        "flat_ground_only": False,
+        "terrain_contact": True,
+    },
+    "planar_only": {
+        "contact_edges": True,
+        "distance_features": True,
+        "flat_ground_only": False,
+        "terrain_contact": False,
+    },
 }
 
 

@@ -17,7 +17,7 @@ from torch import nn
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.interfaces import ObservationHistory, Prediction
 from tensegrity_mpc.model.config import ModelConfig
-from tensegrity_mpc.model.environment import EnvironmentTensors, environment_tensors
+from tensegrity_mpc.model.environment import EnvironmentTensors
 from tensegrity_mpc.model.graph import (
     Graph,
     LiveGraph,
@@ -299,7 +299,7 @@ class GNNDynamics:
         self.model = model.to(self.device)
         self.command_history = model.config.command_history
         self.control_period = model.dt
-        environment = environment_tensors(course, model.config.flat_ground_only)
+        environment = model.config.environment(course)
         self.environment = environment.to(self.device, torch.float32).expand(samples)
         self.samples = samples
 

@@ -2,7 +2,8 @@
 
 Nodes: 9 robot nodes (per rod ``i``: ``3i`` left end cap, ``3i+1`` centre, ``3i+2`` right
 end cap; positions from the end caps because rods are rigid), then ``E`` environment
-nodes (the ground plane and the course's boxes). Edges, all of fixed count:
+nodes (the ground and the course's boxes; the ground is the plane z = 0 or, on terrain,
+the heightfield's tangent plane under each node). Edges, all of fixed count:
 
 - body: within each rod, (left, centre), (centre, right), (left, right), both ways (18);
 - cable: the 6 actuated cables and 3 tendons, both ways (18);
@@ -20,7 +21,7 @@ from dataclasses import dataclass
 
 import torch
 
-from tensegrity_mpc.model import contact
+from tensegrity_mpc.model import contact, terrain_contact
 from tensegrity_mpc.model.environment import KINDS, EnvironmentTensors
 from tensegrity_mpc.robot import ACTUATED_CABLE_END_CAPS, PASSIVE_TENDON_END_CAPS
 
@@ -117,9 +118,12 @@ def _plane_or_box_sphere(
     """Spheres ``[B, N, 3]`` against every surface: ``[B, N, E]``."""
     centers = points.unsqueeze(2)
     radius_tensor = torch.full(centers.shape[:-1], radius, dtype=points.dtype, device=points.device)
-    up = torch.zeros_like(centers)
-    up[..., 2] = 1.0
-    plane = contact.sphere_plane(centers, radius_tensor, up, torch.zeros_like(radius_tensor))
+    if environment.terrain is None:
+        up = torch.zeros_like(centers)
+        up[..., 2] = 1.0
+        plane = contact.sphere_plane(centers, radius_tensor, up, torch.zeros_like(radius_tensor))
+    else:
+        plane = terrain_contact.sphere_terrain(centers, radius_tensor, environment.terrain)
     box = contact.sphere_box(
         centers,
         radius_tensor,
@@ -137,9 +141,15 @@ def _plane_or_box_capsule(
     a0, a1 = left.unsqueeze(2), right.unsqueeze(2)
     shape = torch.broadcast_shapes(a0.shape[:-1], environment.kinds.unsqueeze(1).shape)
     radius_tensor = torch.full(shape, radius, dtype=left.dtype, device=left.device)
-    up = torch.zeros(*shape, 3, dtype=left.dtype, device=left.device)
-    up[..., 2] = 1.0
-    plane = contact.capsule_plane(a0, a1, radius_tensor, up, torch.zeros_like(radius_tensor))
+    if environment.terrain is None:
+        up = torch.zeros(*shape, 3, dtype=left.dtype, device=left.device)
+        up[..., 2] = 1.0
+        plane = contact.capsule_plane(a0, a1, radius_tensor, up, torch.zeros_like(radius_tensor))
+    else:
+        ground = terrain_contact.capsule_terrain(
+            a0, a1, radius_tensor[..., :1], environment.terrain
+        )  # [B, 3, 1]: one ground, broadcast over the surfaces
+        plane = contact.Contact(*(value.expand(*shape, *value.shape[3:]) for value in ground))
     box = contact.capsule_box(
         a0,
         a1,
@@ -409,6 +419,7 @@ class Surfaces:
     box_rotations: torch.Tensor  # [1, 1, Eb, 3, 3]
     box_half_sizes: torch.Tensor  # [1, 1, Eb, 3] m
     live_surfaces: torch.Tensor  # [B, 1, E] bool: real surfaces (not padding)
+    terrain: terrain_contact.TerrainTensors | None = None  # the ground, where not z = 0
 
     @classmethod
     def prepare(cls, environment: EnvironmentTensors) -> Surfaces | None:
@@ -429,6 +440,7 @@ class Surfaces:
             box_rotations=environment.rotations[first][:, box_rows].unsqueeze(1),
             box_half_sizes=environment.half_sizes[first][:, box_rows].unsqueeze(1),
             live_surfaces=environment.mask.unsqueeze(1),
+            terrain=environment.terrain,
         )
 
 
@@ -470,7 +482,22 @@ def _surface_contacts(
     normal = torch.empty(batch, 9, count, 3, dtype=dtype, device=device)
     caps, centres = list(END_CAP_NODES), list(CENTRE_NODES)
     left, right = state.end_caps[:, 0::2], state.end_caps[:, 1::2]
-    if len(surfaces.plane_rows):
+    if len(surfaces.plane_rows) and surfaces.terrain is not None:
+        # The heightfield: each end cap as a sphere, each rod as a capsule.
+        rows = surfaces.plane_rows
+        cap_radius = state.end_caps.new_full((batch, 6), end_cap_radius)
+        rod_radii = state.end_caps.new_full((batch, 3), rod_radius)
+        cap = terrain_contact.sphere_terrain(state.end_caps, cap_radius, surfaces.terrain)
+        rod = terrain_contact.capsule_terrain(left, right, rod_radii, surfaces.terrain)
+        for nodes, found in ((caps, cap), (centres, rod)):
+            count_rows = len(rows)
+            distance[:, nodes] = distance[:, nodes].index_copy(
+                -1, rows, found.distance.unsqueeze(-1).expand(-1, -1, count_rows)
+            )
+            normal[:, nodes] = normal[:, nodes].index_copy(
+                -2, rows, found.normal.unsqueeze(-2).expand(-1, -1, count_rows, -1)
+            )
+    elif len(surfaces.plane_rows):
         # The plane z = 0 with normal +z: the height of the centre minus the radius.
         rows = surfaces.plane_rows
         cap_height = state.end_caps[..., 2:3] - end_cap_radius  # [B, 6, 1]

@@ -16,7 +16,6 @@ import torch
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.interfaces import Observation
 from tensegrity_mpc.model.dynamics import GNNModel, state_from_history
-from tensegrity_mpc.model.environment import environment_tensors
 from tensegrity_mpc.model.graph import RobotState
 from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 
@@ -39,11 +38,7 @@ class GNNStepDynamics:
             model.config.command_history,
             model.dt,
         )
-        self.environment = (
-            environment_tensors(course, model.config.flat_ground_only)
-            .to("cpu", torch.float32)
-            .expand(1)
-        )
+        self.environment = model.config.environment(course).to("cpu", torch.float32).expand(1)
         self.time = 0.0
         self._observation = second
 

@@ -29,13 +29,39 @@ CAPSULE_SAMPLES = 17  # points along a capsule's axis: 2 cm apart on a 0.33 m ro
 
 
 class TerrainTensors:
-    """A heightfield as tensors: ``heights [R, C]`` (m), ``origin`` ``[2]`` (m),
-    ``resolution`` (m)."""
+    """A heightfield as tensors, alone or batched.
 
-    def __init__(self, heights: torch.Tensor, origin: torch.Tensor, resolution: float) -> None:
-        if heights.ndim != 2 or min(heights.shape) < 2:
-            raise ValueError("heights must be [R, C] with R, C >= 2")
-        self.heights, self.origin, self.resolution = heights, origin, float(resolution)
+    Alone: ``heights [R, C]`` (m), ``origin [2]`` (m), ``resolution`` (m), shared by every
+    query. Batched (a training batch mixes courses): ``heights [B, R, C]`` padded to one
+    grid, ``origin [B, 2]``, ``resolution [B]``, ``sizes [B, 2]`` the real (rows, columns)
+    of each sample's grid (padding is never read), and queries ``[B, ..., 3]`` whose first
+    dimension is the sample. ``rotation`` ``[B, 3, 3]`` (or ``[3, 3]``), world from the
+    terrain's frame, is the turn about z of the training augmentation: the heights cannot
+    turn, so queries are turned back into the terrain's frame instead and the normals and
+    surface points out again.
+    """
+
+    def __init__(
+        self,
+        heights: torch.Tensor,
+        origin: torch.Tensor,
+        resolution: float | torch.Tensor,
+        sizes: torch.Tensor | None = None,
+        rotation: torch.Tensor | None = None,
+    ) -> None:
+        if heights.ndim not in (2, 3) or min(heights.shape[-2:]) < 2:
+            raise ValueError("heights must be [R, C] or [B, R, C] with R, C >= 2")
+        if sizes is None:
+            rows, columns = heights.shape[-2:]
+            sizes = torch.tensor([rows, columns], device=heights.device)
+            if heights.ndim == 3:
+                sizes = sizes.expand(heights.shape[0], 2)
+        self.heights, self.origin, self.sizes, self.rotation = heights, origin, sizes, rotation
+        self.resolution = resolution if isinstance(resolution, torch.Tensor) else float(resolution)
+
+    @property
+    def batched(self) -> bool:
+        return self.heights.ndim == 3
 
     @classmethod
     def from_heightfield(cls, field, dtype=torch.float32, device="cpu") -> TerrainTensors:
@@ -46,29 +72,125 @@ class TerrainTensors:
             field.resolution,
         )
 
+    @classmethod
+    def level(cls, dtype=torch.float32, device="cpu") -> TerrainTensors:
+        """The plane z = 0 as a 2 x 2 grid (a level course's row in a mixed batch): the
+        plane's distances and normals, the end caps' to the bit, the rods' within float
+        rounding (the capsule's axis point comes from a search)."""
+        heights = torch.zeros(2, 2, dtype=dtype, device=device)
+        return cls(heights, torch.zeros(2, dtype=dtype, device=device), 1.0)
+
+    def to(self, device: torch.device | str, dtype: torch.dtype) -> TerrainTensors:
+        resolution = self.resolution
+        if isinstance(resolution, torch.Tensor):
+            resolution = resolution.to(device, dtype)
+        return TerrainTensors(
+            self.heights.to(device, dtype),
+            self.origin.to(device, dtype),
+            resolution,
+            self.sizes.to(device),
+            None if self.rotation is None else self.rotation.to(device, dtype),
+        )
+
+    def batch(self, size: int) -> TerrainTensors:
+        """This terrain for ``size`` samples (a view when alone; itself when batched)."""
+        if self.batched:
+            return self
+        resolution = torch.full((size,), self.resolution, dtype=self.heights.dtype)
+        return TerrainTensors(
+            self.heights.expand(size, -1, -1),
+            self.origin.expand(size, 2),
+            resolution.to(self.heights.device),
+            self.sizes.expand(size, 2),
+            None if self.rotation is None else self.rotation.expand(size, 3, 3),
+        )
+
+    def rotated_about_z(self, rotation: torch.Tensor) -> TerrainTensors:
+        """Turned by ``rotation`` ``[B, 3, 3]`` about z (batched from then on)."""
+        terrain = self.batch(rotation.shape[0])
+        rotation = rotation.to(self.heights.device, self.heights.dtype)
+        turned = rotation if terrain.rotation is None else rotation @ terrain.rotation
+        return TerrainTensors(
+            terrain.heights, terrain.origin, terrain.resolution, terrain.sizes, turned
+        )
+
+    @staticmethod
+    def _per_sample(values: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+        """Per-sample ``values [B, *tail]`` shaped ``[B, 1, ..., 1, *tail]`` to broadcast
+        over queries whose shape, less components, is ``points [B, ...]``."""
+        ones = (1,) * (points.ndim - 1)
+        return values.reshape(values.shape[:1] + ones + values.shape[1:])
+
     def surface(self, xy: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Height ``[...]`` (m) and gradient ``[..., 2]`` (dh/dx, dh/dy) at plane points
-        ``xy [..., 2]`` (m); beyond the samples the edge cells are extended."""
-        rows, columns = self.heights.shape
-        grid = (xy - self.origin) / self.resolution
+        ``xy [..., 2]`` (m) of the terrain's frame; beyond the samples the edge cells are
+        extended."""
+        if self.batched:
+            origin = self._per_sample(self.origin, xy[..., 0])
+            resolution = self._per_sample(self.resolution, xy[..., 0])
+            last_column = self._per_sample(self.sizes[:, 1] - 2, xy[..., 0])
+            last_row = self._per_sample(self.sizes[:, 0] - 2, xy[..., 0])
+        else:
+            origin, resolution = self.origin, self.resolution
+            last_column, last_row = self.heights.shape[1] - 2, self.heights.shape[0] - 2
+        grid = (xy - origin) / (
+            resolution.unsqueeze(-1) if isinstance(resolution, torch.Tensor) else resolution
+        )
+        detached = grid.detach().floor().clamp(min=0)
         cell = torch.stack(
             [
-                grid[..., 0].detach().floor().clamp(0, columns - 2),
-                grid[..., 1].detach().floor().clamp(0, rows - 2),
+                torch.minimum(detached[..., 0], torch.as_tensor(last_column).to(grid)),
+                torch.minimum(detached[..., 1], torch.as_tensor(last_row).to(grid)),
             ],
             dim=-1,
         )
         fraction = grid - cell  # differentiable in xy; the cell index is not (piecewise)
         c0, r0 = cell[..., 0].long(), cell[..., 1].long()
-        h00 = self.heights[r0, c0]
-        h01 = self.heights[r0, c0 + 1]
-        h10 = self.heights[r0 + 1, c0]
-        h11 = self.heights[r0 + 1, c0 + 1]
+        h00, h01, h10, h11 = self._corners(r0, c0)
         u, v = fraction[..., 0], fraction[..., 1]
         height = h00 * (1 - u) * (1 - v) + h01 * u * (1 - v) + h10 * (1 - u) * v + h11 * u * v
         dh_du = (h01 - h00) * (1 - v) + (h11 - h10) * v
         dh_dv = (h10 - h00) * (1 - u) + (h11 - h01) * u
-        return height, torch.stack([dh_du, dh_dv], dim=-1) / self.resolution
+        gradient = torch.stack([dh_du, dh_dv], dim=-1)
+        if isinstance(resolution, torch.Tensor):
+            return height, gradient / resolution.unsqueeze(-1)
+        return height, gradient / resolution
+
+    def _corners(self, r0: torch.Tensor, c0: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """The heights at the four corners of cells ``(r0, c0)``."""
+        if not self.batched:
+            heights = self.heights
+            return (
+                heights[r0, c0],
+                heights[r0, c0 + 1],
+                heights[r0 + 1, c0],
+                heights[r0 + 1, c0 + 1],
+            )
+        batch, _, columns = self.heights.shape
+        flat = self.heights.reshape(batch, -1)
+        index = (r0 * columns + c0).reshape(batch, -1)
+        return tuple(
+            flat.gather(1, index + offset).reshape(r0.shape)
+            for offset in (0, 1, columns, columns + 1)
+        )
+
+    def to_terrain_frame(self, points: torch.Tensor) -> torch.Tensor:
+        """World points ``[B, ..., 3]`` in the terrain's frame (turned back)."""
+        if self.rotation is None:
+            return points
+        rotation = self._rotation_for(points)
+        return (rotation.transpose(-1, -2) @ points.unsqueeze(-1)).squeeze(-1)
+
+    def to_world(self, vectors: torch.Tensor) -> torch.Tensor:
+        """Terrain-frame points or directions ``[B, ..., 3]`` in the world."""
+        if self.rotation is None:
+            return vectors
+        return (self._rotation_for(vectors) @ vectors.unsqueeze(-1)).squeeze(-1)
+
+    def _rotation_for(self, like: torch.Tensor) -> torch.Tensor:
+        if self.rotation.ndim == 2:
+            return self.rotation
+        return self._per_sample(self.rotation, like[..., 0])
 
 
 def _normal(gradient: torch.Tensor) -> torch.Tensor:
@@ -79,6 +201,8 @@ def _normal(gradient: torch.Tensor) -> torch.Tensor:
 
 def point_terrain(point: torch.Tensor, terrain: TerrainTensors) -> Contact:
     """A point ``[..., 3]`` against the terrain (see the module docstring)."""
+    world_point = point
+    point = terrain.to_terrain_frame(point)
     xy = point[..., :2]
     for _ in range(PROJECTIONS):
         height, gradient = terrain.surface(xy)
@@ -90,7 +214,7 @@ def point_terrain(point: torch.Tensor, terrain: TerrainTensors) -> Contact:
     normal = _normal(gradient)
     surface = torch.cat([xy, height.unsqueeze(-1)], dim=-1)
     distance = ((point - surface) * normal).sum(-1)
-    return Contact(distance, normal, point, surface)
+    return Contact(distance, terrain.to_world(normal), world_point, terrain.to_world(surface))
 
 
 def sphere_terrain(center: torch.Tensor, radius: torch.Tensor, terrain: TerrainTensors) -> Contact:

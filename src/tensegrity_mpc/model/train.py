@@ -34,7 +34,6 @@ from tensegrity_mpc.model.config import TrainConfig
 from tensegrity_mpc.model.dynamics import GNNModel, state_from_history
 from tensegrity_mpc.model.environment import (
     EnvironmentTensors,
-    environment_tensors,
     stack_environments,
 )
 from tensegrity_mpc.model.graph import RobotState
@@ -54,6 +53,17 @@ class Batch:
     future_rest_lengths: torch.Tensor  # [B, T, 6]
     environment: EnvironmentTensors
     episodes: list[str]
+
+
+def refuse_held_out_courses(dataset: TrajectoryDataset) -> None:
+    """Episodes on a course kept out of training (``collect --evaluation`` data) must not
+    be trained on: their held-out errors would mean nothing."""
+    for episode in dataset.episodes:
+        if not episode.course.get("training", True):
+            raise UserError(
+                f"episode {episode.name} is on course {episode.course_name}, which is kept "
+                "out of training (evaluation data); leave its dataset out"
+            )
 
 
 def _rotation_matrices(angles: np.ndarray) -> np.ndarray:
@@ -84,10 +94,8 @@ class WindowSampler:
         self.history = max(2, config.model.command_history)
         self._indices: dict[int, np.ndarray] = {}
         self.environments = {
-            i: environment_tensors(
-                Course.model_validate(dataset.episodes[i].course),
-                flat_ground_only=config.model.flat_ground_only,
-                surfaces=surfaces,
+            i: config.model.environment(
+                Course.model_validate(dataset.episodes[i].course), surfaces=surfaces
             ).to("cpu", torch.float32)
             for i in episode_ids
         }
@@ -258,6 +266,7 @@ def train(
         torch.set_num_threads(config.threads)
     params = RobotParameters()
     dataset = TrajectoryDataset(dataset_folders, skip_corrupt=skip_corrupt)
+    refuse_held_out_courses(dataset)
     training_ids, validation_ids = dataset.split(config.validation_fraction, config.seed)
     if not validation_ids:
         validation_ids = training_ids
