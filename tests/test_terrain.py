@@ -241,3 +241,86 @@ def test_the_cost_map_charges_slopes_by_the_measured_loss_of_progress():
     assert steep == pytest.approx(2 * level, rel=0.02), "half the progress, twice the cost"
     hill_map = CostMap.from_course(load_course("rough_hill"), 0.02)
     assert np.isfinite(hill_map.value_at(0.0, 0.0)) and not hill_map.blocked.any()
+
+
+def write_ramp_png(path: Path, rows: int = 21, columns: int = 41) -> np.ndarray:
+    """A 16-bit greyscale ramp, black at the left edge to white at the right, with a
+    bright top row (the image's +y edge); its pixels in [0, 1]."""
+    import imageio.v3 as iio
+
+    pixels = np.tile(np.linspace(0.0, 1.0, columns), (rows, 1))
+    pixels[0] = 1.0
+    iio.imwrite(path, np.round(pixels * 65535).astype(np.uint16))
+    return pixels
+
+
+PNG_COURSE = (
+    'name = "from_png"\ntime_limit = 10.0\nbounds = [0.0, 4.0, -1.0, 1.0]\n'
+    "[start]\nx = 0.5\ny = 0.0\nheading = 0.0\n[goal]\nx = 3.5\ny = 0.0\nradius = 0.3\n"
+    "[terrain]\n{table}\n"
+)
+
+
+def test_a_png_terrain_loads_beside_its_course_and_keeps_its_ground(tmp_path: Path, monkeypatch):
+    folder = tmp_path / "courses"
+    folder.mkdir()
+    write_ramp_png(folder / "ramp.png")
+    course_file = folder / "png.toml"
+    course_file.write_text(
+        PNG_COURSE.format(table='image = "ramp.png"\nsize = [4.0, 2.0]\nheight_scale = 0.1')
+    )
+    monkeypatch.chdir(tmp_path)  # the image is found beside the course, not in the cwd
+    course = load_course(course_file)
+    assert Path(course.terrain.image).is_absolute() and course.terrain.image_sha256
+    # Black at x = 0, white (0.1 m) at x = 4, linear between; the top row (y = 1) white.
+    heights = course.ground_height(np.array([0.0, 1.0, 2.0, 4.0, 6.0]), np.zeros(5))
+    assert heights == pytest.approx([0.0, 0.025, 0.05, 0.1, 0.1], abs=1e-4)
+    assert course.ground_height(0.0, 1.0) == pytest.approx(0.1, abs=1e-4)
+    # A course stored in a dataset or result.json comes back with the same ground.
+    again = type(course).model_validate(course.model_dump(mode="json"))
+    assert np.array_equal(again.heightfield().heights, course.heightfield().heights)
+    sim = TensegritySim(course, seed=0)
+    start = sim.reset()
+    for _ in range(100):
+        observation = sim.step(np.zeros(6))
+    assert np.isfinite(observation.end_caps).all()
+    # Resting on the ramp: the lowest end cap is on the image's ground, not at z = 0.
+    lowest = start.end_caps[start.end_caps[:, 2].argmin()]
+    assert lowest[2] > course.ground_height(lowest[0], lowest[1]) > 0.005
+    result = run_cli("courses", "show", str(course_file), "--out", str(tmp_path / "png.png"))
+    assert result.returncode == 0, result.stderr
+    assert "image ramp.png (4 x 2 m, white 10 cm)" in result.stdout
+    # The image edited afterwards: the stored course refuses to read another ground.
+    write_ramp_png(folder / "ramp.png", rows=5)
+    from tensegrity_mpc.courses.terrain import make_heightfield
+
+    make_heightfield.cache_clear()
+    with pytest.raises(Exception, match="changed since its course was loaded"):
+        again.heightfield()
+
+
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [
+        ('image = "missing.png"\nsize = [4.0, 2.0]\nheight_scale = 0.1', "does not exist"),
+        ('image = "colour.png"\nsize = [4.0, 2.0]\nheight_scale = 0.1', "not greyscale"),
+        ('image = "text.png"\nsize = [4.0, 2.0]\nheight_scale = 0.1', "not a readable PNG"),
+        ('image = "ramp.png"\nheight_scale = 0.1', "needs size"),
+        ('image = "ramp.png"\nsize = [0.0, 2.0]\nheight_scale = 0.1', "size"),
+        ("size = [4.0, 2.0]\namplitude = 0.05", "only go with an image"),
+        ("slope = 3.0", "amplitude is required"),
+    ],
+)
+def test_bad_png_terrain_is_refused_in_one_line(table: str, message: str, tmp_path: Path):
+    import imageio.v3 as iio
+
+    write_ramp_png(tmp_path / "ramp.png")
+    iio.imwrite(tmp_path / "colour.png", np.zeros((4, 4, 3), dtype=np.uint8))
+    (tmp_path / "text.png").write_text("not an image")
+    course_file = tmp_path / "bad.toml"
+    course_file.write_text(PNG_COURSE.format(table=table))
+    result = run_cli("courses", "show", str(course_file), "--out", str(tmp_path / "bad.png"))
+    assert result.returncode == 2, result.stdout
+    assert "Traceback" not in result.stderr
+    assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "bad.png").exists()

@@ -190,3 +190,18 @@ def test_hybrid_navigates_rough_terrain_with_the_gnn(tmp_path: Path):
     assert result.returncode == 0, result.stderr
     summary = json.loads((out / "result.json").read_text())
     assert summary["course"] == "rough"
+
+
+def test_evaluation_data_may_use_held_out_courses_and_is_never_trained_on(tmp_path: Path):
+    data = tmp_path / "heldout"
+    arguments = ["collect", "--courses", "rough", "--episodes", "1", "--duration", "0.5"]
+    refused = run_cli(*arguments, "--out", str(data))
+    assert refused.returncode == 2 and "kept out of training" in refused.stderr
+    assert not data.exists()
+    collected = run_cli(*arguments, "--evaluation", "--out", str(data))
+    assert collected.returncode == 0, collected.stderr
+    training = run_cli("train", str(data), "--steps", "1", "--out", str(tmp_path / "model"))
+    assert training.returncode == 2 and "Traceback" not in training.stderr
+    assert "kept out of training" in training.stderr
+    assert len(training.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "model" / "latest.pt").exists()

@@ -56,4 +56,9 @@ def load_course(name_or_path: str | Path, variant_seed: int = 0) -> Course:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as error:
         raise UserError(f"course file {path}: cannot read: {error}") from None
-    return parse_course(text, str(path))
+    course = parse_course(text, str(path))
+    if course.terrain is not None and course.terrain.image is not None:
+        # The image is found beside the course file, wherever the command runs.
+        terrain = course.terrain.with_image_at(path.resolve().parent)
+        course = course.model_copy(update={"terrain": terrain})
+    return course

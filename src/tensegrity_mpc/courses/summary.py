@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial import ConvexHull
@@ -140,8 +141,16 @@ def summarize_course(course: Course) -> CourseSummary:
 
 def _terrain_words(course: Course) -> str:
     spec, field = course.terrain, course.heightfield()
+    parts = []
+    if spec.image is not None:
+        parts.append(
+            f"image {Path(spec.image).name} ({spec.size[0]:g} x {spec.size[1]:g} m, white "
+            f"{100 * spec.height_scale:.0f} cm)"
+        )
+    if spec.amplitude > 0 or spec.image is None:
+        parts.append(f"{100 * spec.amplitude:.0f} cm bumps about {spec.feature_size:.2f} m wide")
     return (
-        f"{100 * spec.amplitude:.0f} cm bumps about {spec.feature_size:.2f} m wide, slope "
+        f"{', '.join(parts)}, slope "
         f"{spec.slope:g} degrees, heights {field.heights.min():.3f} to "
         f"{field.heights.max():.3f} m ({field.shape[0]} x {field.shape[1]} samples, "
         f"{spec.resolution:g} m apart)"
