@@ -1,6 +1,7 @@
 """How steep a slope the robot's roll primitives climb, in MuJoCo.
 
-Run: ``.venv/bin/python benchmarks/climbable_slope.py [--slopes 0 5 10 15 20] [--rolls 3]``.
+Run: ``.venv/bin/python benchmarks/climbable_slope.py [--slopes 0 5 10 15 20] [--rolls 3]
+[--headings 0 45 60]``.
 For each slope (a ``[terrain]`` with no bumps: a plane rising along +x) and each of the
 six resting faces, the robot starts with its heading up the slope and plays
 ``roll_forward`` and ``roll_backward`` ``--rolls`` times each, keeping after every roll
@@ -8,6 +9,12 @@ whichever of the two went further uphill (as a planner would). Prints, per slope
 median and worst uphill progress per roll over the faces (m) and the share of faces
 that gained at least 5 cm over the rolls: the slope beyond which the cost map should
 call the ground unclimbable.
+
+``--headings`` (degrees from straight uphill) starts the robot facing across the slope
+and measures progress along that heading instead, with its uphill share: whether a path
+slanting up a hill (a switchback) gains what a straight climb loses. ``--per-face``
+prints, instead, each face's rise per roll with ``roll_forward`` alone and with
+``roll_backward`` alone (no choosing): which way of slanting up works from which face.
 """
 
 from __future__ import annotations
@@ -24,59 +31,101 @@ from tensegrity_mpc.sim import TensegritySim
 PROGRESS = 0.05  # m over the rolls that counts as climbing
 
 
-def hill(slope: float) -> Course:
+def hill(slope: float, heading: float = 0.0) -> Course:
+    """A bump-free plane rising ``slope`` degrees along +x; the robot faces ``heading``
+    (rad from +x)."""
     return Course.model_validate(
         {
             "name": "hill",
             "time_limit": 600.0,
             "bounds": [-2.0, 4.0, -2.0, 2.0],
-            "start": {"x": 0.0, "y": 0.0, "heading": 0.0},
+            "start": {"x": 0.0, "y": 0.0, "heading": heading},
             "goal": {"x": 3.5, "y": 0.0, "radius": 0.3},
             "terrain": {"amplitude": 0.0, "slope": slope, "resolution": 0.05},
         }
     )
 
 
-def climb(course: Course, face: int, rolls: int, library) -> float:
-    """Uphill (+x) progress (m) of the CoM over ``rolls`` rolls from ``face``."""
+def climb(course: Course, face: int, rolls: int, library) -> tuple[float, float]:
+    """Progress (m) of the CoM along the start heading over ``rolls`` rolls from ``face``,
+    and its rise in x (uphill)."""
     sim = TensegritySim(course, seed=0, face=face)
     observation = sim.reset()
-    start = geometry.robot_center_of_mass(observation.end_caps)[0]
+    direction = np.array([np.cos(course.start.heading), np.sin(course.start.heading)])
+    start = geometry.robot_center_of_mass(observation.end_caps)[:2]
     for _ in range(rolls):
         saved = sim.physics_state()
-        best_state, best_x = None, -np.inf
+        best_state, best_progress = None, -np.inf
         for name in ("roll_forward", "roll_backward"):
             sim.set_physics_state(saved)
             execute(sim, name, library)
-            x = geometry.robot_center_of_mass(sim.observation().end_caps)[0]
-            if x > best_x:
-                best_state, best_x = sim.physics_state(), x
+            centre = geometry.robot_center_of_mass(sim.observation().end_caps)[:2]
+            progress = float((centre - start) @ direction)
+            if progress > best_progress:
+                best_state, best_progress = sim.physics_state(), progress
         sim.set_physics_state(best_state)
-    return float(geometry.robot_center_of_mass(sim.observation().end_caps)[0] - start)
+    moved = geometry.robot_center_of_mass(sim.observation().end_caps)[:2] - start
+    return float(moved @ direction), float(moved[0])
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--slopes", type=float, nargs="+", default=[0, 2, 4, 5, 6, 7, 8, 9, 10, 12])
     parser.add_argument("--rolls", type=int, default=3)
+    parser.add_argument(
+        "--headings", type=float, nargs="+", default=[0.0], help="degrees from uphill"
+    )
+    parser.add_argument(
+        "--per-face", action="store_true", help="each face and roll alone, no choosing"
+    )
     arguments = parser.parse_args()
     library = load_gait_library()
+    if arguments.per_face:
+        per_face(arguments, library)
+        return
     print(
         f"{arguments.rolls} rolls per face, the better of roll_forward and roll_backward each time"
     )
     print(
-        "| slope (deg) | median progress per roll (m) | worst face (m per roll) "
-        "| faces climbing >= 5 cm |"
+        "| slope (deg) | heading from uphill (deg) | median progress per roll (m) "
+        "| worst face (m per roll) | median rise per roll (m) | faces gaining >= 5 cm |"
     )
-    print("|---|---|---|---|")
+    print("|---|---|---|---|---|---|")
     for slope in arguments.slopes:
-        course = hill(slope)
-        progress = np.array([climb(course, face, arguments.rolls, library) for face in range(6)])
-        per_roll = progress / arguments.rolls
-        climbing = int((progress >= PROGRESS).sum())
-        print(
-            f"| {slope:g} | {np.median(per_roll):+.3f} | {per_roll.min():+.3f} | {climbing} of 6 |"
-        )
+        for heading in arguments.headings:
+            course = hill(slope, np.radians(heading))
+            results = np.array([climb(course, face, arguments.rolls, library) for face in range(6)])
+            per_roll = results[:, 0] / arguments.rolls
+            rise = results[:, 1] / arguments.rolls
+            gaining = int((results[:, 0] >= PROGRESS).sum())
+            print(
+                f"| {slope:g} | {heading:g} | {np.median(per_roll):+.3f} | {per_roll.min():+.3f} "
+                f"| {np.median(rise):+.3f} | {gaining} of 6 |"
+            )
+
+
+def per_face(arguments, library) -> None:
+    """Rise (m in x) per roll of each face with each roll alone, for every slope and
+    heading."""
+    print(f"{arguments.rolls} rolls of one primitive; rise per roll (m), forward / backward")
+    headings = " | ".join(f"heading {heading:g} deg" for heading in arguments.headings)
+    print(f"| slope (deg) | face | {headings} |")
+    print("|---" * (2 + len(arguments.headings)) + "|")
+    for slope in arguments.slopes:
+        for face in range(6):
+            cells = []
+            for heading in arguments.headings:
+                course = hill(slope, np.radians(heading))
+                rises = []
+                for name in ("roll_forward", "roll_backward"):
+                    sim = TensegritySim(course, seed=0, face=face)
+                    start = geometry.robot_center_of_mass(sim.reset().end_caps)[0]
+                    for _ in range(arguments.rolls):
+                        execute(sim, name, library)
+                    end = geometry.robot_center_of_mass(sim.observation().end_caps)[0]
+                    rises.append((end - start) / arguments.rolls)
+                cells.append(f"{rises[0]:+.3f} / {rises[1]:+.3f}")
+            print(f"| {slope:g} | {face} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,10 @@ two cost orderings (Spearman). A model that is "the limit" shows as an oracle th
 progress where the GNN predicts none.
 
     .venv/bin/python benchmarks/planning_agreement.py --course low_clearance --until 40
+
+``--proposals`` adds the primitives' own patterns (``control.proposals``, from the
+robot's present face) to the plans and prints each one's progress by every model: does
+the model see what a roll gains where MuJoCo says it gains?
 """
 
 from __future__ import annotations
@@ -52,6 +56,9 @@ def main() -> None:
     parser.add_argument("--horizon", type=float, default=2.0, help="s")
     parser.add_argument("--preset", default="tuned")
     parser.add_argument(
+        "--proposals", action="store_true", help="add the primitives' patterns to the plans"
+    )
+    parser.add_argument(
         "--model",
         action="append",
         default=[],
@@ -89,11 +96,21 @@ def main() -> None:
     knot = round(settings.knot / oracle.control_period)
     generator = torch.Generator().manual_seed(args.seed)
     knots = torch.randn(args.samples, steps // knot, 6, generator=generator).clamp(-1.0, 1.0)
+    labels = []
+    if args.proposals:
+        from tensegrity_mpc.control.proposals import PrimitiveProposals
+
+        proposals = PrimitiveProposals(steps // knot, knot, settings.knot)
+        patterns = torch.as_tensor(proposals.plans(observation), dtype=torch.float32)
+        knots = torch.cat([knots, patterns])
+        labels = [
+            f"{name} from phase {phase}" for name, phase in proposal_names(proposals, observation)
+        ]
     controls = knots.repeat_interleave(knot, dim=1)
     predictions = {}
     for name, path in models.items():
         model, _ = load_model(Path(path))
-        gnn = GNNDynamics(model, course, args.samples)
+        gnn = GNNDynamics(model, course, len(controls))
         with torch.inference_mode():
             predictions[name] = gnn.rollout(gnn.belief(history), controls)
     predictions["MuJoCo"] = oracle.rollout(oracle.belief(None), controls)
@@ -135,6 +152,25 @@ def main() -> None:
     )
     for label, measure in table:
         print(f"{label:40s}" + "".join(f"{measure(rows[name]):12.3f}" for name in names))
+    if labels:
+        print("progress (m) of the primitives' patterns:")
+        for index, label in enumerate(labels, start=args.samples):
+            print(
+                f"{label:40s}" + "".join(f"{rows[name]['progress'][index]:12.3f}" for name in names)
+            )
+
+
+def proposal_names(proposals, observation) -> list[tuple[str, int]]:
+    """(primitive, start phase) of each of ``proposals.plans(observation)``, in order."""
+    from tensegrity_mpc.primitives.runner import gait_phases
+
+    names = []
+    for name in proposals.names:
+        _, _, phases = gait_phases(
+            name, observation.end_caps, proposals.library, proposals.params, proposals._faces
+        )
+        names += [(name, phase) for phase in range(len(phases) - 1)]
+    return names
 
 
 def mppi_history(controller) -> ObservationHistory:

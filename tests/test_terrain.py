@@ -3,6 +3,7 @@ differentiable contact against it (against brute force and against MuJoCo's own)
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import mujoco
@@ -11,7 +12,7 @@ import pytest
 import torch
 from conftest import run_cli
 
-from tensegrity_mpc.courses import load_course
+from tensegrity_mpc.courses import Course, load_course
 from tensegrity_mpc.courses.terrain import TerrainSpec, make_heightfield
 from tensegrity_mpc.model.terrain_contact import (
     TerrainTensors,
@@ -324,3 +325,60 @@ def test_bad_png_terrain_is_refused_in_one_line(table: str, message: str, tmp_pa
     assert "Traceback" not in result.stderr
     assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "bad.png").exists()
+
+
+def hill_course(slope: float) -> Course:
+    return Course.model_validate(
+        {
+            "name": "hill",
+            "time_limit": 60.0,
+            "bounds": [-0.5, 4.5, -1.0, 1.0],
+            "start": {"x": 0.0, "y": 0.0, "heading": 0.0},
+            "goal": {"x": 4.0, "y": 0.0, "radius": 0.3},
+            "terrain": {"amplitude": 0.0, "slope": slope, "resolution": 0.05},
+        }
+    )
+
+
+def test_switchbacks_slant_up_steep_hills_and_turn_before_the_bounds():
+    from tensegrity_mpc.control.costmap import SWITCHBACK_ANGLE, SWITCHBACK_TOLERANCE, CostMap
+
+    uphill = np.array([1.0, 0.0])
+    steep = CostMap.from_course(hill_course(7.0), 0.05)
+    heading = np.array([np.cos(0.4), np.sin(0.4)])  # rolling up and to the left
+    direction, tolerance = steep.switchback_direction(np.array([1.0, 0.0]), uphill, heading)
+    assert tolerance == pytest.approx(SWITCHBACK_TOLERANCE)
+    assert np.degrees(np.arctan2(direction[1], direction[0])) == pytest.approx(
+        np.degrees(SWITCHBACK_ANGLE)
+    ), "the side nearer the rolling axis: the leg goes on"
+    # Rolling backwards along the same axis is the same leg.
+    backwards, _ = steep.switchback_direction(np.array([1.0, 0.0]), uphill, -heading)
+    assert np.allclose(backwards, direction)
+    # At the left bound the slant to the left has no room: the other side.
+    turned, _ = steep.switchback_direction(np.array([1.0, 0.55]), uphill, heading)
+    assert turned[1] < 0 and turned[0] > 0
+    # Going down or across the hill: no slant.
+    downhill = np.array([-1.0, 0.0])
+    assert steep.switchback_direction(np.array([2.0, 0.0]), downhill, heading) == (downhill, None)
+    # A hill the robot climbs head-on, and level ground: the descent itself.
+    gentle = CostMap.from_course(hill_course(4.0), 0.05)
+    assert gentle.switchback_direction(np.array([1.0, 0.0]), uphill, heading) == (uphill, None)
+    level = CostMap.from_course(load_course("flat"), 0.05)
+    assert level.ground_gradient is None
+    assert level.switchback_direction(np.array([1.0, 0.0]), uphill, heading) == (uphill, None)
+
+
+def test_the_switchbacks_option_reaches_the_hybrid_and_its_record(tmp_path: Path):
+    out = tmp_path / "run"
+    result = run_cli(
+        "navigate", "--course", "rough_hill", "--controller", "hybrid", "--switchbacks",
+        "--time-limit", "1", "--no-video", "--out", str(out),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((out / "result.json").read_text())
+    assert summary["mppi_settings"]["switchbacks"] is True
+    config = tmp_path / "bad.toml"
+    config.write_text('courses = ["rough"]\ncontrollers = ["hybrid"]\nswitchbacks = "maybe"\n')
+    refused = run_cli("experiment", "--config", str(config), "--out", str(tmp_path / "grid"))
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert "switchbacks" in refused.stderr and len(refused.stderr.strip().splitlines()) == 1

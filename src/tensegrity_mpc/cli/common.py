@@ -135,6 +135,15 @@ PrimitiveProposalsOption = Annotated[
         show_default=False,
     ),
 ]
+SwitchbacksOption = Annotated[
+    bool | None,
+    typer.Option(
+        "--switchbacks/--no-switchbacks",
+        help="Hybrid: climb hills too steep to climb head-on slanting, turning at the "
+        "bounds. " + _both("switchbacks"),
+        show_default=False,
+    ),
+]
 
 
 def mppi_options(preset: str = DEFAULT_PRESET, **values: float | int | None) -> MPPIOptions:

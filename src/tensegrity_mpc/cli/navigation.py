@@ -20,6 +20,7 @@ from tensegrity_mpc.cli.common import (
     PrimitiveProposalsOption,
     SamplesOption,
     StallRecoveryOption,
+    SwitchbacksOption,
     check_output_folder,
     mppi_options_of,
     user_errors_as_one_line,
@@ -73,6 +74,7 @@ def navigate(
     footprint_radius: FootprintRadiusOption = None,
     noise_correlation: NoiseCorrelationOption = None,
     primitive_proposals: PrimitiveProposalsOption = None,
+    switchbacks: SwitchbacksOption = None,
     primitive_effects: Annotated[
         str,
         typer.Option(

@@ -16,6 +16,11 @@ footprint) weighs each step by how much slower the robot climbs it
 (``terrain_step_weight``): steep ground costs up to ``CLIMB_WEIGHT_MAX`` times level
 ground, never blocks (a blocked band across a hill would leave no finite value at the
 start, and MPPI nothing to descend).
+
+Hills steeper than the robot climbs head-on are climbed slanting
+(``CostMap.switchback_direction``, for the hybrid's turn decisions): measured, the roll
+primitives slide back on 6-7 degrees straight up from half their faces but gain from every
+face with the heading 15-60 degrees off the fall line.
 """
 
 from __future__ import annotations
@@ -57,6 +62,23 @@ CLIMB_LIMIT = 9.4
 #: The most a step on steep ground costs, in level-ground steps (reached 0.5 degrees short
 #: of ``CLIMB_LIMIT``).
 CLIMB_WEIGHT_MAX = 20.0
+#: Grade (degrees) along the descent direction above which the hybrid climbs slanting:
+#: every face climbs 5 degrees head-on, only half of them 6 (``benchmarks/
+#: climbable_slope.py``, heading 0).
+SWITCHBACK_GRADE = 5.0
+#: The slant (rad) off the descent direction of a switchback, and how far (rad) the
+#: heading may stray from it before a turn: headings 15-45 degrees off the fall line of a
+#: 6 or 7 degree hill gain 4-6 cm of height per roll from every face (the same benchmark
+#: with ``--headings``), straight up loses 5-7 cm.
+SWITCHBACK_ANGLE = math.radians(30.0)
+SWITCHBACK_TOLERANCE = math.radians(15.0)
+#: A switchback turns to its other side before its path comes within this of the course
+#: bounds (m): the robot is 0.33 m across, and leaving the bounds ends an episode.
+SWITCHBACK_MARGIN = 0.4
+SWITCHBACK_LOOKAHEAD = 0.3  # m along the slant that must stay inside the margin
+#: Smoothing (m) of the values whose descent a switchback slants from: about the robot's
+#: size, so bumps do not swing it (Algorithm 1's window descent turns in 45 degree steps).
+SWITCHBACK_SMOOTHING = 0.3
 
 
 def terrain_step_weight(slope_degrees: np.ndarray) -> np.ndarray:
@@ -67,9 +89,11 @@ def terrain_step_weight(slope_degrees: np.ndarray) -> np.ndarray:
     return np.minimum(1.0 / np.maximum(1.0 - slope / CLIMB_LIMIT, 1e-9), CLIMB_WEIGHT_MAX)
 
 
-def terrain_slopes(course: Course, xs: np.ndarray, ys: np.ndarray, footprint: float) -> np.ndarray:
-    """Slope (degrees) ``[ny, nx]`` of the course's terrain at the cells ``xs``, ``ys``
-    (m), the heights first smoothed by a Gaussian of ``footprint / 2`` m: the robot
+def terrain_gradient(
+    course: Course, xs: np.ndarray, ys: np.ndarray, footprint: float
+) -> np.ndarray:
+    """Gradient ``[ny, nx, 2]`` (dh/dx, dh/dy) of the course's terrain at the cells ``xs``,
+    ``ys`` (m), the heights first smoothed by a Gaussian of ``footprint / 2`` m: the robot
     spans its footprint and does not feel a bump smaller than itself as a slope."""
     from scipy.ndimage import gaussian_filter
 
@@ -78,7 +102,19 @@ def terrain_slopes(course: Course, xs: np.ndarray, ys: np.ndarray, footprint: fl
     spacing = float(xs[1] - xs[0]) if len(xs) > 1 else 1.0
     smooth = gaussian_filter(heights, sigma=max(footprint / 2.0 / spacing, 1e-9), mode="nearest")
     dh_dy, dh_dx = np.gradient(smooth, spacing)
-    return np.degrees(np.arctan(np.hypot(dh_dx, dh_dy)))
+    return np.stack([dh_dx, dh_dy], axis=-1)
+
+
+def terrain_slopes(course: Course, xs: np.ndarray, ys: np.ndarray, footprint: float) -> np.ndarray:
+    """Slope (degrees) ``[ny, nx]`` of the course's terrain at the cells ``xs``, ``ys``
+    (m), smoothed as ``terrain_gradient``."""
+    gradient = terrain_gradient(course, xs, ys, footprint)
+    return np.degrees(np.arctan(np.hypot(gradient[..., 0], gradient[..., 1])))
+
+
+def _rotated(vector: np.ndarray, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([c * vector[0] - s * vector[1], s * vector[0] + c * vector[1]])
 
 
 @dataclass
@@ -87,6 +123,8 @@ class CostMap:
     origin: tuple[float, float]  # (x, y) of the centre of cell [0, 0] (m)
     resolution: float  # m per cell
     blocked: np.ndarray  # [ny, nx] bool
+    #: [ny, nx, 2] smoothed terrain gradient (dh/dx, dh/dy), None on level ground
+    ground_gradient: np.ndarray | None = None
     _tables: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -118,12 +156,14 @@ class CostMap:
         for box in course.boxes:
             if box.kind == "wall" or (box.kind == "ceiling" and block_ceilings):
                 blocked |= _inside_inflated_footprint(points, box, footprint_radius).reshape(ny, nx)
-        climb_weight = np.ones((ny, nx))
+        climb_weight, gradient = np.ones((ny, nx)), None
         if course.terrain is not None:
-            climb_weight = terrain_step_weight(
-                terrain_slopes(course, xs, ys, max(footprint_radius, resolution))
-            )
-        cost_map = cls(np.full((ny, nx), np.inf), (float(xmin), float(ymin)), resolution, blocked)
+            gradient = terrain_gradient(course, xs, ys, max(footprint_radius, resolution))
+            slopes = np.degrees(np.arctan(np.hypot(gradient[..., 0], gradient[..., 1])))
+            climb_weight = terrain_step_weight(slopes)
+        cost_map = cls(
+            np.full((ny, nx), np.inf), (float(xmin), float(ymin)), resolution, blocked, gradient
+        )
         goal = cost_map.cell_of(course.goal.x, course.goal.y)
         if blocked[goal]:
             raise UserError(f"course {course.name}: the goal is blocked on the cost map")
@@ -283,6 +323,65 @@ class CostMap:
         offset = target - np.asarray(xy, dtype=float)[:2]
         length = float(np.linalg.norm(offset))
         return offset / length if length > 1e-12 else np.zeros(2)
+
+    def switchback_direction(
+        self, xy: np.ndarray, descent: np.ndarray, heading: np.ndarray
+    ) -> tuple[np.ndarray, float | None]:
+        """Where to roll on a hill, and how far (rad) the heading may stray from it
+        (``None``: the caller's own tolerance).
+
+        Where ``descent`` (unit, from ``descent_direction``) leads up a hill (within 60
+        degrees of the fall line, the terrain's gradient smoothed over
+        ``SWITCHBACK_SMOOTHING``) steeper than ``SWITCHBACK_GRADE``, the direction slants
+        ``SWITCHBACK_ANGLE`` to one side of the fall line (elsewhere ``descent``):
+        the side nearer the rolling axis ``heading`` (unit; the robot rolls either way), so a
+        leg continues, unless that slant would bring the robot within
+        ``SWITCHBACK_MARGIN`` of the bounds or onto a blocked cell within
+        ``SWITCHBACK_LOOKAHEAD``: then the other side (the switchback's turn).
+        """
+        if self.ground_gradient is None:
+            return descent, None
+        uphill = self._smoothed_gradient()[self.cell_of(float(xy[0]), float(xy[1]))]
+        steepness = float(np.linalg.norm(uphill))
+        # Only where the wavefront leads up the hill (within 60 degrees of the fall line)
+        # and the hill is steeper than the robot climbs head-on.
+        if steepness < 1e-9 or float(descent @ uphill) < 0.5 * steepness:
+            return descent, None
+        if math.degrees(math.atan(steepness)) <= SWITCHBACK_GRADE:
+            return descent, None
+        fall_line = uphill / steepness
+        sides = [_rotated(fall_line, SWITCHBACK_ANGLE), _rotated(fall_line, -SWITCHBACK_ANGLE)]
+        sides.sort(key=lambda side: -abs(float(side @ heading)))
+        for side in sides:
+            if self._room_along(np.asarray(xy, dtype=float)[:2], side):
+                return side, SWITCHBACK_TOLERANCE
+        return descent, None
+
+    def _smoothed_gradient(self) -> np.ndarray:
+        """``ground_gradient`` smoothed over ``SWITCHBACK_SMOOTHING`` m ``[ny, nx, 2]``."""
+        if "switchback" not in self._tables:
+            from scipy.ndimage import gaussian_filter
+
+            sigma = max(SWITCHBACK_SMOOTHING / self.resolution, 1e-6)
+            self._tables["switchback"] = np.stack(
+                [
+                    gaussian_filter(self.ground_gradient[..., k], sigma, mode="nearest")
+                    for k in range(2)
+                ],
+                axis=-1,
+            )
+        return self._tables["switchback"]
+
+    def _room_along(self, xy: np.ndarray, direction: np.ndarray) -> bool:
+        """Whether ``xy + SWITCHBACK_LOOKAHEAD * direction`` is free and at least
+        ``SWITCHBACK_MARGIN`` inside the grid (the course bounds)."""
+        ahead = xy + SWITCHBACK_LOOKAHEAD * direction
+        ny, nx = self.values.shape
+        low = np.array(self.origin) + SWITCHBACK_MARGIN
+        high = np.array(self.origin) + self.resolution * np.array([nx - 1, ny - 1])
+        high = high - SWITCHBACK_MARGIN
+        inside = bool((ahead >= low).all() and (ahead <= high).all())
+        return inside and np.isfinite(self.values[self.cell_of(float(ahead[0]), float(ahead[1]))])
 
 
 def _inside_inflated_footprint(points: np.ndarray, box, radius: float) -> np.ndarray:

@@ -39,7 +39,9 @@ def turn_choice(heading: np.ndarray, descent: np.ndarray, alpha: float) -> str:
 class HybridController(BaseController):
     """Hybrid MPPI (Algorithm 1): ``mppi`` when aligned with the cost descent within
     ``alpha`` (rad, over a neighbourhood of ``radius`` m), else a turning primitive run to
-    its end. Near the goal MPPI always decides."""
+    its end. Near the goal MPPI always decides. ``switchbacks``: on hills steeper than the
+    robot climbs head-on, the descent direction slants to one side
+    (``CostMap.switchback_direction``; not in the paper)."""
 
     name = "hybrid"
 
@@ -50,9 +52,10 @@ class HybridController(BaseController):
         course: Course,
         radius: float = 0.3,
         alpha: float = math.radians(45.0),
+        switchbacks: bool = False,
     ) -> None:
         self.mppi, self.cost_map, self.course = mppi, cost_map, course
-        self.radius, self.alpha = radius, alpha
+        self.radius, self.alpha, self.switchbacks = radius, alpha, switchbacks
         self.primitive: PrimitiveRunner | None = None
 
     def reset(self, observation: Observation) -> None:
@@ -75,11 +78,12 @@ class HybridController(BaseController):
         goal = np.array([self.course.goal.x, self.course.goal.y])
         near_goal = np.linalg.norm(com - goal) < self.radius + self.course.goal.radius
         descent = self.cost_map.descent_direction(com, self.radius)
-        choice = (
-            "mppi"
-            if near_goal
-            else turn_choice(geometry.heading_vector(observation.end_caps), descent, self.alpha)
-        )
+        heading = geometry.heading_vector(observation.end_caps)
+        alpha = self.alpha
+        if self.switchbacks:
+            descent, tolerance = self.cost_map.switchback_direction(com, descent, heading)
+            alpha = alpha if tolerance is None else tolerance
+        choice = "mppi" if near_goal else turn_choice(heading, descent, alpha)
         if choice == "mppi":
             return self.mppi.next_commands(observation)
         self.primitive = PrimitiveRunner(choice)

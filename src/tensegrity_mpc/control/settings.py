@@ -77,6 +77,9 @@ class MPPISettings:
     # The primitives' cable patterns among the candidates (control.proposals; not in the
     # paper): MPPI that can turn by itself.
     primitive_proposals: bool = False
+    # Hybrid only (not in the paper): climb hills too steep head-on slanting
+    # (control.costmap.CostMap.switchback_direction); no effect on level ground.
+    switchbacks: bool = False
     preset: str = "paper"  # the preset the user options started from (a record only)
 
     def __post_init__(self) -> None:
@@ -97,6 +100,7 @@ PRESETS: dict[str, dict[str, float | bool]] = {
         "footprint_radius": FOOTPRINT_RADIUS,
         "noise_correlation": 0.0,
         "primitive_proposals": False,
+        "switchbacks": False,
     },
 }
 # The tuned preset differs from the paper's only where a measurement says it should.
@@ -203,6 +207,10 @@ class MPPIOptions(BaseModel):
         False,
         description="the primitives' cable patterns among MPPI's candidates (false: the paper's)",
     )
+    switchbacks: bool = Field(
+        False,
+        description="hybrid: climb hills too steep head-on slanting (false: the paper's)",
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -231,6 +239,7 @@ class MPPIOptions(BaseModel):
             footprint_radius=self.footprint_radius,
             noise_correlation=self.noise_correlation,
             primitive_proposals=self.primitive_proposals,
+            switchbacks=self.switchbacks,
             preset=self.preset,
         )
 

@@ -116,7 +116,10 @@ def with_stall_recovery(controller: Controller, context: ControllerContext) -> C
 def hybrid_controller(context: ControllerContext) -> Controller:
     """Hybrid MPPI (Algorithm 1) over the GNN."""
     mppi = gnn_mppi(context)
-    return with_stall_recovery(HybridController(mppi, mppi.cost_map, context.course), context)
+    hybrid = HybridController(
+        mppi, mppi.cost_map, context.course, switchbacks=context.settings.switchbacks
+    )
+    return with_stall_recovery(hybrid, context)
 
 
 @register("mppi")

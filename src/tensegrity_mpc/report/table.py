@@ -132,6 +132,8 @@ def settings_label(result: dict) -> str:
     ]
     if settings.get("primitive_proposals", False):
         extras.append("primitive proposals")
+    if settings.get("switchbacks", False):
+        extras.append("switchbacks")
     return ", ".join([label, *extras])
 
 
