@@ -169,8 +169,10 @@ def test_batched_terrain_lookup_matches_each_grid_alone():
     together = sphere_terrain(centres, radius, batched)
     for index, terrain in enumerate(alone):
         single = sphere_terrain(centres[index], radius[index], terrain)
-        assert torch.equal(together.distance[index], single.distance)
-        assert torch.equal(together.normal[index], single.normal)
+        # The same surface (a lone grid reads a table of each cell's coefficients, a
+        # batch its corners): equal to float64 rounding.
+        assert torch.allclose(together.distance[index], single.distance, rtol=0, atol=1e-12)
+        assert torch.allclose(together.normal[index], single.normal, rtol=0, atol=1e-12)
 
 
 def test_hybrid_navigates_rough_terrain_with_the_gnn(tmp_path: Path):

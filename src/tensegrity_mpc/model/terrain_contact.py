@@ -26,6 +26,10 @@ from tensegrity_mpc.model.contact import Contact
 
 PROJECTIONS = 3  # closest-point refinements (measured: 2 already within 0.1 mm, see tests)
 CAPSULE_SAMPLES = 17  # points along a capsule's axis: 2 cm apart on a 0.33 m rod
+#: Refinements while searching a capsule's axis for its lowest point: ranking the samples
+#: needs less than the final distance (measured with benchmarks/terrain_contact_accuracy.py:
+#: the same capsule distances within 0.01 mm, the search 3 x cheaper).
+SEARCH_PROJECTIONS = 1
 
 
 class TerrainTensors:
@@ -58,6 +62,15 @@ class TerrainTensors:
                 sizes = sizes.expand(heights.shape[0], 2)
         self.heights, self.origin, self.sizes, self.rotation = heights, origin, sizes, rotation
         self.resolution = resolution if isinstance(resolution, torch.Tensor) else float(resolution)
+        # Alone (the MPPI's case, at every model call): each cell's bilinear coefficients
+        # ``h = a + b u + c v + d u v`` in one table, so that a lookup is one gather, not four.
+        self._cells = None
+        if heights.ndim == 2:
+            h00, h01 = heights[:-1, :-1], heights[:-1, 1:]
+            h10, h11 = heights[1:, :-1], heights[1:, 1:]
+            self._cells = torch.stack(
+                [h00, h01 - h00, h10 - h00, h11 - h10 - h01 + h00], dim=-1
+            ).reshape(-1, 4)
 
     @property
     def batched(self) -> bool:
@@ -125,14 +138,12 @@ class TerrainTensors:
         """Height ``[...]`` (m) and gradient ``[..., 2]`` (dh/dx, dh/dy) at plane points
         ``xy [..., 2]`` (m) of the terrain's frame; beyond the samples the edge cells are
         extended."""
-        if self.batched:
-            origin = self._per_sample(self.origin, xy[..., 0])
-            resolution = self._per_sample(self.resolution, xy[..., 0])
-            last_column = self._per_sample(self.sizes[:, 1] - 2, xy[..., 0])
-            last_row = self._per_sample(self.sizes[:, 0] - 2, xy[..., 0])
-        else:
-            origin, resolution = self.origin, self.resolution
-            last_column, last_row = self.heights.shape[1] - 2, self.heights.shape[0] - 2
+        if not self.batched:
+            return self._surface_alone(xy)
+        origin = self._per_sample(self.origin, xy[..., 0])
+        resolution = self._per_sample(self.resolution, xy[..., 0])
+        last_column = self._per_sample(self.sizes[:, 1] - 2, xy[..., 0])
+        last_row = self._per_sample(self.sizes[:, 0] - 2, xy[..., 0])
         grid = (xy - origin) / (
             resolution.unsqueeze(-1) if isinstance(resolution, torch.Tensor) else resolution
         )
@@ -155,6 +166,22 @@ class TerrainTensors:
         if isinstance(resolution, torch.Tensor):
             return height, gradient / resolution.unsqueeze(-1)
         return height, gradient / resolution
+
+    def _surface_alone(self, xy: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``surface`` of an unbatched terrain, from the coefficient table."""
+        rows, columns = self.heights.shape
+        grid = (xy - self.origin) / self.resolution
+        cell = grid.detach().floor()
+        column = cell[..., 0].clamp(0, columns - 2)
+        row = cell[..., 1].clamp(0, rows - 2)
+        u, v = grid[..., 0] - column, grid[..., 1] - row
+        index = (row * (columns - 1) + column).long()
+        a, b, c, d = (
+            self._cells.index_select(0, index.reshape(-1)).reshape(*index.shape, 4).unbind(-1)
+        )
+        height = a + b * u + (c + d * u) * v
+        gradient = torch.stack([b + d * v, c + d * u], dim=-1) / self.resolution
+        return height, gradient
 
     def _corners(self, r0: torch.Tensor, c0: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """The heights at the four corners of cells ``(r0, c0)``."""
@@ -199,12 +226,15 @@ def _normal(gradient: torch.Tensor) -> torch.Tensor:
     return normal / torch.sqrt((normal * normal).sum(-1, keepdim=True))
 
 
-def point_terrain(point: torch.Tensor, terrain: TerrainTensors) -> Contact:
-    """A point ``[..., 3]`` against the terrain (see the module docstring)."""
+def point_terrain(
+    point: torch.Tensor, terrain: TerrainTensors, projections: int = PROJECTIONS
+) -> Contact:
+    """A point ``[..., 3]`` against the terrain (see the module docstring), after
+    ``projections`` refinements."""
     world_point = point
     point = terrain.to_terrain_frame(point)
     xy = point[..., :2]
-    for _ in range(PROJECTIONS):
+    for _ in range(projections):
         height, gradient = terrain.surface(xy)
         normal = _normal(gradient)
         surface = torch.cat([xy, height.unsqueeze(-1)], dim=-1)
@@ -233,7 +263,7 @@ def capsule_terrain(
     steps = torch.linspace(0.0, 1.0, CAPSULE_SAMPLES, dtype=a0.dtype, device=a0.device)
     points = a0.unsqueeze(-2) + steps[:, None] * (a1 - a0).unsqueeze(-2)  # [..., S, 3]
     with torch.no_grad():
-        distances = point_terrain(points, terrain).distance  # [..., S]
+        distances = point_terrain(points, terrain, SEARCH_PROJECTIONS).distance  # [..., S]
         best = distances.argmin(dim=-1, keepdim=True)
         inner = best.clamp(1, CAPSULE_SAMPLES - 2)
         left = distances.gather(-1, inner - 1)
