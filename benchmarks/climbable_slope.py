@@ -15,6 +15,8 @@ and measures progress along that heading instead, with its uphill share: whether
 slanting up a hill (a switchback) gains what a straight climb loses. ``--per-face``
 prints, instead, each face's rise per roll with ``roll_forward`` alone and with
 ``roll_backward`` alone (no choosing): which way of slanting up works from which face.
+``--turns`` prints what each turn primitive costs on the slope: the CoM's change in x (m,
+uphill positive) and the heading turned (degrees), over the six faces, heading uphill.
 """
 
 from __future__ import annotations
@@ -78,8 +80,12 @@ def main() -> None:
     parser.add_argument(
         "--per-face", action="store_true", help="each face and roll alone, no choosing"
     )
+    parser.add_argument("--turns", action="store_true", help="the turns' slide on each slope")
     arguments = parser.parse_args()
     library = load_gait_library()
+    if arguments.turns:
+        turns(arguments, library)
+        return
     if arguments.per_face:
         per_face(arguments, library)
         return
@@ -101,6 +107,29 @@ def main() -> None:
             print(
                 f"| {slope:g} | {heading:g} | {np.median(per_roll):+.3f} | {per_roll.min():+.3f} "
                 f"| {np.median(rise):+.3f} | {gaining} of 6 |"
+            )
+
+
+def turns(arguments, library) -> None:
+    """Each turn once from each face, heading uphill: x change and heading turned."""
+    print("| slope (deg) | turn | median x change (m) | range (m) | median turned (deg) |")
+    print("|---|---|---|---|---|")
+    for slope in arguments.slopes:
+        course = hill(slope)
+        for name in ("cw", "ccw"):
+            changes, turned = [], []
+            for face in range(6):
+                sim = TensegritySim(course, seed=0, face=face)
+                start = sim.reset().end_caps
+                execute(sim, name, library)
+                end = sim.observation().end_caps
+                move = geometry.robot_center_of_mass(end) - geometry.robot_center_of_mass(start)
+                changes.append(move[0])
+                angle = geometry.heading_angle(end) - geometry.heading_angle(start)
+                turned.append(np.degrees(float(geometry.wrap_angle(angle))))
+            print(
+                f"| {slope:g} | {name} | {np.median(changes):+.3f} | {min(changes):+.3f} to "
+                f"{max(changes):+.3f} | {np.median(turned):+.1f} |"
             )
 
 
