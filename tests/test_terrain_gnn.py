@@ -207,3 +207,26 @@ def test_evaluation_data_may_use_held_out_courses_and_is_never_trained_on(tmp_pa
     assert "kept out of training" in training.stderr
     assert len(training.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "model" / "latest.pt").exists()
+
+
+def test_batched_turned_terrain_gradients_pass_gradcheck():
+    """The training path (padded heights, each sample turned) is differentiable in the
+    query points as the lone grid is."""
+    from tensegrity_mpc.model.environment import stack_terrains
+
+    fields = [load_course(name).heightfield() for name in ("rough", "rough_hill")]
+    batched = stack_terrains(
+        [TerrainTensors.from_heightfield(field, dtype=torch.float64) for field in fields]
+    ).rotated_about_z(torch.from_numpy(_rotation_matrices(np.array([0.4, -1.2]))))
+    # Points off the cells' edges in each terrain's own frame, turned into the world.
+    r = fields[0].resolution
+    local = torch.tensor(
+        [[[1.0 + 0.31 * r, 0.2 + 0.37 * r, 0.06]], [[2.0 + 0.62 * r, -0.3 + 0.41 * r, 0.65]]],
+        dtype=torch.float64,
+    )
+    world = (batched.rotation.unsqueeze(1) @ local.unsqueeze(-1)).squeeze(-1)
+    world.requires_grad_(True)
+    radius = torch.full((2, 1), 0.02, dtype=torch.float64)
+    assert torch.autograd.gradcheck(
+        lambda centre: sphere_terrain(centre, radius, batched).distance, (world,)
+    )
