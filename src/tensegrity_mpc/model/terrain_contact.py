@@ -62,6 +62,8 @@ class TerrainTensors:
                 sizes = sizes.expand(heights.shape[0], 2)
         self.heights, self.origin, self.sizes, self.rotation = heights, origin, sizes, rotation
         self.resolution = resolution if isinstance(resolution, torch.Tensor) else float(resolution)
+        if heights.ndim == 3 and not isinstance(self.resolution, torch.Tensor):
+            self.resolution = heights.new_full((heights.shape[0],), self.resolution)
         # Alone (the MPPI's case, at every model call): each cell's bilinear coefficients
         # ``h = a + b u + c v + d u v`` in one table, so that a lookup is one gather, not four.
         self._cells = None
@@ -144,9 +146,7 @@ class TerrainTensors:
         resolution = self._per_sample(self.resolution, xy[..., 0])
         last_column = self._per_sample(self.sizes[:, 1] - 2, xy[..., 0])
         last_row = self._per_sample(self.sizes[:, 0] - 2, xy[..., 0])
-        grid = (xy - origin) / (
-            resolution.unsqueeze(-1) if isinstance(resolution, torch.Tensor) else resolution
-        )
+        grid = (xy - origin) / resolution.unsqueeze(-1)
         detached = grid.detach().floor().clamp(min=0)
         cell = torch.stack(
             [
@@ -162,10 +162,8 @@ class TerrainTensors:
         height = h00 * (1 - u) * (1 - v) + h01 * u * (1 - v) + h10 * (1 - u) * v + h11 * u * v
         dh_du = (h01 - h00) * (1 - v) + (h11 - h10) * v
         dh_dv = (h10 - h00) * (1 - u) + (h11 - h01) * u
-        gradient = torch.stack([dh_du, dh_dv], dim=-1)
-        if isinstance(resolution, torch.Tensor):
-            return height, gradient / resolution.unsqueeze(-1)
-        return height, gradient / resolution
+        gradient = torch.stack([dh_du, dh_dv], dim=-1) / resolution.unsqueeze(-1)
+        return height, gradient
 
     def _surface_alone(self, xy: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``surface`` of an unbatched terrain, from the coefficient table."""
@@ -184,15 +182,7 @@ class TerrainTensors:
         return height, gradient
 
     def _corners(self, r0: torch.Tensor, c0: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """The heights at the four corners of cells ``(r0, c0)``."""
-        if not self.batched:
-            heights = self.heights
-            return (
-                heights[r0, c0],
-                heights[r0, c0 + 1],
-                heights[r0 + 1, c0],
-                heights[r0 + 1, c0 + 1],
-            )
+        """The heights at the four corners of cells ``(r0, c0)`` ``[B, ...]`` (batched)."""
         batch, _, columns = self.heights.shape
         flat = self.heights.reshape(batch, -1)
         index = (r0 * columns + c0).reshape(batch, -1)
