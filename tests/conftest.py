@@ -91,3 +91,24 @@ def run_cli_process(*arguments: str):
         text=True,
         check=False,
     )
+
+
+def resting_model_state(model, course, samples: int, shift=0.0, dtype=None):
+    """The GNN's state of the robot at rest on ``course`` (seed 0, face 0), moved by
+    ``shift`` (m), repeated ``samples`` times, in ``dtype`` (default float32)."""
+    import numpy as np
+    import torch
+
+    from tensegrity_mpc.model.dynamics import state_from_history
+    from tensegrity_mpc.sim import resting_observations
+
+    first, second = resting_observations(course, 0, 0)
+    caps = np.stack([first.end_caps, second.end_caps]) + shift
+    return state_from_history(
+        caps[None].repeat(samples, 0),
+        np.repeat(second.rest_lengths[None], samples, 0),
+        np.zeros((samples, 1, 6)),
+        model.config.command_history,
+        model.dt,
+        dtype=dtype or torch.float32,
+    )

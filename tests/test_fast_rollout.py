@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from conftest import resting_model_state
 
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.model.bundled import bundled_model_path
 from tensegrity_mpc.model.checkpoint import load_model
-from tensegrity_mpc.model.dynamics import state_from_history
 from tensegrity_mpc.model.environment import environment_tensors, stack_environments
 from tensegrity_mpc.sim import resting_observations
 
@@ -20,19 +20,6 @@ TOLERANCE = 1e-5  # m, the largest end-cap difference the fast path may have
 def model():
     loaded, _ = load_model(bundled_model_path())
     return loaded
-
-
-def start_state(model, course, samples: int, shift: np.ndarray):
-    """The robot at rest on ``course``, moved by ``shift`` (m), repeated ``samples`` times."""
-    first, second = resting_observations(course, 0, 0)
-    caps = np.stack([first.end_caps, second.end_caps]) + shift
-    return state_from_history(
-        caps[None].repeat(samples, 0),
-        np.repeat(second.rest_lengths[None], samples, 0),
-        np.zeros((samples, 1, 6)),
-        model.config.command_history,
-        model.dt,
-    )
 
 
 def next_to_a_box(course, kind: str) -> np.ndarray:
@@ -55,7 +42,7 @@ def next_to_a_box(course, kind: str) -> np.ndarray:
 def test_the_fast_path_predicts_what_the_reference_path_does(model, course_name, kind):
     course = load_course(course_name)
     samples = 6
-    state = start_state(model, course, samples, next_to_a_box(course, kind))
+    state = resting_model_state(model, course, samples, next_to_a_box(course, kind))
     environment = environment_tensors(course).to("cpu", torch.float32).expand(samples)
     live = model.prepare_live(environment)
     assert live is not None, "one course for every sample: the fast path applies"
@@ -75,7 +62,7 @@ def test_the_live_graph_keeps_exactly_the_live_contact_edges(model):
 
     course = load_course("flat_obstacles")
     samples = 4
-    state = start_state(model, course, samples, next_to_a_box(course, "wall"))
+    state = resting_model_state(model, course, samples, next_to_a_box(course, "wall"))
     environment = environment_tensors(course).to("cpu", torch.float32).expand(samples)
     commands = torch.zeros(samples, model.horizon, 6)
     dense = model.graph(state, commands, environment)
@@ -106,7 +93,7 @@ def test_samples_on_different_courses_take_the_reference_path(model):
         [environment_tensors(flat, surfaces=count), environment_tensors(walls, surfaces=count)]
     ).to("cpu", torch.float32)
     assert model.prepare_live(environment) is None
-    state = start_state(model, flat, 2, np.zeros(3))
+    state = resting_model_state(model, flat, 2, np.zeros(3))
     controls = torch.zeros(2, 20, 6)
     with torch.no_grad():
         fast = model.rollout(state, controls, environment, fast=True)

@@ -217,27 +217,15 @@ def test_the_cost_map_charges_slopes_by_the_measured_loss_of_progress():
         CostMap,
         terrain_step_weight,
     )
-    from tensegrity_mpc.courses.schema import Course
 
     assert terrain_step_weight(np.array([0.0]))[0] == 1.0
     assert terrain_step_weight(np.array([CLIMB_LIMIT / 2]))[0] == pytest.approx(2.0)
     assert terrain_step_weight(np.array([-CLIMB_LIMIT / 2]))[0] == pytest.approx(2.0)
     assert terrain_step_weight(np.array([30.0]))[0] == CLIMB_WEIGHT_MAX
 
-    def hill(slope: float) -> Course:
-        return Course.model_validate(
-            {
-                "name": "hill",
-                "time_limit": 60.0,
-                "bounds": [-0.5, 2.5, -0.5, 0.5],
-                "start": {"x": 0.0, "y": 0.0, "heading": 0.0},
-                "goal": {"x": 2.0, "y": 0.0, "radius": 0.3},
-                "terrain": {"amplitude": 0.0, "slope": slope, "resolution": 0.05},
-            }
-        )
-
-    level = CostMap.from_course(hill(0.0), 0.02).value_at(0.0, 0.0)
-    steep = CostMap.from_course(hill(CLIMB_LIMIT / 2), 0.02).value_at(0.0, 0.0)
+    small = (-0.5, 2.5, -0.5, 0.5)
+    level = CostMap.from_course(hill_course(0.0, small, 2.0), 0.02).value_at(0.0, 0.0)
+    steep = CostMap.from_course(hill_course(CLIMB_LIMIT / 2, small, 2.0), 0.02).value_at(0.0, 0.0)
     assert level == pytest.approx(2.0, abs=0.02)
     assert steep == pytest.approx(2 * level, rel=0.02), "half the progress, twice the cost"
     hill_map = CostMap.from_course(load_course("rough_hill"), 0.02)
@@ -327,14 +315,17 @@ def test_bad_png_terrain_is_refused_in_one_line(table: str, message: str, tmp_pa
     assert not (tmp_path / "bad.png").exists()
 
 
-def hill_course(slope: float) -> Course:
+def hill_course(
+    slope: float, bounds: tuple[float, ...] = (-0.5, 4.5, -1.0, 1.0), goal_x: float = 4.0
+) -> Course:
+    """A bump-free plane rising ``slope`` degrees along +x; the start at the origin."""
     return Course.model_validate(
         {
             "name": "hill",
             "time_limit": 60.0,
-            "bounds": [-0.5, 4.5, -1.0, 1.0],
+            "bounds": list(bounds),
             "start": {"x": 0.0, "y": 0.0, "heading": 0.0},
-            "goal": {"x": 4.0, "y": 0.0, "radius": 0.3},
+            "goal": {"x": goal_x, "y": 0.0, "radius": 0.3},
             "terrain": {"amplitude": 0.0, "slope": slope, "resolution": 0.05},
         }
     )

@@ -10,36 +10,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import run_cli
+from conftest import resting_model_state, run_cli
 
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.model.bundled import bundled_model_path
 from tensegrity_mpc.model.checkpoint import load_model
 from tensegrity_mpc.model.config import ModelConfig, TrainConfig
-from tensegrity_mpc.model.dynamics import state_from_history
 from tensegrity_mpc.model.environment import environment_tensors, stack_environments
 from tensegrity_mpc.model.terrain_contact import TerrainTensors, sphere_terrain
 from tensegrity_mpc.model.train import _rotation_matrices
-from tensegrity_mpc.sim import resting_observations
 
 
 @pytest.fixture(scope="module")
 def model():
     loaded, _ = load_model(bundled_model_path())
     return loaded
-
-
-def resting_state(model, course, samples: int, seed: int = 0):
-    first, second = resting_observations(course, seed, 0)
-    caps = np.stack([first.end_caps, second.end_caps])
-    return state_from_history(
-        caps[None].repeat(samples, 0),
-        np.repeat(second.rest_lengths[None], samples, 0),
-        np.zeros((samples, 1, 6)),
-        model.config.command_history,
-        model.dt,
-        dtype=torch.float64,
-    )
 
 
 def ground_distances(model, state, environment) -> torch.Tensor:
@@ -56,7 +41,7 @@ def test_the_model_sees_the_heightfield_and_the_planar_baseline_does_not(model):
     assert TrainConfig(variant="planar_only").model.terrain_contact is False
     assert TrainConfig(variant="full").model.terrain_contact is True
     model = model.double()
-    state = resting_state(model, course, 1)
+    state = resting_model_state(model, course, 1, dtype=torch.float64)
     with torch.no_grad():
         terrain = ground_distances(
             model, state, environment_tensors(course).to("cpu", torch.float64)
@@ -87,13 +72,8 @@ def test_a_level_terrain_gives_the_plane(model):
     """A level course's row in a mixed training batch: the plane's features, the end caps'
     to the bit, the rods' within float rounding (the capsule search's axis point)."""
     course = load_course("flat")
-    state = resting_state(model, course, 3)
-    state.end_caps = state.end_caps.float() + torch.tensor([0.0, 0.0, 0.004])
+    state = resting_model_state(model, course, 3, shift=np.array([0.0, 0.0, 0.004]))
     state.velocities = torch.randn(3, 6, 3, generator=torch.Generator().manual_seed(0)) * 0.1
-    state.rest_lengths, state.command_history = (
-        state.rest_lengths.float(),
-        state.command_history.float(),
-    )
     plane = environment_tensors(course).to("cpu", torch.float32).expand(3)
     level = environment_tensors(course).to("cpu", torch.float32).expand(3)
     level.terrain = TerrainTensors.level()
@@ -112,7 +92,7 @@ def test_mixed_batches_pad_the_heights_and_turn_with_the_augmentation(model):
     names = ["rough", "rough_hill", "flat"]
     courses = [load_course(name) for name in names]
     model = model.double()
-    states = [resting_state(model, course, 1) for course in courses]
+    states = [resting_model_state(model, course, 1, dtype=torch.float64) for course in courses]
     singles = [environment_tensors(course).to("cpu", torch.float64) for course in courses]
     with torch.no_grad():
         alone = [
@@ -145,10 +125,7 @@ def test_mixed_batches_pad_the_heights_and_turn_with_the_augmentation(model):
 def test_the_fast_path_predicts_what_the_reference_path_does_on_terrain(model, course_name):
     course = load_course(course_name)
     samples = 4
-    state = resting_state(model, course, samples)
-    state.end_caps, state.velocities = state.end_caps.float(), state.velocities.float()
-    state.rest_lengths = state.rest_lengths.float()
-    state.command_history = state.command_history.float()
+    state = resting_model_state(model, course, samples)
     environment = environment_tensors(course).to("cpu", torch.float32).expand(samples)
     controls = torch.rand(samples, 60, 6, generator=torch.Generator().manual_seed(2)) * 2 - 1
     with torch.no_grad():

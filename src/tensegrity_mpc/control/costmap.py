@@ -62,11 +62,11 @@ CLIMB_LIMIT = 9.4
 #: The most a step on steep ground costs, in level-ground steps (reached 0.5 degrees short
 #: of ``CLIMB_LIMIT``).
 CLIMB_WEIGHT_MAX = 20.0
-#: Grade (degrees) along the descent direction above which the hybrid climbs slanting:
-#: every face climbs 5 degrees head-on, only half of them 6 (``benchmarks/
-#: climbable_slope.py``, heading 0).
+#: Slope (degrees) of the fall line above which the hybrid climbs slanting: every face
+#: climbs 5 degrees head-on, only half of them 6 (``benchmarks/climbable_slope.py``,
+#: heading 0).
 SWITCHBACK_GRADE = 5.0
-#: The slant (rad) off the descent direction of a switchback, and how far (rad) the
+#: The slant (rad) off the fall line of a switchback, and how far (rad) the
 #: heading may stray from it before a turn: headings 15-45 degrees off the fall line of a
 #: 6 or 7 degree hill gain 4-6 cm of height per roll from every face (the same benchmark
 #: with ``--headings``), straight up loses 5-7 cm.
@@ -76,8 +76,8 @@ SWITCHBACK_TOLERANCE = math.radians(15.0)
 #: bounds (m): the robot is 0.33 m across, and leaving the bounds ends an episode.
 SWITCHBACK_MARGIN = 0.4
 SWITCHBACK_LOOKAHEAD = 0.3  # m along the slant that must stay inside the margin
-#: Smoothing (m) of the values whose descent a switchback slants from: about the robot's
-#: size, so bumps do not swing it (Algorithm 1's window descent turns in 45 degree steps).
+#: Smoothing (m) of the terrain's gradient whose direction is a switchback's fall line:
+#: about the robot's size, so that single bumps do not swing it.
 SWITCHBACK_SMOOTHING = 0.3
 
 
@@ -108,7 +108,11 @@ def terrain_gradient(
 def terrain_slopes(course: Course, xs: np.ndarray, ys: np.ndarray, footprint: float) -> np.ndarray:
     """Slope (degrees) ``[ny, nx]`` of the course's terrain at the cells ``xs``, ``ys``
     (m), smoothed as ``terrain_gradient``."""
-    gradient = terrain_gradient(course, xs, ys, footprint)
+    return gradient_slope(terrain_gradient(course, xs, ys, footprint))
+
+
+def gradient_slope(gradient: np.ndarray) -> np.ndarray:
+    """Slope (degrees) ``[...]`` of the ground from its gradient ``[..., 2]``."""
     return np.degrees(np.arctan(np.hypot(gradient[..., 0], gradient[..., 1])))
 
 
@@ -159,8 +163,7 @@ class CostMap:
         climb_weight, gradient = np.ones((ny, nx)), None
         if course.terrain is not None:
             gradient = terrain_gradient(course, xs, ys, max(footprint_radius, resolution))
-            slopes = np.degrees(np.arctan(np.hypot(gradient[..., 0], gradient[..., 1])))
-            climb_weight = terrain_step_weight(slopes)
+            climb_weight = terrain_step_weight(gradient_slope(gradient))
         cost_map = cls(
             np.full((ny, nx), np.inf), (float(xmin), float(ymin)), resolution, blocked, gradient
         )
@@ -345,9 +348,9 @@ class CostMap:
         steepness = float(np.linalg.norm(uphill))
         # Only where the wavefront leads up the hill (within 60 degrees of the fall line)
         # and the hill is steeper than the robot climbs head-on.
-        if steepness < 1e-9 or float(descent @ uphill) < 0.5 * steepness:
+        if float(gradient_slope(uphill)) <= SWITCHBACK_GRADE:
             return descent, None
-        if math.degrees(math.atan(steepness)) <= SWITCHBACK_GRADE:
+        if float(descent @ uphill) < 0.5 * steepness:
             return descent, None
         fall_line = uphill / steepness
         sides = [_rotated(fall_line, SWITCHBACK_ANGLE), _rotated(fall_line, -SWITCHBACK_ANGLE)]

@@ -490,12 +490,11 @@ def _surface_contacts(
         cap = terrain_contact.sphere_terrain(state.end_caps, cap_radius, surfaces.terrain)
         rod = terrain_contact.capsule_terrain(left, right, rod_radii, surfaces.terrain)
         for nodes, found in ((caps, cap), (centres, rod)):
-            count_rows = len(rows)
             distance[:, nodes] = distance[:, nodes].index_copy(
-                -1, rows, found.distance.unsqueeze(-1).expand(-1, -1, count_rows)
+                -1, rows, found.distance.unsqueeze(-1).expand(-1, -1, len(rows))
             )
             normal[:, nodes] = normal[:, nodes].index_copy(
-                -2, rows, found.normal.unsqueeze(-2).expand(-1, -1, count_rows, -1)
+                -2, rows, found.normal.unsqueeze(-2).expand(-1, -1, len(rows), -1)
             )
     elif len(surfaces.plane_rows):
         # The plane z = 0 with normal +z: the height of the centre minus the radius.

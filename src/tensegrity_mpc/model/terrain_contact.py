@@ -27,8 +27,8 @@ from tensegrity_mpc.model.contact import Contact
 PROJECTIONS = 3  # closest-point refinements (measured: 2 already within 0.1 mm, see tests)
 CAPSULE_SAMPLES = 17  # points along a capsule's axis: 2 cm apart on a 0.33 m rod
 #: Refinements while searching a capsule's axis for its lowest point: ranking the samples
-#: needs less than the final distance (measured with benchmarks/terrain_contact_accuracy.py:
-#: the same capsule distances within 0.01 mm, the search 3 x cheaper).
+#: needs less than the final distance (benchmarks/terrain_contact_accuracy.py prints the
+#: same capsule errors with 1 as with 3: at most 0.003 mm on rough, 0.009 on rough_hill).
 SEARCH_PROJECTIONS = 1
 
 
@@ -111,11 +111,10 @@ class TerrainTensors:
         """This terrain for ``size`` samples (a view when alone; itself when batched)."""
         if self.batched:
             return self
-        resolution = torch.full((size,), self.resolution, dtype=self.heights.dtype)
         return TerrainTensors(
             self.heights.expand(size, -1, -1),
             self.origin.expand(size, 2),
-            resolution.to(self.heights.device),
+            self.resolution,  # spread over the samples by the constructor
             self.sizes.expand(size, 2),
             None if self.rotation is None else self.rotation.expand(size, 3, 3),
         )
@@ -150,8 +149,8 @@ class TerrainTensors:
         detached = grid.detach().floor().clamp(min=0)
         cell = torch.stack(
             [
-                torch.minimum(detached[..., 0], torch.as_tensor(last_column).to(grid)),
-                torch.minimum(detached[..., 1], torch.as_tensor(last_row).to(grid)),
+                torch.minimum(detached[..., 0], last_column.to(grid)),
+                torch.minimum(detached[..., 1], last_row.to(grid)),
             ],
             dim=-1,
         )
