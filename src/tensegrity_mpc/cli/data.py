@@ -62,6 +62,13 @@ def collect(
     episodes: Annotated[int, typer.Option(help="Number of episodes.")] = 10,
     seed: Annotated[int, typer.Option(help="Dataset seed.", min=0, max=SEED_MAX)] = 0,
     duration: Annotated[float, typer.Option(help="Seconds simulated per episode.")] = 60.0,
+    starts: Annotated[
+        str,
+        typer.Option(
+            help="Where episodes start: anywhere (over the course, random heading) or "
+            "course (the course's own start, facing the goal)."
+        ),
+    ] = "anywhere",
     end_cap_noise: Annotated[float, typer.Option(help="Observation noise std (m).")] = 0.0,
     rest_length_noise: Annotated[float, typer.Option(help="Encoder noise std (m).")] = 0.0,
     skip_corrupt: Annotated[
@@ -108,6 +115,7 @@ def collect(
         episode_duration=duration,
         end_cap_noise=end_cap_noise,
         rest_length_noise=rest_length_noise,
+        starts=starts,
     )
     settings = validate(CollectionSettings, values, "collect")
     if controller != "primitives" and model is not None:

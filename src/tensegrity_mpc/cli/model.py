@@ -36,6 +36,15 @@ def train(
     seed: Annotated[
         int | None, typer.Option(help="Override the config's seed.", min=0, max=SEED_MAX)
     ] = None,
+    contact_weight: Annotated[
+        float | None,
+        typer.Option(
+            help="Override the config's contact_weight: windows touching a wall or a "
+            "ceiling are drawn this many times as often (1: uniform).",
+            min=1.0,
+            max=1000.0,
+        ),
+    ] = None,
     resume: Annotated[bool, typer.Option(help="Continue the run in --out.")] = False,
     skip_corrupt: Annotated[bool, typer.Option(help="Skip corrupt episodes.")] = False,
     initial: Annotated[
@@ -47,7 +56,9 @@ def train(
     from tensegrity_mpc.model.config import load_train_config
     from tensegrity_mpc.model.train import train as run_training
 
-    train_config = load_train_config(config, variant=variant, steps=steps, seed=seed)
+    train_config = load_train_config(
+        config, variant=variant, steps=steps, seed=seed, contact_weight=contact_weight
+    )
     check_output_folder(out)
     with progress_bar(
         "training",
@@ -73,6 +84,13 @@ def train(
             initial_checkpoint=initial,
         )
     best = summary["best"]
+    windows = summary["contact_windows"]
+    if windows is not None:
+        typer.echo(
+            f"{100 * windows['share_in_contact']:.1f} % of the {windows['window_s']:g} s "
+            "training windows touch a wall or a ceiling; weighted "
+            f"{windows['weight']:g} x, they make {100 * windows['share_drawn']:.1f} % of draws"
+        )
     typer.echo(
         f"best validation 2 s rollout: e_pos {best['e_pos']:.5f} m, "
         f"e_rot {np.degrees(best['e_rot']):.2f} deg at step {best['step']}; "

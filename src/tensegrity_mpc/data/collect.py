@@ -73,13 +73,17 @@ def check_training_courses(names: list[str]) -> list[Course]:
 def episode_course(settings: CollectionSettings, index: int, seed: int) -> tuple[Course, int]:
     """The course of episode ``index`` and its variant seed.
 
-    The start is drawn anywhere over the course (clear of walls and ceilings) with a
-    random heading, so that the data covers contact with every obstacle, not only the
-    neighbourhood of the course's start.
+    With ``starts = "anywhere"`` the start is drawn anywhere over the course (clear of
+    walls and ceilings) with a random heading, so that the data covers contact with every
+    obstacle, not only the neighbourhood of the course's start; with ``"course"`` it is
+    the course's own (a random variant's is already moved), so that a controller meets
+    the obstacles on its way to the goal, as in navigation.
     """
     name = settings.courses[index % len(settings.courses)]
     variant_seed = seed if name.endswith(VARIANT_SUFFIX) else 0
     course = load_course(name, variant_seed=variant_seed)
+    if settings.starts == "course":
+        return course, variant_seed
     return start_anywhere(course, np.random.default_rng([seed, 1])), variant_seed
 
 

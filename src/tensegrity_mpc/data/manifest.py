@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -58,6 +58,12 @@ class CollectionSettings(prefixed_mppi_options("mppi_", default_preset="paper"))
     episode_duration: float = Field(gt=0.0, le=86400.0, description="s")
     end_cap_noise: float = Field(ge=0.0, description="m")
     rest_length_noise: float = Field(ge=0.0, description="m")
+    starts: Literal["anywhere", "course"] = Field(
+        "anywhere",
+        description="where episodes start: anywhere over the course with a random heading "
+        "(manifests written before this field), or at the course's own start facing its "
+        "goal, so that controller episodes meet the course's obstacles in order",
+    )
 
 
 class DatasetManifest(BaseModel):

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from pydantic import ConfigDict, Field, field_validator
@@ -64,6 +65,11 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
     )
     controllers: tuple[str, ...] = LOOP_CONTROLLERS
     duration: float = Field(60.0, gt=0.0, description="s per episode")
+    starts: Literal["anywhere", "course"] = Field(
+        "anywhere",
+        description="where collection episodes start (data.manifest.CollectionSettings): "
+        "anywhere over the course, or at its own start so controllers meet its obstacles",
+    )
     seed: Seed = 0
     training_config: str = Field(description="training config TOML (path)")
     fine_tune: bool = Field(False, description="start each retraining from the last model")
@@ -257,6 +263,7 @@ def _run_iterations(
                     episode_duration=config.duration,
                     end_cap_noise=0.0,
                     rest_length_noise=0.0,
+                    starts=config.starts,
                     **{
                         f"mppi_{name}": getattr(config, f"mppi_{name}")
                         for name in MPPI_OPTION_NAMES

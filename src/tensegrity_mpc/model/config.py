@@ -117,6 +117,17 @@ class TrainConfig(_Strict):
         0.1, ge=0.0, description="weight of the position loss (positions / 1 cm), squared"
     )
     rotation_augmentation: bool = True
+    contact_weight: float = Field(
+        1.0,
+        ge=1.0,
+        le=1000.0,
+        description="training windows in which the robot touches a wall or a ceiling are "
+        "drawn this many times as often as the others (1: uniform draws); "
+        "validation windows stay uniform (model.contact_windows)",
+    )
+    contact_margin: float = Field(
+        0.01, gt=0.0, le=0.1, description="m: a wall or ceiling this near counts as touched"
+    )
     normalizer_batches: int = Field(50, ge=1, description="batches accumulated into statistics")
     validation_fraction: float = Field(0.1, ge=0.0, lt=1.0)
     validate_every: int = Field(250, ge=1, description="optimiser steps between validations")

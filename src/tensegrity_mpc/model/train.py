@@ -31,6 +31,11 @@ from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.io import write_text_atomic
 from tensegrity_mpc.model.checkpoint import read_checkpoint, save_checkpoint
 from tensegrity_mpc.model.config import TrainConfig
+from tensegrity_mpc.model.contact_windows import (
+    obstacle_contact_steps,
+    sampling_probabilities,
+    windows_in_contact,
+)
 from tensegrity_mpc.model.dynamics import GNNModel, state_from_history
 from tensegrity_mpc.model.environment import (
     EnvironmentTensors,
@@ -93,6 +98,8 @@ class WindowSampler:
         )
         self.history = max(2, config.model.command_history)
         self._indices: dict[int, np.ndarray] = {}
+        self._probabilities: dict[int, np.ndarray] = {}
+        self._contact_flags: list[np.ndarray] | None = None
         self.environments = {
             i: config.model.environment(
                 Course.model_validate(dataset.episodes[i].course), surfaces=surfaces
@@ -106,6 +113,41 @@ class WindowSampler:
             if len(self._indices[steps]) == 0:
                 raise UserError(f"no episode is long enough for {steps} step windows")
         return self._indices[steps]
+
+    def contact_flags(self) -> list[np.ndarray]:
+        """Per dataset episode (``[T + 1]`` bool): the observations at which the robot
+        touches a wall or a ceiling (``contact_windows``); computed once, for this
+        sampler's episodes only (the others stay empty)."""
+        if self._contact_flags is None:
+            flags = [np.zeros(0, dtype=bool) for _ in self.dataset.episodes]
+            for i in self.episode_ids:
+                episode = self.dataset.episodes[i]
+                flags[i] = obstacle_contact_steps(
+                    episode.end_caps,
+                    Course.model_validate(episode.course),
+                    self.params.rod_radius,
+                    self.params.end_cap_radius,
+                    self.config.contact_margin,
+                )
+            self._contact_flags = flags
+        return self._contact_flags
+
+    def contact_share(self, steps: int) -> float:
+        """The share of this sampler's ``steps``-step windows that are in contact."""
+        index = self.index(steps)
+        return float(windows_in_contact(self.contact_flags(), index, steps).mean())
+
+    def probabilities(self, steps: int) -> np.ndarray | None:
+        """Draw probabilities of the ``steps``-step windows; ``None`` for uniform draws."""
+        if self.config.contact_weight == 1.0:
+            return None
+        if steps not in self._probabilities:
+            index = self.index(steps)
+            in_contact = windows_in_contact(self.contact_flags(), index, steps)
+            self._probabilities[steps] = sampling_probabilities(
+                in_contact, self.config.contact_weight
+            )
+        return self._probabilities[steps]
 
     def batch(
         self, rows: np.ndarray, steps: int, rng: np.random.Generator | None, noise: float
@@ -143,7 +185,11 @@ class WindowSampler:
     def random_batch(self, rng: np.random.Generator, calls: int) -> Batch:
         steps = calls * self.config.model.horizon
         index = self.index(steps)
-        rows = index[rng.integers(len(index), size=self.config.batch_size)]
+        probabilities = self.probabilities(steps)
+        if probabilities is None:  # uniform: the draws of every run before contact weights
+            rows = index[rng.integers(len(index), size=self.config.batch_size)]
+        else:
+            rows = index[rng.choice(len(index), size=self.config.batch_size, p=probabilities)]
         return self.batch(rows, steps, rng, self.config.input_noise)
 
 
@@ -310,6 +356,17 @@ def train(
                 ) from None
         else:
             accumulate_normalizers(model, train_sampler, config)
+    contact_windows = None
+    if config.contact_weight != 1.0:
+        share = train_sampler.contact_share(selection_steps)
+        weight = config.contact_weight
+        contact_windows = {
+            "weight": weight,
+            "margin_m": config.contact_margin,
+            "window_s": config.selection_horizon,
+            "share_in_contact": share,
+            "share_drawn": weight * share / (weight * share + 1.0 - share) if share else 0.0,
+        }
     manifests = [manifest.model_dump(mode="json") for manifest in dataset.manifests]
     base_payload = {
         "train_config": config.model_dump(mode="json"),
@@ -319,6 +376,7 @@ def train(
         "provenance": provenance(params),
         "split": {"training": len(training_ids), "validation": len(validation_ids)},
         "initial_checkpoint": str(initial_checkpoint) if initial_checkpoint else None,
+        "contact_windows": contact_windows,
     }
 
     def checkpoint(path: Path) -> None:
@@ -372,5 +430,10 @@ def train(
             write_text_atomic(out / "history.json", json.dumps(history, indent=1) + "\n")
         if progress is not None:
             progress(step, config.steps, running, record)
-    summary = {"steps": step, "best": best, "history": history[-1] if history else None}
+    summary = {
+        "steps": step,
+        "best": best,
+        "history": history[-1] if history else None,
+        "contact_windows": contact_windows,
+    }
     return summary
