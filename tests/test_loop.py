@@ -137,7 +137,9 @@ def test_collect_drives_episodes_with_the_oracle_mppi(tmp_path: Path):
 def test_the_loop_runs_resumes_and_refuses_another_config(
     tmp_path: Path, heldout: Path, monkeypatch
 ):
-    config = write_config(tmp_path, heldout, mppi_horizon=1.0, mppi_stall_recovery=30.0)
+    config = write_config(
+        tmp_path, heldout, mppi_horizon=1.0, mppi_stall_recovery=30.0, starts='"course"'
+    )
     out = tmp_path / "run"
     original = loop_module.collect
     calls = {"count": 0}
@@ -145,6 +147,7 @@ def test_the_loop_runs_resumes_and_refuses_another_config(
     def killed_in_iteration_one(settings, folder, **kwargs):
         calls["count"] += 1
         assert (settings.mppi_horizon, settings.mppi_stall_recovery) == (1.0, 30.0)
+        assert settings.starts == "course"  # the loop's starts reach every collection
         if settings.controller == "mppi" and calls["count"] == 2:
             raise KeyboardInterrupt  # killed at the start of iteration 1
         return original(settings, folder, **kwargs)
@@ -203,6 +206,9 @@ def test_bad_loop_configs_are_refused(tmp_path: Path, heldout: Path):
         run_loop(config, tmp_path / "out")
     config = write_config(tmp_path, heldout, planning_courses='["atlantis"]')
     with pytest.raises(UserError, match="atlantis"):
+        run_loop(config, tmp_path / "out")
+    config = write_config(tmp_path, heldout, starts='"nowhere"')
+    with pytest.raises(UserError, match="starts"):
         run_loop(config, tmp_path / "out")
     config = write_config(tmp_path, heldout, mppi_horizon=1.3)
     with pytest.raises(UserError, match=r"mppi_horizon.*not a whole number of 0\.5 s knots"):
