@@ -145,6 +145,16 @@ SwitchbacksOption = Annotated[
     ),
 ]
 
+MppiNearCeilingsOption = Annotated[
+    bool | None,
+    typer.Option(
+        "--mppi-near-ceilings/--no-mppi-near-ceilings",
+        help="Hybrid: MPPI decides within 0.3 m of a ceiling's footprint; no turn "
+        "primitive is started there. " + _both("mppi_near_ceilings"),
+        show_default=False,
+    ),
+]
+
 
 def mppi_options(preset: str = DEFAULT_PRESET, **values: float | int | None) -> MPPIOptions:
     """The MPPI options of the command line (``None``: from ``preset``), checked before

@@ -15,6 +15,7 @@ from tensegrity_mpc.cli.common import (
     FootprintRadiusOption,
     HeadingWeightOption,
     HorizonOption,
+    MppiNearCeilingsOption,
     NoiseCorrelationOption,
     PresetOption,
     PrimitiveProposalsOption,
@@ -75,6 +76,7 @@ def navigate(
     noise_correlation: NoiseCorrelationOption = None,
     primitive_proposals: PrimitiveProposalsOption = None,
     switchbacks: SwitchbacksOption = None,
+    mppi_near_ceilings: MppiNearCeilingsOption = None,
     primitive_effects: Annotated[
         str,
         typer.Option(

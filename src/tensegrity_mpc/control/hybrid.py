@@ -11,6 +11,7 @@ from tensegrity_mpc import geometry
 from tensegrity_mpc.control.base import BaseController
 from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.courses import Course
+from tensegrity_mpc.courses.summary import distance_to_footprint
 from tensegrity_mpc.interfaces import Controller, Decision, Observation
 from tensegrity_mpc.primitives import PrimitiveRunner
 
@@ -41,7 +42,11 @@ class HybridController(BaseController):
     ``alpha`` (rad, over a neighbourhood of ``radius`` m), else a turning primitive run to
     its end. Near the goal MPPI always decides. ``switchbacks``: on hills steeper than the
     robot climbs head-on, the descent direction slants to one side
-    (``CostMap.switchback_direction``; not in the paper)."""
+    (``CostMap.switchback_direction``; not in the paper). ``mppi_near_ceilings``: MPPI also
+    decides where the CoM is within ``radius`` of a ceiling's footprint (not in the paper):
+    the turn primitives were made for a robot at full height, and on low_clearance the
+    failures spent a median 63 % of their time at the block in turns, the successes 14 %
+    (docs/results/contact_weighting/README.md)."""
 
     name = "hybrid"
 
@@ -53,9 +58,13 @@ class HybridController(BaseController):
         radius: float = 0.3,
         alpha: float = math.radians(45.0),
         switchbacks: bool = False,
+        mppi_near_ceilings: bool = False,
     ) -> None:
         self.mppi, self.cost_map, self.course = mppi, cost_map, course
         self.radius, self.alpha, self.switchbacks = radius, alpha, switchbacks
+        self.ceilings = (
+            [box for box in course.boxes if box.kind == "ceiling"] if mppi_near_ceilings else []
+        )
         self.primitive: PrimitiveRunner | None = None
 
     def reset(self, observation: Observation) -> None:
@@ -67,6 +76,11 @@ class HybridController(BaseController):
 
     def forget_plan(self) -> None:
         self.mppi.forget_plan()
+
+    def near_ceiling(self, com: np.ndarray) -> bool:
+        """Is the ground point ``com`` ``[2]`` (m) within ``radius`` of a ceiling's
+        footprint? (Always false unless ``mppi_near_ceilings``.)"""
+        return any(distance_to_footprint(com, box) < self.radius for box in self.ceilings)
 
     def next_commands(self, observation: Observation) -> Decision:
         if self.primitive is not None:
@@ -83,7 +97,9 @@ class HybridController(BaseController):
         if self.switchbacks:
             descent, tolerance = self.cost_map.switchback_direction(com, descent, heading)
             alpha = alpha if tolerance is None else tolerance
-        choice = "mppi" if near_goal else turn_choice(heading, descent, alpha)
+        choice = (
+            "mppi" if near_goal or self.near_ceiling(com) else turn_choice(heading, descent, alpha)
+        )
         if choice == "mppi":
             return self.mppi.next_commands(observation)
         self.primitive = PrimitiveRunner(choice)

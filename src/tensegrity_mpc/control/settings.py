@@ -80,6 +80,9 @@ class MPPISettings:
     # Hybrid only (not in the paper): climb hills too steep head-on slanting
     # (control.costmap.CostMap.switchback_direction); no effect on level ground.
     switchbacks: bool = False
+    # Hybrid only (not in the paper): MPPI decides within the hybrid's radius of a ceiling's
+    # footprint, where no turn primitive is started (docs/results/contact_weighting).
+    mppi_near_ceilings: bool = False
     preset: str = "paper"  # the preset the user options started from (a record only)
 
     def __post_init__(self) -> None:
@@ -101,6 +104,7 @@ PRESETS: dict[str, dict[str, float | bool]] = {
         "noise_correlation": 0.0,
         "primitive_proposals": False,
         "switchbacks": False,
+        "mppi_near_ceilings": False,
     },
 }
 # The tuned preset differs from the paper's only where a measurement says it should.
@@ -211,6 +215,11 @@ class MPPIOptions(BaseModel):
         False,
         description="hybrid: climb hills too steep head-on slanting (false: the paper's)",
     )
+    mppi_near_ceilings: bool = Field(
+        False,
+        description="hybrid: MPPI decides near ceilings, no turn primitive there "
+        "(false: the paper's)",
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -240,6 +249,7 @@ class MPPIOptions(BaseModel):
             noise_correlation=self.noise_correlation,
             primitive_proposals=self.primitive_proposals,
             switchbacks=self.switchbacks,
+            mppi_near_ceilings=self.mppi_near_ceilings,
             preset=self.preset,
         )
 

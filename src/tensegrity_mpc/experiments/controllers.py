@@ -117,7 +117,11 @@ def hybrid_controller(context: ControllerContext) -> Controller:
     """Hybrid MPPI (Algorithm 1) over the GNN."""
     mppi = gnn_mppi(context)
     hybrid = HybridController(
-        mppi, mppi.cost_map, context.course, switchbacks=context.settings.switchbacks
+        mppi,
+        mppi.cost_map,
+        context.course,
+        switchbacks=context.settings.switchbacks,
+        mppi_near_ceilings=context.settings.mppi_near_ceilings,
     )
     return with_stall_recovery(hybrid, context)
 

@@ -134,6 +134,8 @@ def settings_label(result: dict) -> str:
         extras.append("primitive proposals")
     if settings.get("switchbacks", False):
         extras.append("switchbacks")
+    if settings.get("mppi_near_ceilings", False):
+        extras.append("MPPI near ceilings")
     return ", ".join([label, *extras])
 
 
