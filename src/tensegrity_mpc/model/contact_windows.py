@@ -11,10 +11,10 @@ is *in contact* when at any of them an end cap (a sphere of the end-cap radius) 
 (a capsule of the rod radius) comes within ``margin`` of a wall or ceiling box of its
 course. Computed from the observed end caps and the course's geometry (what the data
 holds), never MuJoCo's state. Neither the ground (plane, ramps, floors, terrain: always
-touched) nor rod-rod contact counts: the rods of this robot touch one another in about a
-quarter of the observations of primitive rolls on open ground (measured on
-``flat``: the rods' median distance 1.0 cm, 25 % of observations below 0.6 mm), so
-weighting it would weight nearly every window.
+touched) nor rod-rod contact counts: the rods of this robot come within 1 cm of one
+another in 46 % of the observations of a primitive episode on open ground and touch in 16 %
+(measured on ``flat``, 60 s; median distance 1.0 cm), so weighting it would weight nearly
+every window (92 % of the 2 s windows of the primitive data).
 """
 
 from __future__ import annotations
