@@ -80,6 +80,19 @@ def test_a_model_that_predicts_no_motion_scores_clearly_worse(evaluated: Path):
     assert still["regret"] > oracle["regret"] == pytest.approx(0.0, abs=1e-9)
 
 
+def test_states_recorded_from_the_course_start(tmp_path: Path):
+    out = tmp_path / "run"
+    arguments = ["evaluate-planning", "--model", "oracle=oracle", "--courses", "flat"]
+    options = ["--states", "1", "--samples", "4", "--record-seconds", "5"]
+    result = run_cli(*arguments, *options, "--record-starts", "course", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    manifest = json.loads((out / "episodes" / "manifest.json").read_text())
+    assert manifest["settings"]["starts"] == "course"
+    refused = run_cli(*arguments, "--record-starts", "here", "--out", str(tmp_path / "bad"))
+    assert refused.returncode == 2 and "starts" in refused.stderr
+    assert "Traceback" not in refused.stderr and not (tmp_path / "bad").exists()
+
+
 @pytest.mark.parametrize(
     ("arguments", "message"),
     [

@@ -164,6 +164,13 @@ def evaluate_planning(
     record_seconds: Annotated[
         float, typer.Option(help="s of hybrid episode recorded per course.", min=5.0)
     ] = 60.0,
+    record_starts: Annotated[
+        str,
+        typer.Option(
+            help="Where the recorded episodes start: anywhere (over the course, random "
+            "heading) or course (its own start, facing the goal)."
+        ),
+    ] = "anywhere",
     seed: Annotated[
         int, typer.Option(help="Seed of the states and candidates.", min=0, max=SEED_MAX)
     ] = 0,
@@ -191,10 +198,12 @@ def evaluate_planning(
         )
     if (episodes is None) == (not courses):
         raise UserError("give --courses (states are recorded here) or --episodes, not both")
+    if record_starts not in ("anywhere", "course"):
+        raise UserError(f"--record-starts: give anywhere or course, not {record_starts!r}")
     check_output_folder(out)
     if episodes is None:
         typer.echo(f"recording {len(courses)} hybrid episodes of {record_seconds:g} s")
-        episodes = record_states(courses, out / "episodes", record_seconds, seed)
+        episodes = record_states(courses, out / "episodes", record_seconds, seed, record_starts)
     with progress_bar("states", None) as bar:
         results = run(
             factories,

@@ -79,11 +79,14 @@ def oracle_factory() -> DynamicsFactory:
     return _OracleAsModel
 
 
-def record_states(courses: list[str], out: Path, seconds: float, seed: int) -> Path:
+def record_states(
+    courses: list[str], out: Path, seconds: float, seed: int, starts: str = "anywhere"
+) -> Path:
     """One hybrid-controller episode of ``seconds`` per course (bundled model, tuned
-    preset, started anywhere on the course) recorded as a dataset in ``out`` (resumed and
-    reused when it is there): the states ``evaluate_planning`` draws from. Courses kept
-    out of training are allowed: this is evaluation data (do not train on it)."""
+    preset, started anywhere on the course, or at its own start with ``starts =
+    "course"``) recorded as a dataset in ``out`` (resumed and reused when it is there):
+    the states ``evaluate_planning`` draws from. Courses kept out of training are
+    allowed: this is evaluation data (do not train on it)."""
     from tensegrity_mpc.data.collect import collect, validate_settings
     from tensegrity_mpc.data.manifest import CollectionSettings
     from tensegrity_mpc.experiments.loop import navigation_runners
@@ -100,6 +103,7 @@ def record_states(courses: list[str], out: Path, seconds: float, seed: int) -> P
             "end_cap_noise": 0.0,
             "rest_length_noise": 0.0,
             "mppi_preset": "tuned",
+            "starts": starts,
         },
         "evaluate-planning",
     )
