@@ -39,7 +39,7 @@ def _far_robot() -> np.ndarray:
     caps = np.zeros((6, 3))
     for rod in range(3):
         caps[2 * rod] = [-0.6, -0.165 + 0.1 * rod, 0.1]
-        caps[2 * rod + 1] = [-0.6 + 0.0, 0.165 + 0.1 * rod, 0.1]
+        caps[2 * rod + 1] = [-0.6, 0.165 + 0.1 * rod, 0.1]
     return caps
 
 

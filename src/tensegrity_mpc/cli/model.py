@@ -198,8 +198,10 @@ def evaluate_planning(
         )
     if (episodes is None) == (not courses):
         raise UserError("give --courses (states are recorded here) or --episodes, not both")
-    if record_starts not in ("anywhere", "course"):
-        raise UserError(f"--record-starts: give anywhere or course, not {record_starts!r}")
+    from tensegrity_mpc.data.manifest import STARTS
+
+    if record_starts not in STARTS:
+        raise UserError(f"--record-starts: give {' or '.join(STARTS)}, not {record_starts!r}")
     check_output_folder(out)
     if episodes is None:
         typer.echo(f"recording {len(courses)} hybrid episodes of {record_seconds:g} s")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -39,6 +39,11 @@ class EpisodeEntry(BaseModel):
     bytes: int = Field(ge=0)
 
 
+#: Where collection episodes start (``CollectionSettings.starts``).
+Starts = Literal["anywhere", "course"]
+STARTS: tuple[str, ...] = get_args(Starts)
+
+
 class CollectionSettings(prefixed_mppi_options("mppi_", default_preset="paper")):
     """Everything that decides the episodes: a restart must ask for the same.
 
@@ -58,7 +63,7 @@ class CollectionSettings(prefixed_mppi_options("mppi_", default_preset="paper"))
     episode_duration: float = Field(gt=0.0, le=86400.0, description="s")
     end_cap_noise: float = Field(ge=0.0, description="m")
     rest_length_noise: float = Field(ge=0.0, description="m")
-    starts: Literal["anywhere", "course"] = Field(
+    starts: Starts = Field(
         "anywhere",
         description="where episodes start: anywhere over the course with a random heading "
         "(manifests written before this field), or at the course's own start facing its "

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 from pydantic import ConfigDict, Field, field_validator
@@ -27,7 +26,7 @@ from pydantic import ConfigDict, Field, field_validator
 from tensegrity_mpc.control.settings import MPPI_OPTION_NAMES, MPPISettings, prefixed_mppi_options
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.data.collect import EpisodeRunner, collect
-from tensegrity_mpc.data.manifest import CollectionSettings
+from tensegrity_mpc.data.manifest import CollectionSettings, Starts
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.io import read_json_record, write_json_atomic, write_text_atomic
 from tensegrity_mpc.model.config import TrainConfig, load_train_config
@@ -65,7 +64,7 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
     )
     controllers: tuple[str, ...] = LOOP_CONTROLLERS
     duration: float = Field(60.0, gt=0.0, description="s per episode")
-    starts: Literal["anywhere", "course"] = Field(
+    starts: Starts = Field(
         "anywhere",
         description="where collection episodes start (data.manifest.CollectionSettings): "
         "anywhere over the course, or at its own start so controllers meet its obstacles",
