@@ -85,6 +85,49 @@ def test_the_live_graph_keeps_exactly_the_live_contact_edges(model):
     assert torch.equal(live.cable_edges, dense.cable_edges)
 
 
+def surfaces_reordered(environment, order: list[int]):
+    """The same surfaces in another row order (``order`` lists the old rows)."""
+    from tensegrity_mpc.model.environment import EnvironmentTensors
+
+    index = torch.tensor(order)
+    return EnvironmentTensors(
+        kinds=environment.kinds[:, index],
+        centers=environment.centers[:, index],
+        rotations=environment.rotations[:, index],
+        half_sizes=environment.half_sizes[:, index],
+        mask=environment.mask[:, index],
+    )
+
+
+def test_surfaces_in_any_row_order_get_the_reference_paths_features(model):
+    """The fast path groups plane and box rows; with the ground after the boxes it must put
+    the columns back in the rows' order (the features, bit for bit, and the rollout)."""
+    from tensegrity_mpc.model.graph import build_live_graph
+
+    course = load_course("low_clearance")
+    samples = 4
+    state = resting_model_state(model, course, samples, next_to_a_box(course, "ceiling"))
+    environment = environment_tensors(course).to("cpu", torch.float32).expand(samples)
+    count = environment.count
+    environment = surfaces_reordered(environment, [*range(1, count), 0])  # ground last
+    prepared = model.prepare_live(environment)
+    assert prepared.surfaces.column_order is not None, "the reordering path is taken"
+    commands = torch.zeros(samples, model.horizon, 6)
+    dense = model.graph(state, commands, environment)
+    live = build_live_graph(state, commands, prepared.surfaces, **model.graph_constants())
+    sample, edge = dense.contact_mask.nonzero(as_tuple=True)
+    assert bool((live.contact_surface == count - 1).any()), "ground contacts, now the last row"
+    assert bool((live.contact_surface < count - 1).any()), "and ceiling contacts"
+    assert torch.equal(live.contact_surface * 9 + live.contact_node, edge)
+    assert torch.equal(live.contact_edges, dense.contact_edges[sample, edge])
+    assert torch.equal(live.robot_nodes, dense.robot_nodes)
+    controls = torch.rand(samples, 40, 6, generator=torch.Generator().manual_seed(2)) * 2 - 1
+    with torch.no_grad():
+        reference = model.rollout(state, controls, environment, fast=False)
+        fast = model.rollout(state, controls, environment, fast=True)
+    assert float((reference.end_caps - fast.end_caps).abs().max()) <= TOLERANCE
+
+
 def test_samples_on_different_courses_take_the_reference_path(model):
     """Training batches mix courses (padded surfaces of different kinds): no fast path."""
     flat, walls = load_course("flat"), load_course("flat_obstacles")

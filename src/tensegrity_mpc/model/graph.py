@@ -55,8 +55,25 @@ _FIRST_RODS = torch.tensor([a for a, _ in ROD_PAIRS])
 _SECOND_RODS = torch.tensor([b for _, b in ROD_PAIRS])
 _FIRST_CENTRES = torch.tensor([CENTRE_NODES[a] for a, _ in ROD_PAIRS])
 _SECOND_CENTRES = torch.tensor([CENTRE_NODES[b] for _, b in ROD_PAIRS])
+# Contact features seen from the other object: distance and normal speed kept, normal and
+# tangential velocity reversed.
+_BACKWARD_SIGNS = torch.tensor([1.0, -1.0, -1.0, -1.0, 1.0, -1.0, -1.0, -1.0])
+_NODE_TYPES = torch.eye(3).repeat(3, 1)  # [9, 3] one-hot: left end cap, centre, right end cap
 NUM_CABLES = 9
 NUM_ACTUATED = 6
+_BODY_SENDERS, _BODY_RECEIVERS = torch.tensor(BODY_SENDERS), torch.tensor(BODY_RECEIVERS)
+_CABLE_SENDERS, _CABLE_RECEIVERS = torch.tensor(CABLE_SENDERS), torch.tensor(CABLE_RECEIVERS)
+
+
+def _on(index: torch.Tensor, device: torch.device) -> torch.Tensor:
+    """A constant index tensor on ``device`` (no copy, no dispatch where it already is)."""
+    return index if index.device == device else index.to(device)
+
+
+# Robot node n as a row of "the 6 end caps, then the 3 rod centres" (the fast path's order).
+_NODE_FROM_GROUPED = torch.tensor(
+    [END_CAP_NODES.index(n) if n in END_CAP_NODES else 6 + CENTRE_NODES.index(n) for n in range(9)]
+)
 
 
 @dataclass(frozen=True)
@@ -247,7 +264,7 @@ def _self_contacts(
     dtype, device = state.end_caps.dtype, state.end_caps.device
     radius = torch.full((batch, len(ROD_PAIRS)), rod_radius, dtype=dtype, device=device)
     # The three rod pairs at once ([B, 3]): one batched contact test instead of three.
-    first, second = _FIRST_RODS.to(device), _SECOND_RODS.to(device)
+    first, second = _on(_FIRST_RODS, device), _on(_SECOND_RODS, device)
     caps = state.end_caps
     found = contact.capsule_capsule(
         caps.index_select(1, 2 * first),
@@ -257,13 +274,12 @@ def _self_contacts(
         caps.index_select(1, 2 * second + 1),
         radius,
     )
-    relative = velocities.index_select(1, _FIRST_CENTRES.to(device)) - velocities.index_select(
-        1, _SECOND_CENTRES.to(device)
+    relative = velocities.index_select(1, _on(_FIRST_CENTRES, device)) - velocities.index_select(
+        1, _on(_SECOND_CENTRES, device)
     )
     forward = _contact_features(found, relative, settings.contact_threshold)  # [B, 3, 8]
-    backward = forward.clone()
-    backward[..., 1:4] = -forward[..., 1:4]
-    backward[..., 5:8] = -forward[..., 5:8]
+    # The other direction: normal and relative velocities negated (times -1: exact).
+    backward = forward * _on(_BACKWARD_SIGNS, device).to(dtype)
     self_edges = torch.cat([forward, backward], dim=1)  # [B, 6, 8]
     pair_distance = found.distance  # [B, 3]
     self_mask = (pair_distance < settings.contact_threshold).repeat(1, 2)
@@ -280,7 +296,7 @@ def _robot_nodes(
 ) -> torch.Tensor:
     """Robot node features ``[B, 9, F]``: velocity, node type, and the distance features."""
     batch, dtype, device = velocities.shape[0], velocities.dtype, velocities.device
-    node_type = torch.eye(3, dtype=dtype, device=device).repeat(3, 1).expand(batch, 9, 3)
+    node_type = _on(_NODE_TYPES, device).to(dtype).expand(batch, 9, 3)
     robot_parts = [velocities, node_type]
     if settings.distance_features:
         nearest = torch.topk(
@@ -312,10 +328,14 @@ def environment_node_features(environment: EnvironmentTensors, dtype: torch.dtyp
     return torch.nn.functional.one_hot(environment.kinds, len(KINDS)).to(dtype)
 
 
-def _body_edges(end_caps: torch.Tensor) -> torch.Tensor:
-    """Body edges ``[B, 18, 4]``: rigid offsets within each rod and their lengths."""
-    positions = node_positions(end_caps)
-    body_offset = positions[:, BODY_RECEIVERS] - positions[:, BODY_SENDERS]
+def _body_edges(end_caps: torch.Tensor, positions: torch.Tensor | None = None) -> torch.Tensor:
+    """Body edges ``[B, 18, 4]``: rigid offsets within each rod and their lengths
+    (``positions``: the node positions ``[B, 9, 3]`` if the caller has them)."""
+    positions = node_positions(end_caps) if positions is None else positions
+    device = positions.device
+    body_offset = positions.index_select(1, _on(_BODY_RECEIVERS, device)) - positions.index_select(
+        1, _on(_BODY_SENDERS, device)
+    )
     return torch.cat([body_offset, contact.safe_norm(body_offset, keepdim=True)], dim=-1)
 
 
@@ -325,14 +345,17 @@ def _cable_edges(
     future_commands: torch.Tensor,
     passive_rest_lengths: torch.Tensor,
     stiffness: torch.Tensor,
+    positions: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """Cable edges ``[B, 18, 8 + C + h]``."""
+    """Cable edges ``[B, 18, 8 + C + h]`` (``positions``: the node positions ``[B, 9, 3]``
+    if the caller has them)."""
     batch, dtype, device = velocities.shape[0], velocities.dtype, velocities.device
-    positions = node_positions(state.end_caps)
-    offset = positions[:, CABLE_RECEIVERS] - positions[:, CABLE_SENDERS]  # [B, 18, 3]
-    length = contact.safe_norm(offset, keepdim=True)
+    positions = node_positions(state.end_caps) if positions is None else positions
+    senders, receivers = _on(_CABLE_SENDERS, device), _on(_CABLE_RECEIVERS, device)
+    offset = positions.index_select(1, receivers) - positions.index_select(1, senders)
+    length = contact.safe_norm(offset, keepdim=True)  # [B, 18, 1]
     direction = offset / length
-    relative_velocity = velocities[:, CABLE_RECEIVERS] - velocities[:, CABLE_SENDERS]
+    relative_velocity = velocities.index_select(1, receivers) - velocities.index_select(1, senders)
     stretch_rate = (relative_velocity * direction).sum(-1, keepdim=True)
     rest = (
         torch.cat([state.rest_lengths, passive_rest_lengths.to(dtype).expand(batch, 3)], dim=1)
@@ -341,18 +364,12 @@ def _cable_edges(
     )
     cable_stiffness = stiffness.to(dtype).repeat(2).expand(batch, 18).unsqueeze(-1)
     commands = torch.cat([state.command_history, future_commands], dim=1)  # [B, C + h, 6]
-    per_cable = torch.zeros(batch, NUM_CABLES, commands.shape[1], dtype=dtype, device=device)
+    # Per edge: the cable's commands (actuated cables, both directions), zeros for tendons.
+    per_cable = torch.zeros(batch, 2 * NUM_CABLES, commands.shape[1], dtype=dtype, device=device)
     per_cable[:, :NUM_ACTUATED] = commands.transpose(1, 2)
+    per_cable[:, NUM_CABLES : NUM_CABLES + NUM_ACTUATED] = commands.transpose(1, 2)
     return torch.cat(
-        [
-            direction,
-            length,
-            rest,
-            length - rest,
-            stretch_rate,
-            cable_stiffness,
-            per_cable.repeat(1, 2, 1),
-        ],
+        [direction, length, rest, length - rest, stretch_rate, cable_stiffness, per_cable],
         dim=-1,
     )
 
@@ -387,11 +404,12 @@ def build_live_graph(
         sample = surface = node = torch.zeros(0, dtype=torch.long, device=velocities.device)
     self_edges, self_mask, pair_distance = _self_contacts(state, velocities, settings, rod_radius)
     self_sample, self_edge = self_mask.nonzero(as_tuple=True)
+    positions = node_positions(state.end_caps)
     return LiveGraph(
         robot_nodes=_robot_nodes(velocities, node_distance, pair_distance, settings),
-        body_edges=_body_edges(state.end_caps),
+        body_edges=_body_edges(state.end_caps, positions),
         cable_edges=_cable_edges(
-            state, velocities, future_commands, passive_rest_lengths, stiffness
+            state, velocities, future_commands, passive_rest_lengths, stiffness, positions
         ),
         contact_edges=contact_features[sample, node, surface],
         contact_sample=sample,
@@ -419,6 +437,9 @@ class Surfaces:
     box_rotations: torch.Tensor  # [1, 1, Eb, 3, 3]
     box_half_sizes: torch.Tensor  # [1, 1, Eb, 3] m
     live_surfaces: torch.Tensor  # [B, 1, E] bool: real surfaces (not padding)
+    node_order: torch.Tensor  # [9] long: robot node n is row node_order[n] of "caps, centres"
+    up: torch.Tensor  # [3] the plane z = 0's normal
+    column_order: torch.Tensor | None = None  # [E]: surface e is column e of "planes, boxes"
     terrain: terrain_contact.TerrainTensors | None = None  # the ground, where not z = 0
 
     @classmethod
@@ -432,6 +453,11 @@ class Surfaces:
         plane_rows = plane.nonzero().squeeze(-1)
         box_rows = (~plane).nonzero().squeeze(-1)
         first = (slice(0, 1),)
+        device = kinds.device
+        grouped = torch.cat([plane_rows, box_rows])
+        in_order = bool((grouped == torch.arange(len(grouped), device=device)).all())
+        up = torch.zeros(3, dtype=environment.centers.dtype, device=device)
+        up[2] = 1.0
         return cls(
             environment=environment,
             plane_rows=plane_rows,
@@ -440,6 +466,9 @@ class Surfaces:
             box_rotations=environment.rotations[first][:, box_rows].unsqueeze(1),
             box_half_sizes=environment.half_sizes[first][:, box_rows].unsqueeze(1),
             live_surfaces=environment.mask.unsqueeze(1),
+            node_order=_NODE_FROM_GROUPED.to(device),
+            up=up,
+            column_order=None if in_order else torch.argsort(grouped),
             terrain=environment.terrain,
         )
 
@@ -474,69 +503,67 @@ def _surface_contacts(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Distances ``[B, 9, E]`` and contact features ``[B, 9, E, 8]`` of every robot node to
     every surface, the same values as ``build_graph``'s: spheres and capsules against the
-    plane rows by the plane rule and against the box rows by the box rule only."""
+    plane rows by the plane rule and against the box rows by the box rule only.
+
+    Computed with the robot nodes grouped (the 6 end caps, then the 3 rod centres) and the
+    surfaces grouped (plane rows, then box rows), so that each rule runs once for all nine
+    nodes; one gather puts nodes and surfaces back in the graph's order at the end. Every
+    value is computed by the same operations as before the grouping (the same bits)."""
     batch = state.end_caps.shape[0]
-    dtype, device = state.end_caps.dtype, state.end_caps.device
-    count = surfaces.environment.count
-    distance = torch.empty(batch, 9, count, dtype=dtype, device=device)
-    normal = torch.empty(batch, 9, count, 3, dtype=dtype, device=device)
-    caps, centres = list(END_CAP_NODES), list(CENTRE_NODES)
     left, right = state.end_caps[:, 0::2], state.end_caps[:, 1::2]
-    if len(surfaces.plane_rows) and surfaces.terrain is not None:
+    distances: list[torch.Tensor] = []  # column blocks [B, 9, E_block], nodes grouped
+    normals: list[torch.Tensor] = []  # [B, 9, E_block, 3]
+    planes = len(surfaces.plane_rows)
+    if planes and surfaces.terrain is not None:
         # The heightfield: each end cap as a sphere, each rod as a capsule.
-        rows = surfaces.plane_rows
         cap_radius = state.end_caps.new_full((batch, 6), end_cap_radius)
         rod_radii = state.end_caps.new_full((batch, 3), rod_radius)
         cap = terrain_contact.sphere_terrain(state.end_caps, cap_radius, surfaces.terrain)
         rod = terrain_contact.capsule_terrain(left, right, rod_radii, surfaces.terrain)
-        for nodes, found in ((caps, cap), (centres, rod)):
-            distance[:, nodes] = distance[:, nodes].index_copy(
-                -1, rows, found.distance.unsqueeze(-1).expand(-1, -1, len(rows))
-            )
-            normal[:, nodes] = normal[:, nodes].index_copy(
-                -2, rows, found.normal.unsqueeze(-2).expand(-1, -1, len(rows), -1)
-            )
-    elif len(surfaces.plane_rows):
+        ground = torch.cat([cap.distance, rod.distance], dim=1).unsqueeze(-1)  # [B, 9, 1]
+        ground_normal = torch.cat([cap.normal, rod.normal], dim=1).unsqueeze(-2)
+        distances.append(ground.expand(-1, -1, planes))
+        normals.append(ground_normal.expand(-1, -1, planes, -1))
+    elif planes:
         # The plane z = 0 with normal +z: the height of the centre minus the radius.
-        rows = surfaces.plane_rows
         cap_height = state.end_caps[..., 2:3] - end_cap_radius  # [B, 6, 1]
         rod_height = torch.minimum(left[..., 2:3], right[..., 2:3]) - rod_radius  # [B, 3, 1]
-        distance[:, caps, :] = distance[:, caps, :].index_copy(
-            -1, rows, cap_height.expand(-1, -1, len(rows))
-        )
-        distance[:, centres, :] = distance[:, centres, :].index_copy(
-            -1, rows, rod_height.expand(-1, -1, len(rows))
-        )
-        up = torch.zeros(3, dtype=dtype, device=device)
-        up[2] = 1.0
-        normal[:, :, rows] = up
+        distances.append(torch.cat([cap_height, rod_height], dim=1).expand(-1, -1, planes))
+        normals.append(surfaces.up.expand(batch, 9, planes, 3))
     if len(surfaces.box_rows):
-        rows = surfaces.box_rows
         box = (surfaces.box_centers, surfaces.box_rotations, surfaces.box_half_sizes)
-        cap_distance, cap_normal = contact.sphere_box_distance_normal(
-            state.end_caps.unsqueeze(2), end_cap_radius, *box
-        )
+        # The end caps and the rod centres against the boxes in one evaluation (radius 0,
+        # subtracted after: x - 0 - r is x - r to the bit).
+        centre = 0.5 * (left + right)
+        points = torch.cat([state.end_caps, centre], dim=1).unsqueeze(2)  # [B, 9, 1, 3]
+        point_distance, point_normal = contact.sphere_box_distance_normal(points, 0.0, *box)
+        cap_distance = point_distance[:, :6] - end_cap_radius
         # A lower bound first (distance to a convex box is 1-Lipschitz: no point of a rod is
         # nearer than its centre's distance less half its length). When every rod is beyond
         # the distance clamp of every box, the bound is all anyone sees of the rod distances
         # (clamped node features, no live edge), so the 16-step search is skipped: usual
         # in the open, and the same result to the bit.
-        centre = (0.5 * (left + right)).unsqueeze(2)
         half_length = 0.5 * contact.safe_norm(right - left).unsqueeze(-1)
-        centre_distance, centre_normal = contact.sphere_box_distance_normal(centre, 0.0, *box)
-        bound = centre_distance - half_length - rod_radius
+        bound = point_distance[:, 6:] - half_length - rod_radius
         unseen = max(settings.distance_clamp, settings.contact_threshold)
         if bool((bound > unseen).all()):
-            rod_distance, rod_normal = bound, centre_normal
+            distances.append(torch.cat([cap_distance, bound], dim=1))
+            normals.append(point_normal)
         else:
             nearest = contact.capsule_box_nearest_point(
                 left.unsqueeze(2), right.unsqueeze(2), *box, iterations=CAPSULE_BOX_ITERATIONS
             )
             rod_distance, rod_normal = contact.sphere_box_distance_normal(nearest, rod_radius, *box)
-        distance[:, caps] = distance[:, caps].index_copy(-1, rows, cap_distance)
-        distance[:, centres] = distance[:, centres].index_copy(-1, rows, rod_distance)
-        normal[:, caps] = normal[:, caps].index_copy(-2, rows, cap_normal)
-        normal[:, centres] = normal[:, centres].index_copy(-2, rows, rod_normal)
+            distances.append(torch.cat([cap_distance, rod_distance], dim=1))
+            normals.append(torch.cat([point_normal[:, :6], rod_normal], dim=1))
+    distance = torch.cat(distances, dim=-1) if len(distances) > 1 else distances[0]
+    normal = torch.cat(normals, dim=-2) if len(normals) > 1 else normals[0]
+    if surfaces.column_order is not None:
+        distance = distance.index_select(-1, surfaces.column_order)
+        normal = normal.index_select(-2, surfaces.column_order)
+    order = surfaces.node_order  # grouped nodes back into the graph's node order
+    distance = distance.index_select(1, order)
+    normal = normal.index_select(1, order)
     node_velocity = velocities.unsqueeze(2)  # [B, 9, 1, 3]
     normal_speed = (node_velocity * normal).sum(-1, keepdim=True)
     tangential = node_velocity - normal_speed * normal
