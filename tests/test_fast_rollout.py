@@ -128,6 +128,25 @@ def test_surfaces_in_any_row_order_get_the_reference_paths_features(model):
     assert float((reference.end_caps - fast.end_caps).abs().max()) <= TOLERANCE
 
 
+def test_a_robot_in_the_air_has_no_live_contact_edges_and_the_same_prediction(model):
+    """No live contact edge at all (the sparse buffers are empty): still the reference's."""
+    from tensegrity_mpc.model.graph import build_live_graph
+
+    course = load_course("flat")
+    samples = 3
+    state = resting_model_state(model, course, samples, np.array([0.0, 0.0, 1.0]))
+    environment = environment_tensors(course).to("cpu", torch.float32).expand(samples)
+    prepared = model.prepare_live(environment)
+    commands = torch.zeros(samples, model.horizon, 6)
+    live = build_live_graph(state, commands, prepared.surfaces, **model.graph_constants())
+    assert live.contact_edges.shape[0] == 0
+    controls = torch.rand(samples, 40, 6, generator=torch.Generator().manual_seed(3)) * 2 - 1
+    with torch.no_grad():
+        reference = model.rollout(state, controls, environment, fast=False)
+        fast = model.rollout(state, controls, environment, fast=True)
+    assert float((reference.end_caps - fast.end_caps).abs().max()) <= TOLERANCE
+
+
 def test_samples_on_different_courses_take_the_reference_path(model):
     """Training batches mix courses (padded surfaces of different kinds): no fast path."""
     flat, walls = load_course("flat"), load_course("flat_obstacles")

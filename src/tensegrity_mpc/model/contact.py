@@ -20,6 +20,7 @@ import torch
 
 _EPS = 1e-18  # inside square roots: keeps gradients finite at zero length
 _PARALLEL = 1e-10  # squared-sine threshold below which two segments count as parallel
+_AXES = torch.arange(3)
 
 
 class Contact(NamedTuple):
@@ -38,9 +39,7 @@ def _unit(vector: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
     """``vector`` normalised, or ``fallback`` (unit) where it is (nearly) zero."""
     length = safe_norm(vector, keepdim=True)
     small = length < 1e-9
-    return torch.where(
-        small, fallback, vector / torch.where(small, torch.ones_like(length), length)
-    )
+    return torch.where(small, fallback, vector / length.masked_fill(small, 1.0))
 
 
 def sphere_plane(
@@ -104,8 +103,9 @@ def _sphere_box_core(
     inside = largest <= 0.0
     # Outside: the box surface point is the clamped centre; the normal points to the centre.
     clamped = torch.maximum(torch.minimum(local, half), -half)
-    sign = torch.where(local >= 0.0, torch.ones_like(local), -torch.ones_like(local))
-    axis_one_hot = torch.nn.functional.one_hot(axis, 3).to(local.dtype)
+    sign = (local >= 0.0).to(local.dtype) * 2.0 - 1.0  # +1 where local >= 0 (and at -0), else -1
+    # One-hot of the axis by comparison (the same values as ``one_hot``, without its checks).
+    axis_one_hot = (axis.unsqueeze(-1) == _AXES.to(axis.device)).to(local.dtype)
     face_normal = axis_one_hot * sign
     outward_normal = _unit(local - clamped, face_normal)
     # Inside: the nearest face is along the axis of largest excess.

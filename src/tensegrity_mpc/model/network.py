@@ -242,22 +242,37 @@ class EncodeProcessDecode(nn.Module):
         self_senders = self_base + self.self_senders.index_select(0, self_edge)
         self_receivers = self_base + self.self_receivers.index_select(0, self_edge)
         dense: dict[str, torch.Tensor] = {}  # body and cable MLP inputs, made at step 0
+        # The sparse MLP inputs [L or S, 3 D], likewise one buffer each from step 0: the
+        # latent in the first third (updated in place), the gathered node latents after it
+        # (the contact senders, static environment latents, are written once).
+        sparse: dict[str, torch.Tensor] = {}
+        d = self.latent
         for step in range(self.steps):
             flat = robot.reshape(batch * NUM_ROBOT_NODES, self.latent)
             aggregates = []
             for kind in self.EDGE_TYPES:
                 if kind in ("contact", "self"):
-                    if kind == "contact":
-                        senders, receivers = contact_senders, contact_receivers
+                    receivers = contact_receivers if kind == "contact" else self_receivers
+                    buffer = sparse.get(kind)
+                    if buffer is None:
+                        senders = (
+                            contact_senders
+                            if kind == "contact"
+                            else flat.index_select(0, self_senders)
+                        )
+                        buffer = torch.cat(
+                            [latents[kind], senders, flat.index_select(0, receivers)], -1
+                        )
+                        sparse[kind] = buffer
                     else:
-                        senders, receivers = flat.index_select(0, self_senders), self_receivers
-                    update = apply_mlp(
-                        self.edge_updates[step][kind],
-                        torch.cat([latents[kind], senders, flat.index_select(0, receivers)], -1),
-                    )
-                    latents[kind] = latents[kind] + update
+                        if kind == "self":
+                            torch.index_select(flat, 0, self_senders, out=buffer[:, d : 2 * d])
+                        torch.index_select(flat, 0, receivers, out=buffer[:, 2 * d :])
+                    update = apply_mlp(self.edge_updates[step][kind], buffer)
+                    latent = buffer[:, :d]
+                    latent.add_(update)
                     aggregate = robot.new_zeros(batch * NUM_ROBOT_NODES, self.latent)
-                    aggregate.index_add_(0, receivers, latents[kind])
+                    aggregate.index_add_(0, receivers, latent)
                     aggregates.append(aggregate.reshape(batch, NUM_ROBOT_NODES, self.latent))
                     continue
                 senders = getattr(self, f"{kind}_senders")
@@ -265,7 +280,6 @@ class EncodeProcessDecode(nn.Module):
                 # The MLP's input [B, E, 3 D] is one buffer, made by the first step: the
                 # latent lives in its first third (updated in place), the gathers fill the
                 # others (index_select: robot[:, senders]'s values, faster) at later steps.
-                d = self.latent
                 buffer = dense.get(kind)
                 if buffer is None:  # the first step makes it
                     buffer = torch.cat(
