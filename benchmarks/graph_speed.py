@@ -16,16 +16,13 @@ import argparse
 import statistics
 import time
 
-import numpy as np
 import torch
+from resting_batch import resting_batch
 
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.model import graph
 from tensegrity_mpc.model.bundled import bundled_model_path
 from tensegrity_mpc.model.checkpoint import load_model
-from tensegrity_mpc.model.dynamics import state_from_history
-from tensegrity_mpc.model.environment import environment_tensors
-from tensegrity_mpc.sim import TensegritySim
 
 
 def median_microseconds(function, repeats: int) -> float:
@@ -49,19 +46,8 @@ def main() -> None:
     torch.set_num_threads(arguments.threads)
     model, _ = load_model(bundled_model_path())
     course = load_course(arguments.course)
-    sim = TensegritySim(course, seed=0)
-    first = sim.reset()
-    second = sim.step(np.zeros(6))
     m = arguments.samples
-    state = state_from_history(
-        np.stack([first.end_caps, second.end_caps])[None].repeat(m, 0),
-        np.repeat(second.rest_lengths[None], m, 0),
-        np.zeros((m, 1, 6)),
-        model.config.command_history,
-        model.dt,
-    )
-    environment = environment_tensors(course, model.config.flat_ground_only)
-    environment = environment.to("cpu", torch.float32).expand(m)
+    state, environment = resting_batch(model, course, m)
     commands = torch.zeros(m, model.horizon, 6)
     constants = model.graph_constants()
     rod, cap = constants["rod_radius"], constants["end_cap_radius"]

@@ -15,17 +15,14 @@ import functools
 import inspect
 from collections import defaultdict
 
-import numpy as np
 import torch
+from resting_batch import resting_batch
 from torch.profiler import ProfilerActivity, profile, record_function
 
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.model import dynamics, graph
 from tensegrity_mpc.model.bundled import bundled_model_path
 from tensegrity_mpc.model.checkpoint import load_model
-from tensegrity_mpc.model.dynamics import state_from_history
-from tensegrity_mpc.model.environment import environment_tensors
-from tensegrity_mpc.sim import TensegritySim
 
 PHASES = (
     "contact features",
@@ -82,20 +79,9 @@ def main() -> None:
     torch.set_num_threads(arguments.threads)
     model, _ = load_model(bundled_model_path())
     course = load_course(arguments.course)
-    sim = TensegritySim(course, seed=0)
-    first = sim.reset()
-    second = sim.step(np.zeros(6))
     m = arguments.samples
     steps = round(arguments.horizon / model.dt)
-    state = state_from_history(
-        np.stack([first.end_caps, second.end_caps])[None].repeat(m, 0),
-        np.repeat(second.rest_lengths[None], m, 0),
-        np.zeros((m, 1, 6)),
-        model.config.command_history,
-        model.dt,
-    )
-    environment = environment_tensors(course, model.config.flat_ground_only)
-    environment = environment.to("cpu", torch.float32).expand(m)
+    state, environment = resting_batch(model, course, m)
     controls = torch.rand(m, steps, 6, generator=torch.Generator().manual_seed(0)) * 2 - 1
     instrument(model)
     fast = not arguments.reference

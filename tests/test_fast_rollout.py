@@ -85,6 +85,17 @@ def test_the_live_graph_keeps_exactly_the_live_contact_edges(model):
     assert torch.equal(live.cable_edges, dense.cable_edges)
 
 
+def assert_fast_rollout_is_the_reference(model, state, environment, seed: int) -> None:
+    """Random controls over 0.4 s (two model calls): fast and reference end caps agree."""
+    samples = state.end_caps.shape[0]
+    generator = torch.Generator().manual_seed(seed)
+    controls = torch.rand(samples, 40, 6, generator=generator) * 2 - 1
+    with torch.no_grad():
+        reference = model.rollout(state, controls, environment, fast=False)
+        fast = model.rollout(state, controls, environment, fast=True)
+    assert float((reference.end_caps - fast.end_caps).abs().max()) <= TOLERANCE
+
+
 def surfaces_reordered(environment, order: list[int]):
     """The same surfaces in another row order (``order`` lists the old rows)."""
     from tensegrity_mpc.model.environment import EnvironmentTensors
@@ -121,11 +132,7 @@ def test_surfaces_in_any_row_order_get_the_reference_paths_features(model):
     assert torch.equal(live.contact_surface * 9 + live.contact_node, edge)
     assert torch.equal(live.contact_edges, dense.contact_edges[sample, edge])
     assert torch.equal(live.robot_nodes, dense.robot_nodes)
-    controls = torch.rand(samples, 40, 6, generator=torch.Generator().manual_seed(2)) * 2 - 1
-    with torch.no_grad():
-        reference = model.rollout(state, controls, environment, fast=False)
-        fast = model.rollout(state, controls, environment, fast=True)
-    assert float((reference.end_caps - fast.end_caps).abs().max()) <= TOLERANCE
+    assert_fast_rollout_is_the_reference(model, state, environment, seed=2)
 
 
 def test_a_robot_in_the_air_has_no_live_contact_edges_and_the_same_prediction(model):
@@ -140,11 +147,7 @@ def test_a_robot_in_the_air_has_no_live_contact_edges_and_the_same_prediction(mo
     commands = torch.zeros(samples, model.horizon, 6)
     live = build_live_graph(state, commands, prepared.surfaces, **model.graph_constants())
     assert live.contact_edges.shape[0] == 0
-    controls = torch.rand(samples, 40, 6, generator=torch.Generator().manual_seed(3)) * 2 - 1
-    with torch.no_grad():
-        reference = model.rollout(state, controls, environment, fast=False)
-        fast = model.rollout(state, controls, environment, fast=True)
-    assert float((reference.end_caps - fast.end_caps).abs().max()) <= TOLERANCE
+    assert_fast_rollout_is_the_reference(model, state, environment, seed=3)
 
 
 def test_samples_on_different_courses_take_the_reference_path(model):
