@@ -358,3 +358,33 @@ def test_bad_experiment_configs_are_refused(tmp_path: Path):
     with pytest.raises(UserError, match=r"horizon 0\.7 s is not a whole number of 0\.5 s knots"):
         run_experiment(config, tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_report_draws_a_course_given_as_a_file_and_survives_its_move(tmp_path: Path):
+    """Trials on a course file (not a bundled name): the report finds the file again for
+    the paths picture (it once failed on ``unknown course``), and if the file has moved
+    it still writes every table, with a note for the missing picture."""
+    course_file = tmp_path / "my_course.toml"
+    course_file.write_text(
+        Path(__file__).parents[1].joinpath("configs", "courses", "turn90.toml").read_text()
+    )
+    config = tmp_path / "experiment.toml"
+    config.write_text(
+        f'courses = ["{course_file}"]\ncontrollers = ["mppi"]\ntrials = 1\n'
+        'time_limit = 0.5\npreset = "tuned"\nsamples = 4\nhorizon = 1.0\n'
+    )
+    run = tmp_path / "run"
+    run_experiment(config, run)
+    (result,) = run.glob("trials/*/*/*/trial-000/result.json")
+    assert json.loads(result.read_text())["course_file"] == str(course_file.resolve())
+    drawn = run_cli("report", str(run), "--out", str(tmp_path / "report"))
+    assert drawn.returncode == 0, drawn.stderr
+    assert (tmp_path / "report" / "figures" / "paths-turn90.png").is_file()
+    course_file.rename(tmp_path / "moved.toml")
+    moved = run_cli("report", str(run), "--out", str(tmp_path / "report-moved"))
+    assert moved.returncode == 0, moved.stderr
+    assert (
+        "| turn90 | mppi | bundled | 1 |" in (tmp_path / "report-moved" / "table1.md").read_text()
+    )
+    summary = (tmp_path / "report-moved" / "summary.md").read_text()
+    assert "No path picture for `turn90`: its course file was not found." in summary

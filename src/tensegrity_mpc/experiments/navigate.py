@@ -41,6 +41,13 @@ CAMERAS = ("follow", "top")
 VIDEO_TRACES = 8  # candidates' paths drawn over a video frame (more hide the robot)
 
 
+def course_file(course_name: str) -> str | None:
+    """The absolute path of a course given as a TOML file, ``None`` for a bundled name."""
+    from tensegrity_mpc.courses.loader import known_course_names
+
+    return None if course_name in known_course_names() else str(Path(course_name).resolve())
+
+
 def run_episode(
     course_name: str,
     controller_name: str,
@@ -167,6 +174,9 @@ def run_episode(
     path_array = np.array(path)
     result = {
         "course": course.name,
+        # A course from a file (not a bundled name): where it was, so that a report can
+        # draw it again.
+        "course_file": course_file(course_name),
         "controller": controller_name,
         "model": str(model_path)
         if model_path

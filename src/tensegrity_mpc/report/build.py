@@ -36,7 +36,7 @@ from tensegrity_mpc.report.table import (
     settings_label,
     table_rows,
 )
-from tensegrity_mpc.validation import require_file
+from tensegrity_mpc.validation import parse_toml, require_file
 
 
 def _read_json(path: Path, what: str) -> dict:
@@ -148,8 +148,6 @@ def write_report(
 
     damaged_trials: list[Path] = []
     if experiments:
-        from tensegrity_mpc.validation import parse_toml
-
         results: list[dict] = []
         commands: list[str] = []
         owner: dict[tuple[str, str, str], Path] = {}
@@ -224,10 +222,17 @@ def write_report(
         )
         written.append(success)
         figure_lines.append(f"![success per iteration]({success.relative_to(report)})\n")
+        course_files = _course_files(experiments)
         for course in sorted({r["course"] for r in results}):
             mine = [r for r in results if r["course"] == course]
+            found = figures.course_of_results(course, mine, course_files)
+            if found is None:  # a course file that is no longer where the trials ran it
+                figure_lines.append(
+                    f"(No path picture for `{course}`: its course file was not found.)\n"
+                )
+                continue
             path = figures.paths_over_cost_map(
-                course, mine, report / "figures" / f"paths-{course}.png"
+                found, mine, report / "figures" / f"paths-{course}.png"
             )
             written.append(path)
             figure_lines.append(f"![{course} paths]({path.relative_to(report)})\n")
@@ -264,6 +269,20 @@ def write_report(
     write_text_atomic(summary, "\n".join(sections))
     written.append(summary)
     return written
+
+
+def _course_files(experiments: Sequence[Path]) -> list[Path]:
+    """The course files (not bundled names) that the experiments' configs list, as given
+    (relative to where the command ran) and relative to the config's own folder."""
+    files: list[Path] = []
+    for run in experiments:
+        config = parse_toml(
+            (run / "experiment.toml").read_text(encoding="utf-8"), f"{run}/experiment.toml"
+        )
+        for entry in config.get("courses", []):
+            if isinstance(entry, str) and entry.endswith(".toml"):
+                files += [Path(entry), run / entry]
+    return [path for path in files if path.is_file()]
 
 
 def _commands_section(run: Path, config_text: str, named: bool = False) -> list[str]:

@@ -4,6 +4,7 @@ per loop iteration against a baseline, and the ablation bars."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -45,16 +46,38 @@ def _save(figure, out: Path) -> Path:
     return out
 
 
-def paths_over_cost_map(course_name: str, results: list[dict], out: Path) -> Path:
-    """Every trial's CoM path on ``course_name`` over its cost map, coloured by controller."""
+def course_of_results(course_name: str, results: list[dict], candidates: Sequence[Path] = ()):
+    """The course the trials ran on: the bundled course ``course_name``, else the first
+    readable course file named ``course_name`` among the trials' ``course_file`` entries
+    and ``candidates`` (e.g. the course files an experiment config lists); ``None`` if
+    none is found (the trials keep their table rows, only the picture is missing)."""
+    from tensegrity_mpc.courses import load_course
+    from tensegrity_mpc.courses.loader import known_course_names
+    from tensegrity_mpc.errors import UserError
+
+    if course_name in known_course_names():
+        return load_course(course_name)
+    files = [Path(r["course_file"]) for r in results if r.get("course_file")]
+    for path in [*files, *candidates]:
+        try:
+            course = load_course(path)
+        except UserError:
+            continue
+        if course.name == course_name:
+            return course
+    return None
+
+
+def paths_over_cost_map(course, results: list[dict], out: Path) -> Path:
+    """Every trial's CoM path on ``course`` (a ``Course``) over its cost map, coloured by
+    controller."""
     from tensegrity_mpc.control.costmap import CostMap
     from tensegrity_mpc.control.picture import draw_cost_map
     from tensegrity_mpc.control.settings import MPPISettings
-    from tensegrity_mpc.courses import load_course
     from tensegrity_mpc.courses.picture import draw_course
 
     plt = _pyplot()
-    course = load_course(course_name)
+    course_name = course.name
     cost_map = CostMap.from_course(course, MPPISettings().cost_map_resolution)
     figure, axes = plt.subplots(figsize=(9, 6), dpi=110)
     draw_cost_map(cost_map, axes, figure, alpha=0.45)
