@@ -126,34 +126,28 @@ NoiseCorrelationOption = Annotated[
     ),
 ]
 
-PrimitiveProposalsOption = Annotated[
-    bool | None,
-    typer.Option(
-        "--primitive-proposals/--no-primitive-proposals",
-        help="Put the motion primitives' cable patterns among MPPI's candidates. "
-        + _both("primitive_proposals"),
-        show_default=False,
-    ),
-]
-SwitchbacksOption = Annotated[
-    bool | None,
-    typer.Option(
-        "--switchbacks/--no-switchbacks",
-        help="Hybrid: climb hills too steep to climb head-on slanting, turning at the "
-        "bounds. " + _both("switchbacks"),
-        show_default=False,
-    ),
-]
 
-MppiNearCeilingsOption = Annotated[
-    bool | None,
-    typer.Option(
-        "--mppi-near-ceilings/--no-mppi-near-ceilings",
-        help="Hybrid: MPPI decides within 0.3 m of a ceiling's footprint; no turn "
-        "primitive is started there. " + _both("mppi_near_ceilings"),
-        show_default=False,
-    ),
-]
+def _switch(name: str, help_text: str) -> Any:
+    """An on/off MPPI option ``--NAME/--no-NAME`` (``None``: from the preset)."""
+    flag = name.replace("_", "-")
+    return Annotated[
+        bool | None,
+        typer.Option(f"--{flag}/--no-{flag}", help=help_text + _both(name), show_default=False),
+    ]
+
+
+PrimitiveProposalsOption = _switch(
+    "primitive_proposals", "Put the motion primitives' cable patterns among MPPI's candidates. "
+)
+SwitchbacksOption = _switch(
+    "switchbacks",
+    "Hybrid: climb hills too steep to climb head-on slanting, turning at the bounds. ",
+)
+MppiNearCeilingsOption = _switch(
+    "mppi_near_ceilings",
+    "Hybrid: MPPI decides within 0.3 m of a ceiling's footprint; no turn primitive is "
+    "started there. ",
+)
 
 
 def mppi_options(preset: str = DEFAULT_PRESET, **values: float | int | None) -> MPPIOptions:

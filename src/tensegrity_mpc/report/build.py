@@ -151,11 +151,15 @@ def write_report(
         results: list[dict] = []
         commands: list[str] = []
         owner: dict[tuple[str, str, str], Path] = {}
+        course_files: list[Path] = []  # course files (not bundled names) the configs list
         for run in experiments:
             config_text = (run / "experiment.toml").read_text(encoding="utf-8")
             # The experiment validated its config when it ran; the report needs its loop
-            # folder only (and must not depend on the experiments package that wrote it).
-            loop = parse_toml(config_text, f"{run}/experiment.toml").get("loop")
+            # folder and course files only (and must not depend on the experiments package
+            # that wrote it).
+            config = parse_toml(config_text, f"{run}/experiment.toml")
+            course_files += _course_files(run, config)
+            loop = config.get("loop")
             if loop is not None and not isinstance(loop, str):
                 raise UserError(f"{run}/experiment.toml: field 'loop': not a folder name")
             if loop and (Path(loop) / "loop.json").is_file():
@@ -222,7 +226,6 @@ def write_report(
         )
         written.append(success)
         figure_lines.append(f"![success per iteration]({success.relative_to(report)})\n")
-        course_files = _course_files(experiments)
         for course in sorted({r["course"] for r in results}):
             mine = [r for r in results if r["course"] == course]
             found = figures.course_of_results(course, mine, course_files)
@@ -271,17 +274,15 @@ def write_report(
     return written
 
 
-def _course_files(experiments: Sequence[Path]) -> list[Path]:
-    """The course files (not bundled names) that the experiments' configs list, as given
-    (relative to where the command ran) and relative to the config's own folder."""
-    files: list[Path] = []
-    for run in experiments:
-        config = parse_toml(
-            (run / "experiment.toml").read_text(encoding="utf-8"), f"{run}/experiment.toml"
-        )
-        for entry in config.get("courses", []):
-            if isinstance(entry, str) and entry.endswith(".toml"):
-                files += [Path(entry), run / entry]
+def _course_files(run: Path, config: dict) -> list[Path]:
+    """The course files (not bundled names) that a run's config lists that exist, as given
+    (relative to where the command ran) or relative to the run folder."""
+    files = [
+        path
+        for entry in config.get("courses", [])
+        if isinstance(entry, str) and entry.endswith(".toml")
+        for path in (Path(entry), run / entry)
+    ]
     return [path for path in files if path.is_file()]
 
 

@@ -6,11 +6,15 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from tensegrity_mpc.io import atomic_output_path
 from tensegrity_mpc.report.table import CONTROLLER_NAMES, controller_order_key, iteration_key
+
+if TYPE_CHECKING:
+    from tensegrity_mpc.courses import Course
 
 CONTROLLER_COLOURS = {
     "hybrid": "tab:red",
@@ -46,7 +50,9 @@ def _save(figure, out: Path) -> Path:
     return out
 
 
-def course_of_results(course_name: str, results: list[dict], candidates: Sequence[Path] = ()):
+def course_of_results(
+    course_name: str, results: list[dict], candidates: Sequence[Path] = ()
+) -> Course | None:
     """The course the trials ran on: the bundled course ``course_name``, else the first
     readable course file named ``course_name`` among the trials' ``course_file`` entries
     and ``candidates`` (e.g. the course files an experiment config lists); ``None`` if
@@ -68,9 +74,8 @@ def course_of_results(course_name: str, results: list[dict], candidates: Sequenc
     return None
 
 
-def paths_over_cost_map(course, results: list[dict], out: Path) -> Path:
-    """Every trial's CoM path on ``course`` (a ``Course``) over its cost map, coloured by
-    controller."""
+def paths_over_cost_map(course: Course, results: list[dict], out: Path) -> Path:
+    """Every trial's CoM path on ``course`` over its cost map, coloured by controller."""
     from tensegrity_mpc.control.costmap import CostMap
     from tensegrity_mpc.control.picture import draw_cost_map
     from tensegrity_mpc.control.settings import MPPISettings
