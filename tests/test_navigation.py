@@ -312,6 +312,8 @@ OPTION_VALUES = {
     "heading_weight": 0.25,
     "footprint_radius": 0.12,
     "noise_correlation": 0.3,
+    "solve_iterations": 3,
+    "noise_anneal": 0.7,
     "primitive_proposals": True,
 }
 
@@ -330,6 +332,8 @@ def test_every_settings_source_maps_the_user_options_alike():
         heading_weight=0.25,
         footprint_radius=0.12,
         noise_correlation=0.3,
+        solve_iterations=3,
+        noise_anneal=0.7,
         primitive_proposals=True,
         preset="paper",
     )

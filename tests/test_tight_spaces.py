@@ -179,6 +179,10 @@ def test_correlated_noise_has_the_asked_correlation_and_unit_variance():
         (("--heading-weight", "nan"), "--heading-weight:"),
         (("--footprint-radius", "2"), "--footprint-radius: Input should be less than or equal"),
         (("--noise-correlation", "1"), "--noise-correlation: Input should be less than 1"),
+        (("--solve-iterations", "0"), "--solve-iterations: Input should be greater than or equal"),
+        (("--solve-iterations", "17"), "--solve-iterations: Input should be less than or equal"),
+        (("--noise-anneal", "0"), "--noise-anneal: Input should be greater than 0"),
+        (("--noise-anneal", "1.5"), "--noise-anneal: Input should be less than or equal to 1"),
         (("--preset", "fancy"), "--preset: Input should be 'paper', 'tuned' or 'turning'"),
     ],
 )
@@ -200,6 +204,8 @@ def test_each_new_option_is_refused_in_one_line(arguments, message, tmp_path: Pa
         ('preset = "fancy"', "preset"),
         ("body_weight = -2.0", "body_weight"),
         ("noise_correlation = 1.5", "noise_correlation"),
+        ("solve_iterations = 0", "solve_iterations"),
+        ("noise_anneal = -0.5", "noise_anneal"),
     ],
 )
 def test_bad_presets_and_weights_in_an_experiment_file_are_refused(line, message, tmp_path):

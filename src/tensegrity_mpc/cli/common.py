@@ -126,6 +126,23 @@ NoiseCorrelationOption = Annotated[
     ),
 ]
 
+SolveIterationsOption = Annotated[
+    int | None,
+    typer.Option(
+        help="Rounds of MPPI per solve, each around the plan the last one moved (1: the "
+        "paper's). " + _both("solve_iterations"),
+        show_default=False,
+    ),
+]
+NoiseAnnealOption = Annotated[
+    float | None,
+    typer.Option(
+        help="Each further round's noise std as a fraction of the previous one's, in (0, 1]. "
+        + _both("noise_anneal"),
+        show_default=False,
+    ),
+]
+
 
 def _switch(name: str, help_text: str) -> Any:
     """An on/off MPPI option ``--NAME/--no-NAME`` (``None``: from the preset)."""

@@ -24,7 +24,10 @@ Each ``command(state)``:
 5. weights ``w = exp(-(S - min S) / temperature)`` normalised (the paper's importance
    weights with the minimum as baseline; ``temperature`` is the paper's beta), and moves
    the nominal by the weighted noise;
-6. returns the plan ``[T, nu]``; the next call starts from it shifted by ``execute_steps``
+6. with ``iterations`` > 1, repeats steps 1-5 around the moved nominal, each further
+   round's noise std the previous one's times ``noise_anneal`` (annealed refinement:
+   the first round explores, the later ones polish; the proposals join every round);
+7. returns the plan ``[T, nu]``; the next call starts from it shifted by ``execute_steps``
    (the tail repeats the last knot).
 """
 
@@ -55,6 +58,7 @@ class SolveInfo:
     timings: dict[str, float] = field(default_factory=dict)
     states: object = None  # the dynamics' output for the M samples (as ``dynamics`` returns)
     proposals: int = 0  # how many of the samples (the last ones) were proposals
+    round_best_costs: list[float] = field(default_factory=list)  # each round's best cost
 
 
 def _as_vector(value: float | torch.Tensor, nu: int, device, dtype) -> torch.Tensor:
@@ -89,6 +93,8 @@ class MPPI:
         initial_plan: torch.Tensor | None = None,
         noise_correlation: float = 0.0,
         proposals: Proposals | None = None,
+        iterations: int = 1,
+        noise_anneal: float = 1.0,
     ) -> None:
         if horizon < 1 or num_samples < 1 or nu < 1:
             raise ValueError("horizon, num_samples and nu must be >= 1")
@@ -100,6 +106,11 @@ class MPPI:
             raise ValueError("temperature must be > 0")
         if not 0.0 <= noise_correlation < 1.0:
             raise ValueError("noise_correlation must be in [0, 1)")
+        if iterations < 1:
+            raise ValueError("iterations must be >= 1")
+        if not 0.0 < noise_anneal <= 1.0:
+            raise ValueError("noise_anneal must be in (0, 1]")
+        self.iterations, self.noise_anneal = iterations, noise_anneal
         self.dynamics, self.cost, self.proposals = dynamics, cost, proposals
         self.nu, self.horizon, self.num_samples = nu, horizon, num_samples
         self.temperature, self.control_cost_weight = temperature, control_cost_weight
@@ -152,9 +163,9 @@ class MPPI:
         )
 
     def candidates(self, proposals: torch.Tensor | None = None) -> torch.Tensor:
-        """Candidate sequences ``[M, T, nu]`` drawn as ``command`` draws them (steps 1-2),
-        around the current nominal; sample 0 is the nominal, the last ``P`` are
-        ``proposals`` ``[P, T, nu]`` if given. Advances the random stream."""
+        """Candidate sequences ``[M, T, nu]`` drawn as ``command``'s first round draws them
+        (steps 1-2), around the current nominal; sample 0 is the nominal, the last ``P``
+        are ``proposals`` ``[P, T, nu]`` if given. Advances the random stream."""
         samples, _ = self._sample_knots(proposals)
         return self.knots_to_steps(samples)
 
@@ -175,21 +186,18 @@ class MPPI:
         return proposals.reshape(count, self.knots, self.knot_steps, self.nu).mean(dim=2)
 
     def _sample_knots(
-        self, proposals: torch.Tensor | None = None
+        self, proposals: torch.Tensor | None = None, noise_scale: float = 1.0
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Clamped knots ``[M, K, nu]`` (the nominal, noisy copies, then ``proposals``)
-        and their offsets from the nominal."""
-        noise = (
-            torch.randn(
-                self.num_samples,
-                self.knots,
-                self.nu,
-                generator=self.generator,
-                device=self.device,
-                dtype=self.dtype,
-            )
-            * self.noise_sigma
-        )
+        """Clamped knots ``[M, K, nu]`` (the nominal, noisy copies with std ``noise_scale *
+        noise_sigma``, then ``proposals``) and their offsets from the nominal."""
+        noise = torch.randn(
+            self.num_samples,
+            self.knots,
+            self.nu,
+            generator=self.generator,
+            device=self.device,
+            dtype=self.dtype,
+        ) * (self.noise_sigma * noise_scale if noise_scale != 1.0 else self.noise_sigma)
         if self._correlate is not None:
             noise = torch.einsum("kj,mjn->mkn", self._correlate, noise)
         noise[0] = 0.0  # keep the nominal among the candidates
@@ -201,25 +209,27 @@ class MPPI:
         samples = self._clamp(samples)
         return samples, samples - self.nominal.unsqueeze(0)
 
-    def command(self, state: object, proposals: torch.Tensor | None = None) -> torch.Tensor:
-        """The optimised plan ``[T, nu]`` from ``state``; warm-starts the next call.
-
-        ``proposals`` ``[P, T, nu]`` (``P < M``), else those of the ``proposals`` callable
-        given at construction, join the candidates (see the module docstring)."""
-        timings: dict[str, float] = {}
+    def _round(
+        self,
+        state: object,
+        proposals: torch.Tensor | None,
+        noise_scale: float,
+        timings: dict[str, float],
+    ) -> SolveInfo:
+        """One round of steps 1-5 around the current nominal (moved in place); adds its
+        phases' times (s) to ``timings``."""
         begin = time.perf_counter()
-        if proposals is None and self.proposals is not None:
-            proposals = self.proposals(state)
-        samples, noise = self._sample_knots(proposals)
+        samples, noise = self._sample_knots(proposals, noise_scale)
         proposed = 0 if proposals is None else len(proposals)
         controls = self.knots_to_steps(samples)
-        timings["sample"] = time.perf_counter() - begin
+        timings["sample"] += time.perf_counter() - begin
         begin = time.perf_counter()
         states = self.dynamics(state, controls)
-        timings["rollout"] = time.perf_counter() - begin
+        timings["rollout"] += time.perf_counter() - begin
         begin = time.perf_counter()
         costs = torch.as_tensor(self.cost(states, controls), device=self.device).to(self.dtype)
-        inverse_variance = 1.0 / (self.noise_sigma * self.noise_sigma)
+        sigma = self.noise_sigma * noise_scale
+        inverse_variance = 1.0 / (sigma * sigma)
         control_cost = (self.nominal.unsqueeze(0) * inverse_variance * noise).sum(dim=(1, 2))
         costs = costs + self.temperature * self.control_cost_weight * control_cost
         finite = torch.isfinite(costs)
@@ -233,8 +243,8 @@ class MPPI:
             self.nominal = self._clamp(self.nominal + (weights[:, None, None] * noise).sum(0))
         else:
             weights = torch.zeros_like(costs)
-        timings["update"] = time.perf_counter() - begin
-        self.last = SolveInfo(
+        timings["update"] += time.perf_counter() - begin
+        return SolveInfo(
             costs=costs,
             weights=weights,
             best_cost=float(costs.min()),
@@ -244,6 +254,23 @@ class MPPI:
             states=states,
             proposals=proposed,
         )
+
+    def command(self, state: object, proposals: torch.Tensor | None = None) -> torch.Tensor:
+        """The optimised plan ``[T, nu]`` from ``state``; warm-starts the next call.
+
+        ``proposals`` ``[P, T, nu]`` (``P < M``), else those of the ``proposals`` callable
+        given at construction, join the candidates (see the module docstring)."""
+        timings = {"sample": 0.0, "rollout": 0.0, "update": 0.0}
+        begin = time.perf_counter()
+        if proposals is None and self.proposals is not None:
+            proposals = self.proposals(state)
+        timings["sample"] += time.perf_counter() - begin
+        round_best_costs: list[float] = []
+        for round_index in range(self.iterations):
+            info = self._round(state, proposals, self.noise_anneal**round_index, timings)
+            round_best_costs.append(info.best_cost)
+        info.round_best_costs = round_best_costs
+        self.last = info
         plan = self.knots_to_steps(self.nominal)
         shift = self.execute_steps // self.knot_steps
         if shift:

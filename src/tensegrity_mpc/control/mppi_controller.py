@@ -69,6 +69,8 @@ class MPPIController(BaseController):
             knot_steps=knot,
             control_cost_weight=settings.control_cost_weight,
             noise_correlation=settings.noise_correlation,
+            iterations=settings.solve_iterations,
+            noise_anneal=settings.noise_anneal,
             seed=seed,
             # The samples are drawn where the dynamics runs (a GPU's random stream differs
             # from the CPU's: the same seed gives another episode there).

@@ -2,7 +2,8 @@
 
 ``MPPISettings`` is every number the navigation MPPI runs with. ``MPPIOptions`` is the
 part users choose (samples, horizon, clearance penalty, stall recovery, body and heading
-weights, footprint radius, noise correlation, primitive proposals), declared here once as
+weights, footprint radius, noise correlation, iterations and their noise anneal, primitive
+proposals), declared here once as
 a pydantic model: the command line, experiment files (its field names), loop files and
 dataset manifests (the same fields with an ``mppi_`` prefix, see
 ``prefixed_mppi_options``) all validate them through it. Options left out take their
@@ -23,6 +24,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, create_model,
 
 KNOT = 0.5  # s, controls are piecewise constant over knots (the prior work's timing)
 HORIZON_MAX = 30.0  # s: far beyond any horizon that plans well (2-6 s), still a bound
+ITERATIONS_MAX = 16  # MPPI rounds per solve: each costs a full rollout of every sample
 SAMPLES_MAX = 65536  # MPPI samples: 512 x 2 s already takes seconds per solve here
 #: Footprint radius (m) by which walls are inflated on the wavefront cost map: half the
 #: robot's resting width along its axis (0.325 m, see ``sim.rest_poses.resting_dimensions``),
@@ -74,6 +76,10 @@ class MPPISettings:
     heading_weight: float = 0.0  # m of cost for rolling across the wavefront's descent
     footprint_radius: float = FOOTPRINT_RADIUS  # m, walls' inflation on the cost map
     noise_correlation: float = 0.0  # correlation of successive knots' exploration noise
+    # Annealed refinement (control.mppi; not in the paper): rounds of sample-roll-out-update
+    # per solve, each further round's noise std the previous one's times noise_anneal.
+    solve_iterations: int = 1
+    noise_anneal: float = 0.5
     # The primitives' cable patterns among the candidates (control.proposals; not in the
     # paper): MPPI that can turn by itself.
     primitive_proposals: bool = False
@@ -102,6 +108,8 @@ PRESETS: dict[str, dict[str, float | bool]] = {
         "heading_weight": 0.0,
         "footprint_radius": FOOTPRINT_RADIUS,
         "noise_correlation": 0.0,
+        "solve_iterations": 1,
+        "noise_anneal": 0.5,  # no effect with one iteration
         "primitive_proposals": False,
         "switchbacks": False,
         "mppi_near_ceilings": False,
@@ -207,6 +215,18 @@ class MPPIOptions(BaseModel):
         lt=1.0,
         description="correlation of successive knots' exploration noise, in [0, 1) (0: white)",
     )
+    solve_iterations: int = Field(
+        1,
+        ge=1,
+        le=ITERATIONS_MAX,
+        description="rounds of MPPI per solve around the moved plan (1: the paper's)",
+    )
+    noise_anneal: float = Field(
+        0.5,
+        gt=0.0,
+        le=1.0,
+        description="each further round's noise std as a fraction of the previous one's, in (0, 1]",
+    )
     primitive_proposals: bool = Field(
         False,
         description="the primitives' cable patterns among MPPI's candidates (false: the paper's)",
@@ -247,6 +267,8 @@ class MPPIOptions(BaseModel):
             heading_weight=self.heading_weight,
             footprint_radius=self.footprint_radius,
             noise_correlation=self.noise_correlation,
+            solve_iterations=self.solve_iterations,
+            noise_anneal=self.noise_anneal,
             primitive_proposals=self.primitive_proposals,
             switchbacks=self.switchbacks,
             mppi_near_ceilings=self.mppi_near_ceilings,

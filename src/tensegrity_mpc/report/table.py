@@ -130,6 +130,10 @@ def settings_label(result: dict) -> str:
         for key, name, unit, off in TIGHT_SPACES_LABELS
         if settings.get(key, off) != off
     ]
+    if settings.get("solve_iterations", 1) != 1:
+        extras.append(
+            f"{settings['solve_iterations']} iterations (noise anneal {settings['noise_anneal']:g})"
+        )
     if settings.get("primitive_proposals", False):
         extras.append("primitive proposals")
     if settings.get("switchbacks", False):
