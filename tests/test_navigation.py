@@ -315,6 +315,7 @@ OPTION_VALUES = {
     "solve_iterations": 3,
     "noise_anneal": 0.7,
     "primitive_proposals": True,
+    "orientation_tolerance": 20.0,
 }
 
 
@@ -335,6 +336,7 @@ def test_every_settings_source_maps_the_user_options_alike():
         solve_iterations=3,
         noise_anneal=0.7,
         primitive_proposals=True,
+        orientation_tolerance=math.radians(20.0),
         preset="paper",
     )
     assert mppi_settings("paper", **OPTION_VALUES) == expected

@@ -182,6 +182,8 @@ def test_correlated_noise_has_the_asked_correlation_and_unit_variance():
         (("--solve-iterations", "0"), "--solve-iterations: Input should be greater than or equal"),
         (("--solve-iterations", "17"), "--solve-iterations: Input should be less than or equal"),
         (("--noise-anneal", "0"), "--noise-anneal: Input should be greater than 0"),
+        (("--orientation-tolerance", "0"), "--orientation-tolerance: Input should be greater"),
+        (("--orientation-tolerance", "120"), "--orientation-tolerance: Input should be less"),
         (("--noise-anneal", "1.5"), "--noise-anneal: Input should be less than or equal to 1"),
         (("--preset", "fancy"), "--preset: Input should be 'paper', 'tuned' or 'turning'"),
     ],
@@ -249,3 +251,22 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
     )
     assert (settings["horizon"], settings["primitive_proposals"]) == (4.0, True)
     assert {"heading", "body"} <= set(record["decisions"][0]["costs"])
+
+
+def test_the_hybrid_takes_its_orientation_tolerance_from_the_settings():
+    """``--orientation-tolerance`` reaches Algorithm 1's alpha: a robot 30 degrees off
+    the descent rolls on with MPPI at the default 45 degrees and turns at 20."""
+    from tensegrity_mpc.cli.common import mppi_settings
+    from tensegrity_mpc.control.hybrid import turn_choice
+    from tensegrity_mpc.experiments.controllers import build_controller
+
+    course = load_course("flat")
+    sim = TensegritySim(course, seed=0, face=0)
+    for degrees in (45.0, 20.0):
+        settings = mppi_settings("tuned", samples=4, orientation_tolerance=degrees)
+        controller = build_controller("hybrid", course, sim, None, 0, settings, "table")
+        hybrid = getattr(controller, "inner", controller)  # inside the stall recovery
+        assert hybrid.alpha == pytest.approx(math.radians(degrees))
+    off = np.array([math.cos(math.radians(30.0)), math.sin(math.radians(30.0))])
+    assert turn_choice(off, np.array([1.0, 0.0]), math.radians(45.0)) == "mppi"
+    assert turn_choice(off, np.array([1.0, 0.0]), math.radians(20.0)) == "cw"

@@ -143,6 +143,15 @@ NoiseAnnealOption = Annotated[
     ),
 ]
 
+OrientationToleranceOption = Annotated[
+    float | None,
+    typer.Option(
+        help="Hybrid: heading error (degrees) beyond which a turning primitive takes over "
+        "from MPPI (Algorithm 1's alpha). " + _both("orientation_tolerance", " degrees"),
+        show_default=False,
+    ),
+]
+
 
 def _switch(name: str, help_text: str) -> Any:
     """An on/off MPPI option ``--NAME/--no-NAME`` (``None``: from the preset)."""

@@ -3,7 +3,7 @@
 ``MPPISettings`` is every number the navigation MPPI runs with. ``MPPIOptions`` is the
 part users choose (samples, horizon, clearance penalty, stall recovery, body and heading
 weights, footprint radius, noise correlation, iterations and their noise anneal, primitive
-proposals), declared here once as
+proposals, the hybrid's orientation tolerance), declared here once as
 a pydantic model: the command line, experiment files (its field names), loop files and
 dataset manifests (the same fields with an ``mppi_`` prefix, see
 ``prefixed_mppi_options``) all validate them through it. Options left out take their
@@ -83,6 +83,10 @@ class MPPISettings:
     # The primitives' cable patterns among the candidates (control.proposals; not in the
     # paper): MPPI that can turn by itself.
     primitive_proposals: bool = False
+    # Hybrid only: Algorithm 1's orientation tolerance alpha (rad): MPPI decides while the
+    # rolling direction (either way) is within it of the cost map's descent, a turning
+    # primitive beyond it. The paper leaves it to the user; 45 degrees is this project's.
+    orientation_tolerance: float = math.radians(45.0)
     # Hybrid only (not in the paper): climb hills too steep head-on slanting
     # (control.costmap.CostMap.switchback_direction); no effect on level ground.
     switchbacks: bool = False
@@ -111,6 +115,7 @@ PRESETS: dict[str, dict[str, float | bool]] = {
         "solve_iterations": 1,
         "noise_anneal": 0.5,  # no effect with one iteration
         "primitive_proposals": False,
+        "orientation_tolerance": 45.0,  # degrees
         "switchbacks": False,
         "mppi_near_ceilings": False,
     },
@@ -231,6 +236,13 @@ class MPPIOptions(BaseModel):
         False,
         description="the primitives' cable patterns among MPPI's candidates (false: the paper's)",
     )
+    orientation_tolerance: float = Field(
+        45.0,
+        gt=0.0,
+        le=90.0,
+        description="degrees, hybrid: heading error beyond which a turning primitive takes "
+        "over from MPPI (Algorithm 1's alpha)",
+    )
     switchbacks: bool = Field(
         False,
         description="hybrid: climb hills too steep head-on slanting (false: the paper's)",
@@ -270,6 +282,7 @@ class MPPIOptions(BaseModel):
             solve_iterations=self.solve_iterations,
             noise_anneal=self.noise_anneal,
             primitive_proposals=self.primitive_proposals,
+            orientation_tolerance=math.radians(self.orientation_tolerance),
             switchbacks=self.switchbacks,
             mppi_near_ceilings=self.mppi_near_ceilings,
             preset=self.preset,

@@ -120,6 +120,7 @@ def hybrid_controller(context: ControllerContext) -> Controller:
         mppi,
         mppi.cost_map,
         context.course,
+        alpha=context.settings.orientation_tolerance,
         switchbacks=context.settings.switchbacks,
         mppi_near_ceilings=context.settings.mppi_near_ceilings,
     )

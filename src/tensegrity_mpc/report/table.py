@@ -134,6 +134,9 @@ def settings_label(result: dict) -> str:
         extras.append(
             f"{settings['solve_iterations']} iterations (noise anneal {settings['noise_anneal']:g})"
         )
+    tolerance = settings.get("orientation_tolerance", ORIENTATION_TOLERANCE)
+    if abs(tolerance - ORIENTATION_TOLERANCE) > 1e-9:
+        extras.append(f"orientation tolerance {math.degrees(tolerance):g} degrees")
     if settings.get("primitive_proposals", False):
         extras.append("primitive proposals")
     if settings.get("switchbacks", False):
@@ -150,6 +153,8 @@ TIGHT_SPACES_LABELS = (
     ("footprint_radius", "footprint", " m", FOOTPRINT_RADIUS),
     ("noise_correlation", "noise correlation", "", 0.0),
 )
+#: The hybrid's orientation tolerance (rad) in every run before it was an option.
+ORIENTATION_TOLERANCE = math.radians(45.0)
 
 
 # The paper's row order within a course.
