@@ -182,6 +182,7 @@ def test_correlated_noise_has_the_asked_correlation_and_unit_variance():
         (("--solve-iterations", "0"), "--solve-iterations: Input should be greater than or equal"),
         (("--solve-iterations", "17"), "--solve-iterations: Input should be less than or equal"),
         (("--noise-anneal", "0"), "--noise-anneal: Input should be greater than 0"),
+        (("--temperature", "0"), "--temperature: Input should be greater than 0"),
         (("--orientation-tolerance", "0"), "--orientation-tolerance: Input should be greater"),
         (("--orientation-tolerance", "120"), "--orientation-tolerance: Input should be less"),
         (("--noise-anneal", "1.5"), "--noise-anneal: Input should be less than or equal to 1"),

@@ -126,6 +126,14 @@ NoiseCorrelationOption = Annotated[
     ),
 ]
 
+TemperatureOption = Annotated[
+    float | None,
+    typer.Option(
+        help="MPPI's temperature (m of cost; the paper's beta): higher averages more samples "
+        "into the plan. " + _both("temperature", " m"),
+        show_default=False,
+    ),
+]
 SolveIterationsOption = Annotated[
     int | None,
     typer.Option(

@@ -2,9 +2,9 @@
 
 ``MPPISettings`` is every number the navigation MPPI runs with. ``MPPIOptions`` is the
 part users choose (samples, horizon, clearance penalty, stall recovery, body and heading
-weights, footprint radius, noise correlation, iterations and their noise anneal, primitive
-proposals, the hybrid's orientation tolerance), declared here once as
-a pydantic model: the command line, experiment files (its field names), loop files and
+weights, footprint radius, noise correlation, temperature, iterations and their noise
+anneal, primitive proposals, the hybrid's orientation tolerance), declared here once as a
+pydantic model: the command line, experiment files (its field names), loop files and
 dataset manifests (the same fields with an ``mppi_`` prefix, see
 ``prefixed_mppi_options``) all validate them through it. Options left out take their
 value from a **preset** (``PRESETS``): ``tuned``, the best settings measured (the
@@ -26,6 +26,9 @@ KNOT = 0.5  # s, controls are piecewise constant over knots (the prior work's ti
 HORIZON_MAX = 30.0  # s: far beyond any horizon that plans well (2-6 s), still a bound
 ITERATIONS_MAX = 16  # MPPI rounds per solve: each costs a full rollout of every sample
 SAMPLES_MAX = 65536  # MPPI samples: 512 x 2 s already takes seconds per solve here
+#: MPPI's temperature (m of cost; the paper's beta): the importance weights are
+#: ``exp(-(S - min S) / temperature)``; the value of the earlier work's controller.
+TEMPERATURE = 0.005
 #: Footprint radius (m) by which walls are inflated on the wavefront cost map: half the
 #: robot's resting width along its axis (0.325 m, see ``sim.rest_poses.resting_dimensions``),
 #: so that a robot whose CoM is on a free cell does not overlap a wall when its axis is
@@ -56,7 +59,7 @@ class MPPISettings:
     knot: float = KNOT  # s, controls are piecewise constant over knots
     execute: float = 0.5  # s executed before re-planning
     samples: int = 128
-    temperature: float = 0.005  # m, the paper's beta
+    temperature: float = TEMPERATURE  # m, the paper's beta
     noise_sigma: float = 1.0  # exploration saturates the motors: found in simulation
     control_cost_weight: float = 0.0
     terminal_weight: float = 1.0
@@ -112,6 +115,7 @@ PRESETS: dict[str, dict[str, float | bool]] = {
         "heading_weight": 0.0,
         "footprint_radius": FOOTPRINT_RADIUS,
         "noise_correlation": 0.0,
+        "temperature": TEMPERATURE,
         "solve_iterations": 1,
         "noise_anneal": 0.5,  # no effect with one iteration
         "primitive_proposals": False,
@@ -220,6 +224,13 @@ class MPPIOptions(BaseModel):
         lt=1.0,
         description="correlation of successive knots' exploration noise, in [0, 1) (0: white)",
     )
+    temperature: float = Field(
+        TEMPERATURE,
+        gt=0.0,
+        le=1000.0,
+        description="m of cost, MPPI's temperature (the paper's beta): higher averages more "
+        "samples into the plan",
+    )
     solve_iterations: int = Field(
         1,
         ge=1,
@@ -279,6 +290,7 @@ class MPPIOptions(BaseModel):
             heading_weight=self.heading_weight,
             footprint_radius=self.footprint_radius,
             noise_correlation=self.noise_correlation,
+            temperature=self.temperature,
             solve_iterations=self.solve_iterations,
             noise_anneal=self.noise_anneal,
             primitive_proposals=self.primitive_proposals,

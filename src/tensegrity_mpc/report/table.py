@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import binomtest, bootstrap
 
-from tensegrity_mpc.control.settings import FOOTPRINT_RADIUS
+from tensegrity_mpc.control.settings import FOOTPRINT_RADIUS, TEMPERATURE
 
 CONFIDENCE = 0.95
 BOOTSTRAP_SAMPLES = 2000
@@ -152,6 +152,7 @@ TIGHT_SPACES_LABELS = (
     ("heading_weight", "heading weight", "", 0.0),
     ("footprint_radius", "footprint", " m", FOOTPRINT_RADIUS),
     ("noise_correlation", "noise correlation", "", 0.0),
+    ("temperature", "temperature", " m", TEMPERATURE),
 )
 #: The hybrid's orientation tolerance (rad) in every run before it was an option.
 ORIENTATION_TOLERANCE = math.radians(45.0)
