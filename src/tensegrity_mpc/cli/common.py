@@ -160,6 +160,16 @@ OrientationToleranceOption = Annotated[
     ),
 ]
 
+CorridorWidthOption = Annotated[
+    float | None,
+    typer.Option(
+        help="Hybrid: where the free width across the cost map's descent is below this (m), "
+        "the roll primitive rolls along the descent instead of MPPI (0: off). "
+        + _both("corridor_width", " m"),
+        show_default=False,
+    ),
+]
+
 
 def _switch(name: str, help_text: str) -> Any:
     """An on/off MPPI option ``--NAME/--no-NAME`` (``None``: from the preset)."""

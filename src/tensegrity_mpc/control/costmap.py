@@ -159,7 +159,7 @@ class CostMap:
         points = np.stack([grid_x.ravel(), grid_y.ravel()], axis=1)
         for box in course.boxes:
             if box.kind == "wall" or (box.kind == "ceiling" and block_ceilings):
-                blocked |= _inside_inflated_footprint(points, box, footprint_radius).reshape(ny, nx)
+                blocked |= inside_inflated_footprint(points, box, footprint_radius).reshape(ny, nx)
         climb_weight, gradient = np.ones((ny, nx)), None
         if course.terrain is not None:
             gradient = terrain_gradient(course, xs, ys, max(footprint_radius, resolution))
@@ -387,7 +387,7 @@ class CostMap:
         return inside and np.isfinite(self.values[self.cell_of(float(ahead[0]), float(ahead[1]))])
 
 
-def _inside_inflated_footprint(points: np.ndarray, box, radius: float) -> np.ndarray:
+def inside_inflated_footprint(points: np.ndarray, box, radius: float) -> np.ndarray:
     """Whether each ground point ``[N, 2]`` lies within ``radius`` of the box's footprint."""
     from scipy.spatial import ConvexHull
 

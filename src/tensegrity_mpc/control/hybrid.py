@@ -1,5 +1,6 @@
 """Hybrid MPPI (the paper's Algorithm 1): MPPI while the robot's rolling direction is
-aligned with the cost map's descent, a turning primitive when it is not."""
+aligned with the cost map's descent, a turning primitive when it is not; optionally (not
+in the paper) the roll primitive where walls close in on both sides."""
 
 from __future__ import annotations
 
@@ -9,11 +10,37 @@ import numpy as np
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.control.base import BaseController
-from tensegrity_mpc.control.costmap import CostMap
+from tensegrity_mpc.control.costmap import CostMap, inside_inflated_footprint
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.courses.summary import distance_to_footprint
 from tensegrity_mpc.interfaces import Controller, Decision, Observation
 from tensegrity_mpc.primitives import PrimitiveRunner
+
+WIDTH_STEP = 0.01  # m between the points probed across the robot for walls
+#: A corridor roll that carried the CoM less than this (m) along the descent direction
+#: hands the next decision to MPPI: the roll is not what moves the robot there.
+CORRIDOR_ROLL_PROGRESS = 0.02
+#: In a corridor the roll primitive rolls only while the heading is within this (rad) of
+#: the descent (either way): up the narrow passage each roll turned the robot 3-25 degrees
+#: counter-clockwise and a turn primitive won back only 9-20 there, so past it MPPI and
+#: the turns (beyond ``alpha``) realign it.
+CORRIDOR_ROLL_TOLERANCE = math.radians(25.0)
+
+
+def free_width(point: np.ndarray, across: np.ndarray, walls: list, limit: float) -> float:
+    """The free width (m) across a ground ``point`` ``[2]``: the distance to the first
+    wall footprint along ``across`` (a unit ``[2]``) plus that along ``-across``, each
+    probed every ``WIDTH_STEP`` up to ``limit`` (a side with no wall within it counts
+    ``limit``)."""
+    steps = np.arange(1, math.floor(limit / WIDTH_STEP) + 1) * WIDTH_STEP
+    width = 0.0
+    for side in (1.0, -1.0):
+        points = point[None, :] + side * steps[:, None] * across[None, :]
+        hit = np.zeros(len(steps), dtype=bool)
+        for box in walls:
+            hit |= inside_inflated_footprint(points, box, 0.0)
+        width += float(steps[np.argmax(hit)]) if hit.any() else limit
+    return width
 
 
 def turn_choice(heading: np.ndarray, descent: np.ndarray, alpha: float) -> str:
@@ -46,7 +73,12 @@ class HybridController(BaseController):
     decides where the CoM is within ``radius`` of a ceiling's footprint (not in the paper):
     the turn primitives were made for a robot at full height, and on low_clearance the
     failures spent a median 63 % of their time at the block in turns, the successes 14 %
-    (docs/results/contact_weighting/README.md)."""
+    (docs/results/contact_weighting/README.md). ``corridor_width`` (m, 0: off; not in the
+    paper): where MPPI would decide but the free width across the descent direction is
+    below it, the roll primitive rolls along the descent instead (forward or backward,
+    whichever faces it): in the narrow passage the roll primitive, open loop,
+    climbs 2.0-3.3 cm/s from every face, MPPI over the bundled GNN about 1 cm/s
+    (docs/results/tight_spaces/README.md)."""
 
     name = "hybrid"
 
@@ -59,8 +91,13 @@ class HybridController(BaseController):
         alpha: float = math.radians(45.0),
         switchbacks: bool = False,
         mppi_near_ceilings: bool = False,
+        corridor_width: float = 0.0,
     ) -> None:
         self.mppi, self.cost_map, self.course = mppi, cost_map, course
+        self.corridor_width = corridor_width
+        self.walls = [box for box in course.boxes if box.kind == "wall"]
+        self._roll_start: tuple[np.ndarray, np.ndarray] | None = None  # (CoM [2], descent [2])
+        self._roll_stalled = False
         self.radius, self.alpha, self.switchbacks = radius, alpha, switchbacks
         self.ceilings = (
             [box for box in course.boxes if box.kind == "ceiling"] if mppi_near_ceilings else []
@@ -70,6 +107,7 @@ class HybridController(BaseController):
     def reset(self, observation: Observation) -> None:
         self.mppi.reset(observation)
         self.primitive = None
+        self._roll_start, self._roll_stalled = None, False
 
     def observe(self, observation: Observation, command: np.ndarray) -> None:
         self.mppi.observe(observation, command)
@@ -82,13 +120,33 @@ class HybridController(BaseController):
         footprint? (Always false unless ``mppi_near_ceilings``.)"""
         return any(distance_to_footprint(com, box) < self.radius for box in self.ceilings)
 
+    def in_corridor(self, com: np.ndarray, descent: np.ndarray) -> bool:
+        """Is the free width at ``com`` ``[2]`` across the way to go, ``descent`` ``[2]``,
+        below ``corridor_width``? (Always false when it is 0.) Across the descent, not the
+        heading: a corridor is as wide as it is whichever way the robot faces."""
+        length = float(np.linalg.norm(descent))
+        if self.corridor_width <= 0 or not self.walls or length < 1e-12:
+            return False
+        across = np.array([-descent[1], descent[0]]) / length
+        return free_width(com, across, self.walls, self.corridor_width) < self.corridor_width
+
+    @staticmethod
+    def aligned(heading: np.ndarray, descent: np.ndarray) -> bool:
+        """Is the rolling direction ``heading`` ``[2]`` (either way) within
+        ``CORRIDOR_ROLL_TOLERANCE`` of ``descent`` ``[2]``?"""
+        return turn_choice(heading, descent, CORRIDOR_ROLL_TOLERANCE) == "mppi"
+
     def next_commands(self, observation: Observation) -> Decision:
+        com = geometry.robot_center_of_mass(observation.end_caps)[:2]
         if self.primitive is not None:
             command = self.primitive.command(observation)
             if not self.primitive.done:
                 return Decision(command[None], self.primitive.name)
             self.primitive = None
-        com = geometry.robot_center_of_mass(observation.end_caps)[:2]
+            if self._roll_start is not None:  # a corridor roll just ended: did it move us?
+                start, along = self._roll_start
+                self._roll_stalled = float((com - start) @ along) < CORRIDOR_ROLL_PROGRESS
+                self._roll_start = None
         goal = np.array([self.course.goal.x, self.course.goal.y])
         near_goal = np.linalg.norm(com - goal) < self.radius + self.course.goal.radius
         descent = self.cost_map.descent_direction(com, self.radius)
@@ -97,11 +155,19 @@ class HybridController(BaseController):
         if self.switchbacks:
             descent, tolerance = self.cost_map.switchback_direction(com, descent, heading)
             alpha = alpha if tolerance is None else tolerance
-        choice = (
-            "mppi" if near_goal or self.near_ceiling(com) else turn_choice(heading, descent, alpha)
-        )
+        # In a corridor the way to the goal is along it, to its very end: there the hybrid
+        # keeps turning and rolling (MPPI alone stalled 0.3-0.5 m short of the goal).
+        corridor = self.in_corridor(com, descent)
+        mppi_decides = (near_goal and not corridor) or self.near_ceiling(com)
+        choice = "mppi" if mppi_decides else turn_choice(heading, descent, alpha)
         if choice == "mppi":
-            return self.mppi.next_commands(observation)
+            rolls = corridor and not self.near_ceiling(com) and not self._roll_stalled
+            if rolls and self.aligned(heading, descent):
+                choice = "roll_forward" if heading @ descent >= 0 else "roll_backward"
+                self._roll_start = (com, descent / max(np.linalg.norm(descent), 1e-12))
+            else:
+                self._roll_stalled = False  # one MPPI decision, then rolling may resume
+                return self.mppi.next_commands(observation)
         self.primitive = PrimitiveRunner(choice)
         self.primitive.start(observation)
         return Decision(self.primitive.command(observation)[None], choice)

@@ -3,9 +3,9 @@
 ``MPPISettings`` is every number the navigation MPPI runs with. ``MPPIOptions`` is the
 part users choose (samples, horizon, clearance penalty, stall recovery, body and heading
 weights, footprint radius, noise correlation, temperature, iterations and their noise
-anneal, primitive proposals, the hybrid's orientation tolerance), declared here once as a
-pydantic model: the command line, experiment files (its field names), loop files and
-dataset manifests (the same fields with an ``mppi_`` prefix, see
+anneal, primitive proposals, the hybrid's orientation tolerance and corridor width),
+declared here once as a pydantic model: the command line, experiment files (its field
+names), loop files and dataset manifests (the same fields with an ``mppi_`` prefix, see
 ``prefixed_mppi_options``) all validate them through it. Options left out take their
 value from a **preset** (``PRESETS``): ``tuned``, the best settings measured (the
 default), ``paper``, the paper's (and this project's settings before the tight-spaces
@@ -90,6 +90,9 @@ class MPPISettings:
     # rolling direction (either way) is within it of the cost map's descent, a turning
     # primitive beyond it. The paper leaves it to the user; 45 degrees is this project's.
     orientation_tolerance: float = math.radians(45.0)
+    # Hybrid only (not in the paper; 0 = off): below this free width (m) across the cost
+    # map's descent, the roll primitive rolls along the descent instead of MPPI.
+    corridor_width: float = 0.0
     # Hybrid only (not in the paper): climb hills too steep head-on slanting
     # (control.costmap.CostMap.switchback_direction); no effect on level ground.
     switchbacks: bool = False
@@ -120,6 +123,7 @@ PRESETS: dict[str, dict[str, float | bool]] = {
         "noise_anneal": 0.5,  # no effect with one iteration
         "primitive_proposals": False,
         "orientation_tolerance": 45.0,  # degrees
+        "corridor_width": 0.0,
         "switchbacks": False,
         "mppi_near_ceilings": False,
     },
@@ -254,6 +258,13 @@ class MPPIOptions(BaseModel):
         description="degrees, hybrid: heading error beyond which a turning primitive takes "
         "over from MPPI (Algorithm 1's alpha)",
     )
+    corridor_width: float = Field(
+        0.0,
+        ge=0.0,
+        le=5.0,
+        description="m, hybrid: below this free width across the cost map's descent the roll "
+        "primitive rolls instead of MPPI (0: off, the paper's)",
+    )
     switchbacks: bool = Field(
         False,
         description="hybrid: climb hills too steep head-on slanting (false: the paper's)",
@@ -295,6 +306,7 @@ class MPPIOptions(BaseModel):
             noise_anneal=self.noise_anneal,
             primitive_proposals=self.primitive_proposals,
             orientation_tolerance=math.radians(self.orientation_tolerance),
+            corridor_width=self.corridor_width,
             switchbacks=self.switchbacks,
             mppi_near_ceilings=self.mppi_near_ceilings,
             preset=self.preset,

@@ -123,6 +123,7 @@ def hybrid_controller(context: ControllerContext) -> Controller:
         alpha=context.settings.orientation_tolerance,
         switchbacks=context.settings.switchbacks,
         mppi_near_ceilings=context.settings.mppi_near_ceilings,
+        corridor_width=context.settings.corridor_width,
     )
     return with_stall_recovery(hybrid, context)
 

@@ -20,6 +20,8 @@ MODE_COLOURS = {
     "cw": "#f7e3d0",
     "ccw": "#f7ecd0",
     "release": "#f4d4d4",
+    "roll_forward": "#dcefdc",
+    "roll_backward": "#dcefdc",
 }
 
 

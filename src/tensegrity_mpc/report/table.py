@@ -153,6 +153,7 @@ TIGHT_SPACES_LABELS = (
     ("footprint_radius", "footprint", " m", FOOTPRINT_RADIUS),
     ("noise_correlation", "noise correlation", "", 0.0),
     ("temperature", "temperature", " m", TEMPERATURE),
+    ("corridor_width", "corridor rolling below", " m", 0.0),
 )
 #: The hybrid's orientation tolerance (rad) in every run before it was an option.
 ORIENTATION_TOLERANCE = math.radians(45.0)
