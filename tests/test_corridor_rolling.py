@@ -99,3 +99,28 @@ def test_the_corridor_width_reaches_the_hybrid_and_is_validated(tmp_path: Path):
     assert refused.returncode == 2 and "Traceback" not in refused.stderr
     assert "--corridor-width: Input should be greater than or equal to 0" in refused.stderr
     assert not (tmp_path / "bad").exists()
+
+
+@pytest.mark.parametrize("name", ["flat_obstacles", "obstacle_course_3d", "narrow_passage"])
+def test_only_the_narrow_passage_has_a_corridor_at_the_measured_width(name):
+    """At 0.45 m, corridor rolling changes nothing on the other bundled courses: no free
+    cell of their cost maps (every 10 cm) is a corridor, so their episodes stay exactly
+    as without it; on narrow_passage the passage is one and the first leg is not."""
+    course = load_course(name)
+    cost_map = CostMap.from_course(course, 0.02)
+    hybrid = HybridController(AlwaysMPPI(), cost_map, course, corridor_width=WIDTH)
+    xmin, xmax, ymin, ymax = course.bounds
+    corridors = []
+    for x in np.arange(xmin, xmax, 0.1):
+        for y in np.arange(ymin, ymax, 0.1):
+            if not np.isfinite(cost_map.value_at(x, y)):
+                continue
+            point = np.array([x, y])
+            if hybrid.in_corridor(point, cost_map.descent_direction(point, hybrid.radius)):
+                corridors.append((x, y))
+    if name != "narrow_passage":
+        assert corridors == []
+    else:
+        corridors = np.array(corridors)
+        assert len(corridors) > 5
+        assert np.all(np.abs(corridors[:, 0] - 2.0) < 0.1) and np.all(corridors[:, 1] > 0.3)
