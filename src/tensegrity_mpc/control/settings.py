@@ -128,8 +128,17 @@ PRESETS: dict[str, dict[str, float | bool]] = {
         "mppi_near_ceilings": False,
     },
 }
-# The tuned preset differs from the paper's only where a measurement says it should.
-PRESETS["tuned"] = {**PRESETS["paper"], "clearance_penalty": 2.0, "stall_recovery": 20.0}
+# The tuned preset differs from the paper's only where a measurement says it should:
+# clearance penalty and stall recovery (docs/results/full_limits, tight_spaces), corridor
+# rolling below 0.45 m (narrow_passage at 400 s: 20 of 20 at seeds 0-19, 6 of 12 without
+# it at seeds 0-11; no other bundled course has a corridor that narrow, so nothing else
+# changes there: docs/results/tight_spaces/README.md, section 7).
+PRESETS["tuned"] = {
+    **PRESETS["paper"],
+    "clearance_penalty": 2.0,
+    "stall_recovery": 20.0,
+    "corridor_width": 0.45,
+}
 #: ``turning``: tuned, plus what made MPPI alone turn (docs/results/turning/README.md): the
 #: primitives' patterns among the candidates, the heading term, a 4 s horizon (a turn
 #: takes 5-6 s; at 2 s MPPI sees only its first half, whose heading it partly undoes);
