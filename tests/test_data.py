@@ -245,3 +245,23 @@ def test_training_windows_and_split_by_episode(dataset: Path):
     # The first window's command history starts before the episode: zero padded.
     np.testing.assert_array_equal(batch["history_commands"][0, 0], np.zeros(6))
     np.testing.assert_array_equal(batch["history_commands"][0, -1], episode.commands[t - 1])
+
+
+def test_a_tuned_manifest_from_before_an_option_existed_reads_the_papers_value(
+    dataset: Path, tmp_path: Path
+):
+    """The tuned preset has since gained corridor rolling (0.45 m); a manifest written
+    with ``mppi_preset = "tuned"`` before ``mppi_corridor_width`` existed recorded
+    episodes without it, so it reads 0, not the preset's value now."""
+    copy = tmp_path / "old"
+    copy.mkdir()
+    for path in dataset.iterdir():
+        (copy / path.name).write_bytes(path.read_bytes())
+    data = json.loads((copy / "manifest.json").read_text())
+    data["settings"]["mppi_preset"] = "tuned"
+    data["settings"]["mppi_clearance_penalty"] = 2.0
+    del data["settings"]["mppi_corridor_width"]
+    (copy / "manifest.json").write_text(json.dumps(data))
+    settings = read_manifest(copy).settings
+    assert settings.mppi_corridor_width == 0.0
+    assert settings.mppi_clearance_penalty == 2.0, "what the file says stays"

@@ -15,7 +15,7 @@ from typing import Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from tensegrity_mpc.control.settings import prefixed_mppi_options
+from tensegrity_mpc.control.settings import PRESETS, prefixed_mppi_options
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.io import write_json_atomic
 from tensegrity_mpc.validation import Seed, describe_validation_error
@@ -100,6 +100,15 @@ def read_manifest(folder: Path) -> DatasetManifest:
             f"dataset {folder}: format version {data.get('format_version')}, "
             f"this package reads {DATASET_FORMAT_VERSION}"
         )
+    settings = data.get("settings")
+    if isinstance(settings, dict):
+        # An option the manifest lacks did not exist when it was written: its episodes ran
+        # with the paper's value, whatever its preset gives now (tuned has changed since,
+        # e.g. corridor_width), so that a restart is compared with what really ran.
+        data["settings"] = {
+            **{f"mppi_{name}": value for name, value in PRESETS["paper"].items()},
+            **settings,
+        }
     try:
         return DatasetManifest.model_validate(data)
     except ValidationError as error:
