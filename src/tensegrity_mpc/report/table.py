@@ -134,9 +134,12 @@ def settings_label(result: dict) -> str:
         extras.append(
             f"{settings['solve_iterations']} iterations (noise anneal {settings['noise_anneal']:g})"
         )
-    tolerance = settings.get("orientation_tolerance", ORIENTATION_TOLERANCE)
-    if abs(tolerance - ORIENTATION_TOLERANCE) > 1e-9:
-        extras.append(f"orientation tolerance {math.degrees(tolerance):g} degrees")
+    if result["controller"] == "hybrid":  # options only the hybrid reads
+        tolerance = settings.get("orientation_tolerance", ORIENTATION_TOLERANCE)
+        if abs(tolerance - ORIENTATION_TOLERANCE) > 1e-9:
+            extras.append(f"orientation tolerance {math.degrees(tolerance):g} degrees")
+        if settings.get("corridor_width", 0.0) > 0:
+            extras.append(f"corridor rolling below {settings['corridor_width']:g} m")
     if settings.get("primitive_proposals", False):
         extras.append("primitive proposals")
     if settings.get("switchbacks", False):
@@ -153,7 +156,6 @@ TIGHT_SPACES_LABELS = (
     ("footprint_radius", "footprint", " m", FOOTPRINT_RADIUS),
     ("noise_correlation", "noise correlation", "", 0.0),
     ("temperature", "temperature", " m", TEMPERATURE),
-    ("corridor_width", "corridor rolling below", " m", 0.0),
 )
 #: The hybrid's orientation tolerance (rad) in every run before it was an option.
 ORIENTATION_TOLERANCE = math.radians(45.0)
