@@ -130,9 +130,9 @@ PRESETS: dict[str, dict[str, float | bool]] = {
 }
 # The tuned preset differs from the paper's only where a measurement says it should:
 # clearance penalty and stall recovery (docs/results/full_limits, tight_spaces), corridor
-# rolling below 0.45 m (narrow_passage at 400 s: 20 of 20 at seeds 0-19, 6 of 12 without
-# it at seeds 0-11; no other bundled course has a corridor that narrow, so nothing else
-# changes there: docs/results/tight_spaces/README.md, section 7).
+# rolling below 0.45 m (narrow_passage at 400 s, seeds 0-19: 20 of 20, 10 of 20 without
+# it; no other bundled course has a corridor that narrow, so nothing else changes there:
+# docs/results/tight_spaces/README.md, section 7).
 PRESETS["tuned"] = {
     **PRESETS["paper"],
     "clearance_penalty": 2.0,
