@@ -21,9 +21,9 @@ WIDTH_STEP = 0.01  # m between the points probed across the robot for walls
 #: hands the next decision to MPPI: the roll is not what moves the robot there.
 CORRIDOR_ROLL_PROGRESS = 0.02
 #: In a corridor the roll primitive rolls only while the heading is within this (rad) of
-#: the descent (either way): up the narrow passage each roll turned the robot 3-25 degrees
-#: counter-clockwise and a turn primitive won back only 9-20 there, so past it MPPI and
-#: the turns (beyond ``alpha``) realign it.
+#: the descent (either way): the rolls turn the robot counter-clockwise (20-34 degrees in
+#: 30 s up the narrow passage, benchmarks/roll_in_passage.py), so past it MPPI and the
+#: turns (beyond ``alpha``) realign it.
 CORRIDOR_ROLL_TOLERANCE = math.radians(25.0)
 
 
@@ -156,7 +156,8 @@ class HybridController(BaseController):
             descent, tolerance = self.cost_map.switchback_direction(com, descent, heading)
             alpha = alpha if tolerance is None else tolerance
         # In a corridor the way to the goal is along it, to its very end: there the hybrid
-        # keeps turning and rolling (MPPI alone stalled 0.3-0.5 m short of the goal).
+        # keeps turning and rolling (in two probe episodes MPPI alone stalled there, 0.38
+        # and 0.43 m short of the goal).
         corridor = self.in_corridor(com, descent)
         mppi_decides = (near_goal and not corridor) or self.near_ceiling(com)
         choice = "mppi" if mppi_decides else turn_choice(heading, descent, alpha)
