@@ -94,81 +94,65 @@ StallRecoveryOption = Annotated[
         show_default=False,
     ),
 ]
-BodyWeightOption = Annotated[
-    float | None,
-    typer.Option(
-        help="Cost (m) per m that predicted end caps push into walls and ceilings (0: off). "
-        + _both("body_weight"),
-        show_default=False,
-    ),
-]
-HeadingWeightOption = Annotated[
-    float | None,
-    typer.Option(
-        help="Cost (m) of rolling across the cost map's descent direction (0: off). "
-        + _both("heading_weight"),
-        show_default=False,
-    ),
-]
-FootprintRadiusOption = Annotated[
-    float | None,
-    typer.Option(
-        help="Walls' inflation on the cost map (m). " + _both("footprint_radius", " m"),
-        show_default=False,
-    ),
-]
-NoiseCorrelationOption = Annotated[
-    float | None,
-    typer.Option(
-        help="Correlation of successive knots' exploration noise, in [0, 1). "
-        + _both("noise_correlation"),
-        show_default=False,
-    ),
-]
 
-TemperatureOption = Annotated[
-    float | None,
-    typer.Option(
-        help="MPPI's temperature (m of cost; the paper's beta): higher averages more samples "
-        "into the plan. " + _both("temperature", " m"),
-        show_default=False,
-    ),
-]
-SolveIterationsOption = Annotated[
-    int | None,
-    typer.Option(
-        help="Rounds of MPPI per solve, each around the plan the last one moved (1: the "
-        "paper's). " + _both("solve_iterations"),
-        show_default=False,
-    ),
-]
-NoiseAnnealOption = Annotated[
-    float | None,
-    typer.Option(
-        help="Each further round's noise std as a fraction of the previous one's, in (0, 1]. "
-        + _both("noise_anneal"),
-        show_default=False,
-    ),
-]
 
-OrientationToleranceOption = Annotated[
-    float | None,
-    typer.Option(
-        help="Hybrid: heading error (degrees) beyond which a turning primitive takes over "
-        "from MPPI (Algorithm 1's alpha). " + _both("orientation_tolerance", " degrees"),
-        show_default=False,
-    ),
-]
+def _valued(name: str, kind: type, help_text: str, unit: str = "") -> Any:
+    """A valued MPPI option (``None``: from the preset), its help ending in every preset's
+    value."""
+    return Annotated[
+        kind | None, typer.Option(help=help_text + _both(name, unit), show_default=False)
+    ]
 
-CorridorWidthOption = Annotated[
-    float | None,
-    typer.Option(
-        help="Hybrid: where the free width across the cost map's descent is below this (m), "
-        "the roll primitive rolls along the descent instead of MPPI (0: off). "
-        + _both("corridor_width", " m"),
-        show_default=False,
-    ),
-]
+
+BodyWeightOption = _valued(
+    "body_weight",
+    float,
+    "Cost (m) per m that predicted end caps push into walls and ceilings (0: off). ",
+)
+HeadingWeightOption = _valued(
+    "heading_weight",
+    float,
+    "Cost (m) of rolling across the cost map's descent direction (0: off). ",
+)
+FootprintRadiusOption = _valued(
+    "footprint_radius", float, "Walls' inflation on the cost map (m). ", " m"
+)
+NoiseCorrelationOption = _valued(
+    "noise_correlation",
+    float,
+    "Correlation of successive knots' exploration noise, in [0, 1). ",
+)
+TemperatureOption = _valued(
+    "temperature",
+    float,
+    "MPPI's temperature (m of cost; the paper's beta): higher averages more samples into "
+    "the plan. ",
+    " m",
+)
+SolveIterationsOption = _valued(
+    "solve_iterations",
+    int,
+    "Rounds of MPPI per solve, each around the plan the last one moved (1: the paper's). ",
+)
+NoiseAnnealOption = _valued(
+    "noise_anneal",
+    float,
+    "Each further round's noise std as a fraction of the previous one's, in (0, 1]. ",
+)
+OrientationToleranceOption = _valued(
+    "orientation_tolerance",
+    float,
+    "Hybrid: heading error (degrees) beyond which a turning primitive takes over from "
+    "MPPI (Algorithm 1's alpha). ",
+    " degrees",
+)
+CorridorWidthOption = _valued(
+    "corridor_width",
+    float,
+    "Hybrid: where the free width across the cost map's descent is below this (m), the "
+    "roll primitive rolls along the descent instead of MPPI (0: off). ",
+    " m",
+)
 
 
 def _switch(name: str, help_text: str) -> Any:

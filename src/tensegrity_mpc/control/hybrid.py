@@ -11,6 +11,7 @@ import numpy as np
 from tensegrity_mpc import geometry
 from tensegrity_mpc.control.base import BaseController
 from tensegrity_mpc.control.costmap import CostMap, inside_inflated_footprint
+from tensegrity_mpc.control.settings import ORIENTATION_TOLERANCE_DEGREES
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.courses.summary import distance_to_footprint
 from tensegrity_mpc.interfaces import Controller, Decision, Observation
@@ -88,7 +89,7 @@ class HybridController(BaseController):
         cost_map: CostMap,
         course: Course,
         radius: float = 0.3,
-        alpha: float = math.radians(45.0),
+        alpha: float = math.radians(ORIENTATION_TOLERANCE_DEGREES),
         switchbacks: bool = False,
         mppi_near_ceilings: bool = False,
         corridor_width: float = 0.0,
@@ -158,11 +159,11 @@ class HybridController(BaseController):
         # In a corridor the way to the goal is along it, to its very end: there the hybrid
         # keeps turning and rolling (in two probe episodes MPPI alone stalled there, 0.38
         # and 0.43 m short of the goal).
-        corridor = self.in_corridor(com, descent)
-        mppi_decides = (near_goal and not corridor) or self.near_ceiling(com)
+        corridor, ceiling = self.in_corridor(com, descent), self.near_ceiling(com)
+        mppi_decides = (near_goal and not corridor) or ceiling
         choice = "mppi" if mppi_decides else turn_choice(heading, descent, alpha)
         if choice == "mppi":
-            rolls = corridor and not self.near_ceiling(com) and not self._roll_stalled
+            rolls = corridor and not ceiling and not self._roll_stalled
             if rolls and self.aligned(heading, descent):
                 choice = "roll_forward" if heading @ descent >= 0 else "roll_backward"
                 self._roll_start = (com, descent / max(np.linalg.norm(descent), 1e-12))

@@ -197,7 +197,7 @@ class MPPI:
             generator=self.generator,
             device=self.device,
             dtype=self.dtype,
-        ) * (self.noise_sigma * noise_scale if noise_scale != 1.0 else self.noise_sigma)
+        ) * (self.noise_sigma * noise_scale)  # x 1.0 is exact: one round stays bit-equal
         if self._correlate is not None:
             noise = torch.einsum("kj,mjn->mkn", self._correlate, noise)
         noise[0] = 0.0  # keep the nominal among the candidates

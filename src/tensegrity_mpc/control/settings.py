@@ -26,6 +26,9 @@ KNOT = 0.5  # s, controls are piecewise constant over knots (the prior work's ti
 HORIZON_MAX = 30.0  # s: far beyond any horizon that plans well (2-6 s), still a bound
 ITERATIONS_MAX = 16  # MPPI rounds per solve: each costs a full rollout of every sample
 SAMPLES_MAX = 65536  # MPPI samples: 512 x 2 s already takes seconds per solve here
+#: Algorithm 1's orientation tolerance alpha (degrees, as users write it): the paper leaves
+#: it to the user; 45 is this project's.
+ORIENTATION_TOLERANCE_DEGREES = 45.0
 #: MPPI's temperature (m of cost; the paper's beta): the importance weights are
 #: ``exp(-(S - min S) / temperature)``; the value of the earlier work's controller.
 TEMPERATURE = 0.005
@@ -89,7 +92,7 @@ class MPPISettings:
     # Hybrid only: Algorithm 1's orientation tolerance alpha (rad): MPPI decides while the
     # rolling direction (either way) is within it of the cost map's descent, a turning
     # primitive beyond it. The paper leaves it to the user; 45 degrees is this project's.
-    orientation_tolerance: float = math.radians(45.0)
+    orientation_tolerance: float = math.radians(ORIENTATION_TOLERANCE_DEGREES)
     # Hybrid only (not in the paper; 0 = off): below this free width (m) across the cost
     # map's descent, the roll primitive rolls along the descent instead of MPPI.
     corridor_width: float = 0.0
@@ -122,7 +125,7 @@ PRESETS: dict[str, dict[str, float | bool]] = {
         "solve_iterations": 1,
         "noise_anneal": 0.5,  # no effect with one iteration
         "primitive_proposals": False,
-        "orientation_tolerance": 45.0,  # degrees
+        "orientation_tolerance": ORIENTATION_TOLERANCE_DEGREES,
         "corridor_width": 0.0,
         "switchbacks": False,
         "mppi_near_ceilings": False,
@@ -261,7 +264,7 @@ class MPPIOptions(BaseModel):
         description="the primitives' cable patterns among MPPI's candidates (false: the paper's)",
     )
     orientation_tolerance: float = Field(
-        45.0,
+        ORIENTATION_TOLERANCE_DEGREES,
         gt=0.0,
         le=90.0,
         description="degrees, hybrid: heading error beyond which a turning primitive takes "

@@ -12,7 +12,11 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import binomtest, bootstrap
 
-from tensegrity_mpc.control.settings import FOOTPRINT_RADIUS, TEMPERATURE
+from tensegrity_mpc.control.settings import (
+    FOOTPRINT_RADIUS,
+    ORIENTATION_TOLERANCE_DEGREES,
+    TEMPERATURE,
+)
 
 CONFIDENCE = 0.95
 BOOTSTRAP_SAMPLES = 2000
@@ -158,7 +162,7 @@ TIGHT_SPACES_LABELS = (
     ("temperature", "temperature", " m", TEMPERATURE),
 )
 #: The hybrid's orientation tolerance (rad) in every run before it was an option.
-ORIENTATION_TOLERANCE = math.radians(45.0)
+ORIENTATION_TOLERANCE = math.radians(ORIENTATION_TOLERANCE_DEGREES)
 
 
 # The paper's row order within a course.
