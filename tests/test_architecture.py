@@ -114,7 +114,7 @@ def test_every_registered_controller_meets_the_controller_contract():
     observation = sim.reset()
     settings = MPPISettings(samples=4, horizon=1.0)
     assert set(CONTROLLERS) == {"hybrid", "mppi", "astar-wavefront", "astar-reverse",
-                                "oracle-mppi"}  # fmt: skip
+                                "oracle-mppi", "oracle-hybrid"}  # fmt: skip
     for name in CONTROLLERS:
         if name == "astar-wavefront":
             continue  # its deltas are measured with the GNN (80 s); astar-reverse shares all else
@@ -260,7 +260,7 @@ def test_moved_names_still_import_from_where_users_found_them():
     assert effects.load_effects_table is effect_table.load_effects_table
     assert navigate.build_controller is controllers.build_controller
     assert navigate.CONTROLLERS == ("hybrid", "mppi", "astar-wavefront", "astar-reverse",
-                                    "oracle-mppi")  # fmt: skip
+                                    "oracle-mppi", "oracle-hybrid")  # fmt: skip
 
 
 def test_the_mppi_options_validate_alike_in_every_file_that_holds_them(tmp_path: Path):

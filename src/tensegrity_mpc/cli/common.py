@@ -153,6 +153,13 @@ CorridorWidthOption = _valued(
     "roll primitive rolls along the descent instead of MPPI (0: off). ",
     " m",
 )
+NearGoalPatienceOption = _valued(
+    "near_goal_patience",
+    float,
+    "Hybrid: near the goal MPPI decides only while the distance to the goal fell 5 cm "
+    "within this many s; then turning primitives may take over (0: MPPI always). ",
+    " s",
+)
 
 
 def _switch(name: str, help_text: str) -> Any:

@@ -17,6 +17,7 @@ from tensegrity_mpc.cli.common import (
     HeadingWeightOption,
     HorizonOption,
     MppiNearCeilingsOption,
+    NearGoalPatienceOption,
     NoiseAnnealOption,
     NoiseCorrelationOption,
     OrientationToleranceOption,
@@ -42,7 +43,10 @@ NAVIGATION_LOG_PERIOD = 10.0  # s of simulated time between progress lines in a 
 def navigate(
     course: Annotated[str, typer.Option(help="Course name or TOML path.")],
     controller: Annotated[
-        str, typer.Option(help="hybrid, mppi, astar-wavefront, astar-reverse or oracle-mppi.")
+        str,
+        typer.Option(
+            help="hybrid, mppi, astar-wavefront, astar-reverse, oracle-mppi or oracle-hybrid."
+        ),
     ],
     out: Annotated[Path, typer.Option(help="Folder for result.json, path.png, episode.mp4.")],
     model: Annotated[Path | None, typer.Option(help="GNN checkpoint; default: bundled.")] = None,
@@ -84,6 +88,7 @@ def navigate(
     noise_anneal: NoiseAnnealOption = None,
     orientation_tolerance: OrientationToleranceOption = None,
     corridor_width: CorridorWidthOption = None,
+    near_goal_patience: NearGoalPatienceOption = None,
     primitive_proposals: PrimitiveProposalsOption = None,
     switchbacks: SwitchbacksOption = None,
     mppi_near_ceilings: MppiNearCeilingsOption = None,

@@ -26,6 +26,9 @@ CORRIDOR_ROLL_PROGRESS = 0.02
 #: 30 s up the narrow passage, benchmarks/roll_in_passage.py), so past it MPPI and the
 #: turns (beyond ``alpha``) realign it.
 CORRIDOR_ROLL_TOLERANCE = math.radians(25.0)
+#: Near the goal, a fall of the distance to it by at least this (m) counts as progress
+#: (``near_goal_patience``): smaller changes are the rocking of a robot that stays put.
+NEAR_GOAL_PROGRESS = 0.05
 
 
 def free_width(point: np.ndarray, across: np.ndarray, walls: list, limit: float) -> float:
@@ -79,7 +82,14 @@ class HybridController(BaseController):
     below it, the roll primitive rolls along the descent instead (forward or backward,
     whichever faces it): in the narrow passage the roll primitive, open loop,
     climbs 2.0-3.3 cm/s from every face, MPPI over the bundled GNN about 1 cm/s
-    (docs/results/tight_spaces/README.md)."""
+    (docs/results/tight_spaces/README.md). ``near_goal_patience`` (s, 0: MPPI always
+    decides near the goal; not in the paper): near the goal MPPI decides only while the
+    distance to the goal fell by ``NEAR_GOAL_PROGRESS`` (below the distance last counted
+    as progress) within the last ``near_goal_patience`` s; after that Algorithm 1's switch
+    applies there too, until the next such fall. MPPI alone hardly turns, and a robot that
+    reaches the goal's neighbourhood facing across the way to it stays there: incline,
+    seed 4, stood 0.5-0.6 m from the goal for the last 230 s, facing 50-80 degrees off
+    it; flat_obstacles, seed 4, 0.35 m from it for 780 s before it slid in."""
 
     name = "hybrid"
 
@@ -93,9 +103,11 @@ class HybridController(BaseController):
         switchbacks: bool = False,
         mppi_near_ceilings: bool = False,
         corridor_width: float = 0.0,
+        near_goal_patience: float = 0.0,
     ) -> None:
         self.mppi, self.cost_map, self.course = mppi, cost_map, course
-        self.corridor_width = corridor_width
+        self.corridor_width, self.near_goal_patience = corridor_width, near_goal_patience
+        self._near_goal_best: tuple[float, float] | None = None  # (distance m, time s)
         self.walls = [box for box in course.boxes if box.kind == "wall"]
         self._roll_start: tuple[np.ndarray, np.ndarray] | None = None  # (CoM [2], descent [2])
         self._roll_stalled = False
@@ -109,6 +121,7 @@ class HybridController(BaseController):
         self.mppi.reset(observation)
         self.primitive = None
         self._roll_start, self._roll_stalled = None, False
+        self._near_goal_best = None
 
     def observe(self, observation: Observation, command: np.ndarray) -> None:
         self.mppi.observe(observation, command)
@@ -131,6 +144,20 @@ class HybridController(BaseController):
         across = np.array([-descent[1], descent[0]]) / length
         return free_width(com, across, self.walls, self.corridor_width) < self.corridor_width
 
+    def patient_near_goal(self, distance: float, now: float) -> bool:
+        """Does MPPI still decide near the goal, ``distance`` (m) from it at ``now`` (s)?
+        Yes with no patience set; else only while the distance fell by
+        ``NEAR_GOAL_PROGRESS`` below the distance last counted as progress within the last
+        ``near_goal_patience`` s. The clock runs everywhere, not only near the goal: a
+        robot that rocks in and out of the goal's neighbourhood (incline, seed 4: 0.52
+        to 0.68 m for 90 s) makes no progress by it."""
+        if self.near_goal_patience <= 0:
+            return True
+        best = self._near_goal_best
+        if best is None or distance < best[0] - NEAR_GOAL_PROGRESS:
+            self._near_goal_best = best = (distance, now)
+        return now - best[1] < self.near_goal_patience
+
     @staticmethod
     def aligned(heading: np.ndarray, descent: np.ndarray) -> bool:
         """Is the rolling direction ``heading`` ``[2]`` (either way) within
@@ -149,7 +176,9 @@ class HybridController(BaseController):
                 self._roll_stalled = float((com - start) @ along) < CORRIDOR_ROLL_PROGRESS
                 self._roll_start = None
         goal = np.array([self.course.goal.x, self.course.goal.y])
-        near_goal = np.linalg.norm(com - goal) < self.radius + self.course.goal.radius
+        distance = float(np.linalg.norm(com - goal))
+        patient = self.patient_near_goal(distance, observation.time)
+        near_goal = distance < self.radius + self.course.goal.radius and patient
         descent = self.cost_map.descent_direction(com, self.radius)
         heading = geometry.heading_vector(observation.end_caps)
         alpha = self.alpha

@@ -96,6 +96,9 @@ class MPPISettings:
     # Hybrid only (not in the paper; 0 = off): below this free width (m) across the cost
     # map's descent, the roll primitive rolls along the descent instead of MPPI.
     corridor_width: float = 0.0
+    # Hybrid only (not in the paper; 0 = off): near the goal MPPI decides only while the
+    # distance to the goal falls (5 cm within this many s); then Algorithm 1's turns too.
+    near_goal_patience: float = 0.0  # s
     # Hybrid only (not in the paper): climb hills too steep head-on slanting
     # (control.costmap.CostMap.switchback_direction); no effect on level ground.
     switchbacks: bool = False
@@ -127,6 +130,7 @@ PRESETS: dict[str, dict[str, float | bool]] = {
         "primitive_proposals": False,
         "orientation_tolerance": ORIENTATION_TOLERANCE_DEGREES,
         "corridor_width": 0.0,
+        "near_goal_patience": 0.0,
         "switchbacks": False,
         "mppi_near_ceilings": False,
     },
@@ -135,12 +139,16 @@ PRESETS: dict[str, dict[str, float | bool]] = {
 # clearance penalty and stall recovery (docs/results/full_limits, tight_spaces), corridor
 # rolling below 0.45 m (narrow_passage at 400 s, seeds 0-19: 20 of 20, 10 of 20 without
 # it; no other bundled course has a corridor that narrow, so nothing else changes there:
-# docs/results/tight_spaces/README.md, section 7).
+# docs/results/tight_spaces/README.md, section 7), near-goal patience of 20 s (of 87
+# recorded tuned episodes it changes the 3 that waited near the goal longer: incline,
+# seed 4, from 0.56 m short to the goal in 452 s; flat_obstacles, seed 4, 1038 -> 291 s:
+# section 9).
 PRESETS["tuned"] = {
     **PRESETS["paper"],
     "clearance_penalty": 2.0,
     "stall_recovery": 20.0,
     "corridor_width": 0.45,
+    "near_goal_patience": 20.0,
 }
 #: ``turning``: tuned, plus what made MPPI alone turn (docs/results/turning/README.md): the
 #: primitives' patterns among the candidates, the heading term, a 4 s horizon (a turn
@@ -159,6 +167,10 @@ DEFAULT_PRESET = "tuned"
 #: other): MPPI alone with ``turning``, measured better than ``tuned`` for it
 #: (docs/results/turning/README.md); the oracle runs the same controller.
 CONTROLLER_PRESETS: dict[str, str] = {"mppi": "turning", "oracle-mppi": "turning"}
+#: The controllers that plan with MuJoCo itself as the model (``sim.oracle``), not a GNN:
+#: their trials have no model (the report's ``oracle`` column). ``oracle-hybrid`` (not in
+#: the paper) is hybrid MPPI with the oracle: the hybrid's upper bound.
+ORACLE_CONTROLLERS = ("oracle-mppi", "oracle-hybrid")
 
 
 def default_preset(controller: str | None = None) -> str:
@@ -277,6 +289,13 @@ class MPPIOptions(BaseModel):
         description="m, hybrid: below this free width across the cost map's descent the roll "
         "primitive rolls instead of MPPI (0: off, the paper's)",
     )
+    near_goal_patience: float = Field(
+        0.0,
+        ge=0.0,
+        le=86400.0,
+        description="s, hybrid: near the goal MPPI decides only while the distance to the goal "
+        "fell 5 cm within this time, then turning primitives may take over (0: MPPI always)",
+    )
     switchbacks: bool = Field(
         False,
         description="hybrid: climb hills too steep head-on slanting (false: the paper's)",
@@ -319,6 +338,7 @@ class MPPIOptions(BaseModel):
             primitive_proposals=self.primitive_proposals,
             orientation_tolerance=math.radians(self.orientation_tolerance),
             corridor_width=self.corridor_width,
+            near_goal_patience=self.near_goal_patience,
             switchbacks=self.switchbacks,
             mppi_near_ceilings=self.mppi_near_ceilings,
             preset=self.preset,

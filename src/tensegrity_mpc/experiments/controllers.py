@@ -112,10 +112,9 @@ def with_stall_recovery(controller: Controller, context: ControllerContext) -> C
     return StallRecovery(controller, context.settings, context.sim.params.control_period)
 
 
-@register("hybrid")
-def hybrid_controller(context: ControllerContext) -> Controller:
-    """Hybrid MPPI (Algorithm 1) over the GNN."""
-    mppi = gnn_mppi(context)
+def hybrid_over(mppi: MPPIController, context: ControllerContext) -> Controller:
+    """Hybrid MPPI (Algorithm 1) around ``mppi``, with the settings' hybrid options and
+    stall recovery."""
     hybrid = HybridController(
         mppi,
         mppi.cost_map,
@@ -124,8 +123,15 @@ def hybrid_controller(context: ControllerContext) -> Controller:
         switchbacks=context.settings.switchbacks,
         mppi_near_ceilings=context.settings.mppi_near_ceilings,
         corridor_width=context.settings.corridor_width,
+        near_goal_patience=context.settings.near_goal_patience,
     )
     return with_stall_recovery(hybrid, context)
+
+
+@register("hybrid")
+def hybrid_controller(context: ControllerContext) -> Controller:
+    """Hybrid MPPI (Algorithm 1) over the GNN."""
+    return hybrid_over(gnn_mppi(context), context)
 
 
 @register("mppi")
@@ -146,17 +152,29 @@ def astar_reverse_controller(context: ControllerContext) -> Controller:
     return astar_controller("astar-reverse", context)
 
 
-@register("oracle-mppi")
-def oracle_mppi_controller(context: ControllerContext) -> Controller:
-    """The same MPPI with MuJoCo as the model, from the simulator's full state."""
+def oracle_mppi(context: ControllerContext) -> MPPIController:
+    """MPPI with MuJoCo as the model, from the simulator's full state; its decisions'
+    mode is ``oracle-mppi``."""
     from tensegrity_mpc.sim.oracle import OracleDynamics
 
     # As many MuJoCo rollout threads as PyTorch has (one in a parallel worker).
     dynamics = OracleDynamics(context.sim, threads=torch.get_num_threads())
-    mppi = MPPIController(
+    return MPPIController(
         context.course, dynamics, context.settings, seed=context.seed, mode="oracle-mppi"
     )
-    return with_stall_recovery(mppi, context)
+
+
+@register("oracle-mppi")
+def oracle_mppi_controller(context: ControllerContext) -> Controller:
+    """The same MPPI with MuJoCo as the model, from the simulator's full state."""
+    return with_stall_recovery(oracle_mppi(context), context)
+
+
+@register("oracle-hybrid")
+def oracle_hybrid_controller(context: ControllerContext) -> Controller:
+    """Hybrid MPPI with MuJoCo as the model (not in the paper): the hybrid's upper bound,
+    as ``oracle-mppi`` is MPPI's."""
+    return hybrid_over(oracle_mppi(context), context)
 
 
 _MODEL_EFFECTS: dict[str, list] = {}  # checkpoint path -> its measured effects table

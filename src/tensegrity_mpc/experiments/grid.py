@@ -28,6 +28,7 @@ from pydantic import ConfigDict, Field, ValidationError, field_validator, model_
 
 from tensegrity_mpc.control.settings import (
     MPPI_OPTION_NAMES,
+    ORACLE_CONTROLLERS,
     MPPIOptions,
     MPPISettings,
     default_preset,
@@ -274,7 +275,7 @@ def run_experiment(
     # Trial-major: a run stopped early holds every cell with fewer trials, not some cells.
     for trial in range(config.trials):
         for course, controller in config.cells():
-            labelled = {"oracle": None} if controller == "oracle-mppi" else models
+            labelled = {"oracle": None} if controller in ORACLE_CONTROLLERS else models
             for label, model_path in labelled.items():
                 folder = trial_folder(out.resolve(), course, controller, trial, label)
                 video = config.videos and trial == 0 and label in (last_label, "oracle")

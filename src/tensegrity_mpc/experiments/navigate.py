@@ -18,7 +18,7 @@ import torch
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.control.costmap import CostMap
-from tensegrity_mpc.control.settings import MPPIOptions, MPPISettings
+from tensegrity_mpc.control.settings import ORACLE_CONTROLLERS, MPPIOptions, MPPISettings
 from tensegrity_mpc.courses import Course, load_course
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments.controllers import (
@@ -180,7 +180,7 @@ def run_episode(
         "controller": controller_name,
         "model": str(model_path)
         if model_path
-        else ("bundled" if controller_name != "oracle-mppi" else None),
+        else ("bundled" if controller_name not in ORACLE_CONTROLLERS else None),
         "seed": seed,
         "face": sim.face,
         "success": success,

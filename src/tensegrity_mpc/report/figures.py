@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from tensegrity_mpc.control.settings import ORACLE_CONTROLLERS
 from tensegrity_mpc.io import atomic_output_path
 from tensegrity_mpc.report.table import CONTROLLER_NAMES, controller_order_key, iteration_key
 
@@ -22,6 +23,7 @@ CONTROLLER_COLOURS = {
     "astar-wavefront": "tab:blue",
     "astar-reverse": "tab:purple",
     "oracle-mppi": "tab:green",
+    "oracle-hybrid": "tab:olive",
 }
 VARIANT_NAMES = {
     "flat_ground": "(a) flat ground",
@@ -127,7 +129,7 @@ def success_per_iteration(rows: list[dict], out: Path) -> Path:
                 (r for r in course_rows if r["controller"] == controller),
                 key=lambda r: iteration_key(r["model_iteration"]),
             )
-            if controller == "oracle-mppi" and len(mine) == 1:
+            if controller in ORACLE_CONTROLLERS and len(mine) == 1:
                 # no model: one horizontal band across the iterations
                 row = mine[0]
                 ax.axhspan(

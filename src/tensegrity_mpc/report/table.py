@@ -14,6 +14,7 @@ from scipy.stats import binomtest, bootstrap
 
 from tensegrity_mpc.control.settings import (
     FOOTPRINT_RADIUS,
+    ORACLE_CONTROLLERS,
     ORIENTATION_TOLERANCE_DEGREES,
     TEMPERATURE,
 )
@@ -64,7 +65,7 @@ def iteration_key(label: str) -> tuple[int, int | str]:
 def result_iteration(result: dict) -> str:
     if result.get("model_iteration"):
         return result["model_iteration"]
-    return "oracle" if result["controller"] == "oracle-mppi" else "bundled"
+    return "oracle" if result["controller"] in ORACLE_CONTROLLERS else "bundled"
 
 
 def table_rows(results: list[dict]) -> list[dict]:
@@ -144,6 +145,8 @@ def settings_label(result: dict) -> str:
             extras.append(f"orientation tolerance {math.degrees(tolerance):g} degrees")
         if settings.get("corridor_width", 0.0) > 0:
             extras.append(f"corridor rolling below {settings['corridor_width']:g} m")
+        if settings.get("near_goal_patience", 0.0) > 0:
+            extras.append(f"near-goal patience {settings['near_goal_patience']:g} s")
     if settings.get("primitive_proposals", False):
         extras.append("primitive proposals")
     if settings.get("switchbacks", False):
@@ -166,13 +169,21 @@ ORIENTATION_TOLERANCE = math.radians(ORIENTATION_TOLERANCE_DEGREES)
 
 
 # The paper's row order within a course.
-CONTROLLER_ORDER = ("astar-wavefront", "astar-reverse", "mppi", "hybrid", "oracle-mppi")
+CONTROLLER_ORDER = (
+    "astar-wavefront",
+    "astar-reverse",
+    "mppi",
+    "hybrid",
+    "oracle-mppi",
+    "oracle-hybrid",
+)
 CONTROLLER_NAMES = {
     "astar-wavefront": "A* + grid wave-front heuristic",
     "astar-reverse": "A* + reverse motion primitive heuristic",
     "mppi": "MPPI only",
     "hybrid": "Hybrid MPPI",
     "oracle-mppi": "MuJoCo-oracle MPPI (not in the paper)",
+    "oracle-hybrid": "MuJoCo-oracle hybrid MPPI (not in the paper)",
 }
 
 
@@ -204,7 +215,7 @@ def markdown_table(rows: list[dict]) -> str:
             for label in iterations:
                 row = by_key.get((course, controller, settings, label))
                 mark = ""
-                if row is None and controller == "oracle-mppi":
+                if row is None and controller in ORACLE_CONTROLLERS:
                     row, mark = by_key.get((course, controller, settings, "oracle")), "*"
                 if row is None:
                     cells += ["-", "-"]

@@ -1,0 +1,107 @@
+"""Hybrid MPPI with ``near_goal_patience``: near the goal MPPI decides only while it
+gets closer; a robot that stays there facing across the way gets Algorithm 1's turns."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+from conftest import run_cli
+from test_ceiling_turns import AlwaysMPPI
+
+from tensegrity_mpc import geometry
+from tensegrity_mpc.control.costmap import CostMap
+from tensegrity_mpc.control.hybrid import NEAR_GOAL_PROGRESS, HybridController
+from tensegrity_mpc.courses import load_course
+from tensegrity_mpc.sim import TensegritySim
+
+PATIENCE = 20.0  # s
+
+
+def near_the_goal(distance: float = 0.5):
+    """flat_obstacles with the robot at rest ``distance`` m short of its goal along x,
+    facing across the way to it (heading pi/2 off the goal's direction)."""
+    course = load_course("flat_obstacles")
+    start = course.start.model_copy(
+        update={"x": course.goal.x - distance, "y": course.goal.y, "heading": math.pi / 2}
+    )
+    course = course.model_copy(update={"start": start})
+    sim = TensegritySim(course, seed=0, face=0)
+    return course, sim.reset()
+
+
+def at(observation, time: float, shift: float = 0.0):
+    """``observation`` at ``time`` (s), its end caps moved ``shift`` m along x."""
+    end_caps = observation.end_caps.copy()
+    end_caps[:, 0] += shift
+    return dataclasses.replace(observation, time=time, end_caps=end_caps)
+
+
+def test_near_the_goal_mppi_decides_until_its_patience_runs_out():
+    course, observation = near_the_goal()
+    goal_direction = 0.0  # the goal lies along +x: the robot faces 90 degrees off it
+    heading = geometry.heading_vector(observation.end_caps)
+    assert abs(math.cos(math.atan2(heading[1], heading[0]) - goal_direction)) < 0.5
+    cost_map = CostMap.from_course(course, 0.02)
+
+    always = HybridController(AlwaysMPPI(), cost_map, course)
+    assert [always.next_commands(at(observation, t)).mode for t in (0.0, 30.0, 300.0)] == [
+        "mppi"
+    ] * 3, "without patience MPPI always decides near the goal (as before the option)"
+
+    patient = HybridController(AlwaysMPPI(), cost_map, course, near_goal_patience=PATIENCE)
+    patient.reset(observation)
+    assert patient.next_commands(at(observation, 0.0)).mode == "mppi"
+    assert patient.next_commands(at(observation, PATIENCE - 0.5)).mode == "mppi"
+    assert patient.next_commands(at(observation, PATIENCE + 0.5)).mode in ("cw", "ccw")
+
+
+def test_progress_towards_the_goal_restarts_the_clock_and_leaving_does_not():
+    course, observation = near_the_goal()
+    hybrid = HybridController(
+        AlwaysMPPI(), CostMap.from_course(course, 0.02), course, near_goal_patience=PATIENCE
+    )
+    hybrid.reset(observation)
+    assert hybrid.next_commands(at(observation, 0.0)).mode == "mppi"
+    # Closer by more than NEAR_GOAL_PROGRESS at 15 s: patient again until 35 s.
+    closer = NEAR_GOAL_PROGRESS + 0.01
+    assert hybrid.next_commands(at(observation, 15.0, closer)).mode == "mppi"
+    assert hybrid.next_commands(at(observation, 30.0, closer)).mode == "mppi"
+    # Rocking by less than NEAR_GOAL_PROGRESS is no progress.
+    rocked = closer + NEAR_GOAL_PROGRESS - 0.01
+    assert hybrid.next_commands(at(observation, 36.0, rocked)).mode in ("cw", "ccw")
+    # Out of the goal's neighbourhood (0.6 m here) and back is no progress either.
+    hybrid.primitive = None
+    assert hybrid.next_commands(at(observation, 40.0, -0.5)).mode in ("cw", "ccw")
+    hybrid.primitive = None
+    assert hybrid.next_commands(at(observation, 41.0, closer)).mode in ("cw", "ccw")
+    # A new best distance: MPPI again.
+    hybrid.primitive = None
+    assert hybrid.next_commands(at(observation, 42.0, 2 * closer)).mode == "mppi"
+
+
+def test_the_patience_reaches_the_hybrid_and_is_validated(tmp_path: Path):
+    out = tmp_path / "run"
+    result = run_cli(
+        "navigate", "--course", "flat", "--controller", "hybrid", "--samples", "8",
+        "--near-goal-patience", "7.5", "--time-limit", "1", "--no-video", "--out", str(out),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    settings = json.loads((out / "result.json").read_text())["mppi_settings"]
+    assert settings["near_goal_patience"] == 7.5
+    paper = run_cli(
+        "navigate", "--course", "flat", "--controller", "hybrid", "--samples", "8",
+        "--preset", "paper", "--time-limit", "0.5", "--no-video", "--out", str(tmp_path / "p"),
+    )  # fmt: skip
+    assert paper.returncode == 0, paper.stderr
+    paper_settings = json.loads((tmp_path / "p" / "result.json").read_text())["mppi_settings"]
+    assert paper_settings["near_goal_patience"] == 0.0, "the paper's hybrid: MPPI near the goal"
+    refused = run_cli(
+        "navigate", "--course", "flat", "--controller", "hybrid", "--near-goal-patience", "-1",
+        "--out", str(tmp_path / "bad"),
+    )  # fmt: skip
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert "--near-goal-patience: Input should be greater than or equal to 0" in refused.stderr
+    assert not (tmp_path / "bad").exists()
