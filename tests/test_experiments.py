@@ -388,3 +388,30 @@ def test_a_report_draws_a_course_given_as_a_file_and_survives_its_move(tmp_path:
     )
     summary = (tmp_path / "report-moved" / "summary.md").read_text()
     assert "No path picture for `turn90`: its course file was not found." in summary
+
+
+def test_a_run_whose_preset_changed_since_is_not_resumed_into_a_mixed_cell(tmp_path: Path):
+    """Finished trials recorded before an option joined the tuned preset (no
+    ``near_goal_patience`` in their settings: the paper's 0) do not get siblings run with
+    the new value; MPPI alone, which ignores the hybrid-only option, resumes."""
+    config = tmp_path / "experiment.toml"
+    config.write_text(
+        'courses = ["flat"]\ncontrollers = ["hybrid", "mppi"]\ntrials = 2\n'
+        "time_limit = 0.5\nsamples = 12\nhorizon = 1.0\n"
+    )
+    out = tmp_path / "run"
+    run_experiment(config, out)
+    for controller in ("hybrid", "mppi"):
+        finished = trial_folder(out, "flat", controller, 0) / "result.json"
+        record = json.loads(finished.read_text())
+        assert record["mppi_settings"]["near_goal_patience"] == 20.0
+        del record["mppi_settings"]["near_goal_patience"]  # as written before the option
+        finished.write_text(json.dumps(record))
+        (trial_folder(out, "flat", controller, 1) / "result.json").unlink()
+    with pytest.raises(UserError, match=r"finished hybrid trials ran with near_goal_patience = 0"):
+        run_experiment(config, out)
+    assert not (trial_folder(out, "flat", "hybrid", 1) / "result.json").exists()
+    mppi_only = tmp_path / "mppi.toml"
+    mppi_only.write_text(config.read_text().replace('"hybrid", "mppi"', '"mppi"'))
+    (out / "experiment.toml").write_text(mppi_only.read_text())  # the same run, MPPI's cell
+    assert len(run_experiment(mppi_only, out)) == 2

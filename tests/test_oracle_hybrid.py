@@ -58,3 +58,7 @@ def test_an_oracle_hybrid_episode_has_no_model_and_reports_in_the_oracle_column(
     # The oracle has no model: its one trial fills the bundled model's column, marked *.
     oracle_row = next(line for line in table.splitlines() if "oracle hybrid" in line)
     assert "*" in oracle_row
+    # The hybrid's own options label its settings as they label the GNN hybrid's.
+    summary = (tmp_path / "report" / "summary.md").read_text()
+    details = next(line for line in summary.splitlines() if "| oracle-hybrid |" in line)
+    assert "corridor rolling below 0.45 m" in details and "near-goal patience 20 s" in details

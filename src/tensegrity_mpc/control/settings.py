@@ -139,10 +139,10 @@ PRESETS: dict[str, dict[str, float | bool]] = {
 # clearance penalty and stall recovery (docs/results/full_limits, tight_spaces), corridor
 # rolling below 0.45 m (narrow_passage at 400 s, seeds 0-19: 20 of 20, 10 of 20 without
 # it; no other bundled course has a corridor that narrow, so nothing else changes there:
-# docs/results/tight_spaces/README.md, section 7), near-goal patience of 20 s (of 87
-# recorded tuned episodes it changes the 3 that waited near the goal longer: incline,
-# seed 4, from 0.56 m short to the goal in 452 s; flat_obstacles, seed 4, 1038 -> 291 s:
-# section 9).
+# docs/results/tight_spaces/README.md, section 7), near-goal patience of 20 s (of
+# the 55 recorded episodes of the tuned cells it changes the 3 that waited near the goal
+# longer: incline, seed 4, from 0.56 m short to the goal in 452 s; flat_obstacles, seed
+# 4, 1038 -> 291 s: section 9).
 PRESETS["tuned"] = {
     **PRESETS["paper"],
     "clearance_penalty": 2.0,
@@ -171,6 +171,16 @@ CONTROLLER_PRESETS: dict[str, str] = {"mppi": "turning", "oracle-mppi": "turning
 #: their trials have no model (the report's ``oracle`` column). ``oracle-hybrid`` (not in
 #: the paper) is hybrid MPPI with the oracle: the hybrid's upper bound.
 ORACLE_CONTROLLERS = ("oracle-mppi", "oracle-hybrid")
+#: The controllers that run Algorithm 1, over the GNN or the oracle.
+HYBRID_CONTROLLERS = ("hybrid", "oracle-hybrid")
+#: The ``MPPISettings`` fields that only the hybrid reads (MPPI alone ignores them).
+HYBRID_ONLY_SETTINGS = (
+    "orientation_tolerance",
+    "corridor_width",
+    "near_goal_patience",
+    "switchbacks",
+    "mppi_near_ceilings",
+)
 
 
 def default_preset(controller: str | None = None) -> str:

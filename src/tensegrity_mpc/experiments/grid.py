@@ -17,6 +17,7 @@ serially with ``--workers 1``.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fcntl
 import json
 import os
@@ -27,6 +28,8 @@ from typing import Literal
 from pydantic import ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from tensegrity_mpc.control.settings import (
+    HYBRID_CONTROLLERS,
+    HYBRID_ONLY_SETTINGS,
     MPPI_OPTION_NAMES,
     ORACLE_CONTROLLERS,
     MPPIOptions,
@@ -270,6 +273,7 @@ def run_experiment(
     log_invocation(out, command or f"run_experiment({str(config_path)!r}, {str(out)!r})", parallel)
     last_label = list(models)[-1]
     settings = {controller: config.mppi_settings(controller) for controller in config.controllers}
+    check_resumed_settings(out, settings)
     faces = len(RobotParameters().side_faces())
     tasks = []  # run_trial's arguments, one tuple per trial
     # Trial-major: a run stopped early holds every cell with fewer trials, not some cells.
@@ -321,6 +325,33 @@ def run_experiment(
 
     run_tasks(run_trial, missing, parallel, finished)
     return results
+
+
+def check_resumed_settings(out: Path, settings: dict[str, MPPISettings]) -> None:
+    """``UserError`` when run ``out``'s finished trials of a controller ran with other MPPI
+    settings than ``settings`` gives it now: the config's text is the same, but a preset's
+    values changed since (e.g. an option that joined ``tuned``), and resuming would mix two
+    controllers in one cell. A setting absent from an older ``result.json`` counts with
+    ``MPPISettings``' default (the paper's value, which every run had before the option
+    existed); the hybrid-only settings are not compared for MPPI alone, which ignores them."""
+    defaults = dataclasses.asdict(MPPISettings())
+    for controller, expected in settings.items():
+        current = dataclasses.asdict(expected)
+        ignored = {"preset", *(() if controller in HYBRID_CONTROLLERS else HYBRID_ONLY_SETTINGS)}
+        for path in sorted((out / "trials").glob(f"*/{controller}/*/trial-*/result.json")):
+            try:
+                recorded = json.loads(path.read_text(encoding="utf-8"))["mppi_settings"]
+            except (OSError, ValueError, KeyError, TypeError):
+                continue  # damaged: it is set aside and run again
+            for name, value in current.items():
+                before = recorded.get(name, defaults[name])
+                if name not in ignored and before != value:
+                    raise UserError(
+                        f"output {out}: its finished {controller} trials ran with {name} = "
+                        f"{before}, the config now gives {value} (a preset changed since); "
+                        "use a new folder"
+                    )
+            break  # one finished trial speaks for the controller's others
 
 
 def log_invocation(out: Path, command: str, parallel: ParallelSettings) -> None:

@@ -14,6 +14,7 @@ from scipy.stats import binomtest, bootstrap
 
 from tensegrity_mpc.control.settings import (
     FOOTPRINT_RADIUS,
+    HYBRID_CONTROLLERS,
     ORACLE_CONTROLLERS,
     ORIENTATION_TOLERANCE_DEGREES,
     TEMPERATURE,
@@ -139,7 +140,7 @@ def settings_label(result: dict) -> str:
         extras.append(
             f"{settings['solve_iterations']} iterations (noise anneal {settings['noise_anneal']:g})"
         )
-    if result["controller"] == "hybrid":  # options only the hybrid reads
+    if result["controller"] in HYBRID_CONTROLLERS:  # options only the hybrid reads
         tolerance = settings.get("orientation_tolerance", ORIENTATION_TOLERANCE)
         if abs(tolerance - ORIENTATION_TOLERANCE) > 1e-9:
             extras.append(f"orientation tolerance {math.degrees(tolerance):g} degrees")
