@@ -47,7 +47,8 @@ def _save(figure, out: Path) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     figure.tight_layout()
     with atomic_output_path(out) as temporary:
-        figure.savefig(temporary, format="png")
+        # "tight": a legend beside the axes (the paths picture's) is kept whole, not cut.
+        figure.savefig(temporary, format="png", bbox_inches="tight")
     plt.close(figure)
     return out
 
