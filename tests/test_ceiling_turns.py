@@ -30,6 +30,9 @@ class AlwaysMPPI:
     def next_commands(self, observation) -> Decision:
         return Decision(np.zeros((1, 6)), "mppi")
 
+    def forget_plan(self) -> None:
+        pass  # no warm start
+
 
 def _observation_facing_sideways(x: float):
     """The robot at rest on low_clearance at ``x`` (m), rolling along +-y while the

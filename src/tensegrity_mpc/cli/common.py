@@ -153,6 +153,13 @@ CorridorWidthOption = _valued(
     "roll primitive rolls along the descent instead of MPPI (0: off). ",
     " m",
 )
+RealignToleranceOption = _valued(
+    "realign_tolerance",
+    float,
+    "Hybrid: after a stall release the next decision turns unless the heading is within "
+    "this (degrees) of the cost map's descent (0: off). ",
+    " degrees",
+)
 NearGoalPatienceOption = _valued(
     "near_goal_patience",
     float,

@@ -89,7 +89,13 @@ class HybridController(BaseController):
     applies there too, until the next such fall. MPPI alone hardly turns, and a robot that
     reaches the goal's neighbourhood facing across the way to it stays there: incline,
     seed 4, stood 0.5-0.6 m from the goal for the last 230 s, facing 50-80 degrees off
-    it; flat_obstacles, seed 4, 0.35 m from it for 780 s before it slid in."""
+    it; flat_obstacles, seed 4, 0.35 m from it for 780 s before it slid in.
+    ``realign_tolerance`` (rad, 0: off; not in the paper): after a stall release (the
+    ``forget_plan`` that ``StallRecovery`` calls), the next decision takes Algorithm 1's
+    switch with this tolerance instead of ``alpha``, so that a robot MPPI could not move
+    faces the way to go more closely before MPPI tries again: obstacle_course_3d, seed 4,
+    stood at the final wall's end for 570 s, its heading 7-45 degrees off the descent,
+    inside ``alpha``, through 15 releases."""
 
     name = "hybrid"
 
@@ -104,10 +110,13 @@ class HybridController(BaseController):
         mppi_near_ceilings: bool = False,
         corridor_width: float = 0.0,
         near_goal_patience: float = 0.0,
+        realign_tolerance: float = 0.0,
     ) -> None:
         self.mppi, self.cost_map, self.course = mppi, cost_map, course
         self.corridor_width, self.near_goal_patience = corridor_width, near_goal_patience
         self._near_goal_best: tuple[float, float] | None = None  # (distance m, time s)
+        self.realign_tolerance = realign_tolerance
+        self._realign = False  # a stall release happened: the next decision realigns
         self.walls = [box for box in course.boxes if box.kind == "wall"]
         self._roll_start: tuple[np.ndarray, np.ndarray] | None = None  # (CoM [2], descent [2])
         self._roll_stalled = False
@@ -122,12 +131,15 @@ class HybridController(BaseController):
         self.primitive = None
         self._roll_start, self._roll_stalled = None, False
         self._near_goal_best = None
+        self._realign = False
 
     def observe(self, observation: Observation, command: np.ndarray) -> None:
         self.mppi.observe(observation, command)
 
     def forget_plan(self) -> None:
+        """Drop MPPI's warm start; ``StallRecovery`` calls it after a release."""
         self.mppi.forget_plan()
+        self._realign = self.realign_tolerance > 0
 
     def near_ceiling(self, com: np.ndarray) -> bool:
         """Is the ground point ``com`` ``[2]`` (m) within ``radius`` of a ceiling's
@@ -182,6 +194,8 @@ class HybridController(BaseController):
         descent = self.cost_map.descent_direction(com, self.radius)
         heading = geometry.heading_vector(observation.end_caps)
         alpha = self.alpha
+        if self._realign:
+            alpha, self._realign = self.realign_tolerance, False
         if self.switchbacks:
             descent, tolerance = self.cost_map.switchback_direction(com, descent, heading)
             alpha = alpha if tolerance is None else tolerance

@@ -99,6 +99,9 @@ class MPPISettings:
     # Hybrid only (not in the paper; 0 = off): near the goal MPPI decides only while the
     # distance to the goal falls (5 cm within this many s); then Algorithm 1's turns too.
     near_goal_patience: float = 0.0  # s
+    # Hybrid only (not in the paper; 0 = off): after a stall release, the next decision
+    # takes Algorithm 1's switch with this tolerance (rad) instead of orientation_tolerance.
+    realign_tolerance: float = 0.0
     # Hybrid only (not in the paper): climb hills too steep head-on slanting
     # (control.costmap.CostMap.switchback_direction); no effect on level ground.
     switchbacks: bool = False
@@ -131,6 +134,7 @@ PRESETS: dict[str, dict[str, float | bool]] = {
         "orientation_tolerance": ORIENTATION_TOLERANCE_DEGREES,
         "corridor_width": 0.0,
         "near_goal_patience": 0.0,
+        "realign_tolerance": 0.0,
         "switchbacks": False,
         "mppi_near_ceilings": False,
     },
@@ -178,6 +182,7 @@ HYBRID_ONLY_SETTINGS = (
     "orientation_tolerance",
     "corridor_width",
     "near_goal_patience",
+    "realign_tolerance",
     "switchbacks",
     "mppi_near_ceilings",
 )
@@ -306,6 +311,13 @@ class MPPIOptions(BaseModel):
         description="s, hybrid: near the goal MPPI decides only while the distance to the goal "
         "fell 5 cm within this time, then turning primitives may take over (0: MPPI always)",
     )
+    realign_tolerance: float = Field(
+        0.0,
+        ge=0.0,
+        le=90.0,
+        description="degrees, hybrid: after a stall release the next decision turns unless the "
+        "heading is within this of the cost map's descent (0: off, orientation_tolerance)",
+    )
     switchbacks: bool = Field(
         False,
         description="hybrid: climb hills too steep head-on slanting (false: the paper's)",
@@ -349,6 +361,7 @@ class MPPIOptions(BaseModel):
             orientation_tolerance=math.radians(self.orientation_tolerance),
             corridor_width=self.corridor_width,
             near_goal_patience=self.near_goal_patience,
+            realign_tolerance=math.radians(self.realign_tolerance),
             switchbacks=self.switchbacks,
             mppi_near_ceilings=self.mppi_near_ceilings,
             preset=self.preset,

@@ -124,6 +124,7 @@ def hybrid_over(mppi: MPPIController, context: ControllerContext) -> Controller:
         mppi_near_ceilings=context.settings.mppi_near_ceilings,
         corridor_width=context.settings.corridor_width,
         near_goal_patience=context.settings.near_goal_patience,
+        realign_tolerance=context.settings.realign_tolerance,
     )
     return with_stall_recovery(hybrid, context)
 

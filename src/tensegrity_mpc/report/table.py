@@ -148,6 +148,9 @@ def settings_label(result: dict) -> str:
             extras.append(f"corridor rolling below {settings['corridor_width']:g} m")
         if settings.get("near_goal_patience", 0.0) > 0:
             extras.append(f"near-goal patience {settings['near_goal_patience']:g} s")
+        if settings.get("realign_tolerance", 0.0) > 0:
+            degrees = math.degrees(settings["realign_tolerance"])
+            extras.append(f"realign within {degrees:g} degrees after a release")
     if settings.get("primitive_proposals", False):
         extras.append("primitive proposals")
     if settings.get("switchbacks", False):
