@@ -2,7 +2,7 @@
 
 ``.venv/bin/python benchmarks/near_goal_stalls.py RUN [RUN ...] [--patience 20]``: for
 every hybrid ``result.json`` under the given run folders, the longest time the CoM path
-spent within the goal's neighbourhood (``HYBRID_RADIUS`` + the goal's radius) without
+spent within the goal's neighbourhood (``NEIGHBOURHOOD_RADIUS`` + the goal's radius) without
 the distance to the goal falling by ``NEAR_GOAL_PROGRESS``. An episode whose longest such
 wait is below the patience never meets the option's rule, so with the option on it runs
 exactly as it did (same seed, same decisions); one above it may change (only where its
@@ -19,10 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tensegrity_mpc.control.hybrid import NEAR_GOAL_PROGRESS
+from tensegrity_mpc.control.hybrid import NEIGHBOURHOOD_RADIUS, last_progress
 from tensegrity_mpc.courses import load_course
-
-HYBRID_RADIUS = 0.3  # m, the hybrid's neighbourhood radius (control.hybrid.HybridController)
 
 
 def longest_wait(result: dict) -> float:
@@ -32,14 +30,13 @@ def longest_wait(result: dict) -> float:
     path = np.array(result["path"])
     times = np.linspace(0.0, result["time"], len(path))
     distances = np.linalg.norm(path - goal, axis=1)
-    near = distances < HYBRID_RADIUS + course.goal.radius
-    longest, best = 0.0, None
+    near = distances < NEIGHBOURHOOD_RADIUS + course.goal.radius
+    longest, last = 0.0, None
     for time, distance, is_near in zip(times, distances, near, strict=True):
-        # As the hybrid's clock: progress counts everywhere, the wait only near the goal.
-        if best is None or distance < best[0] - NEAR_GOAL_PROGRESS:
-            best = (distance, time)
+        # The hybrid's own clock: progress counts everywhere, the wait only near the goal.
+        last = last_progress(last, distance, time)
         if is_near:
-            longest = max(longest, time - best[1])
+            longest = max(longest, time - last[1])
     return longest
 
 

@@ -79,6 +79,32 @@ def run_cli(*arguments: str) -> CliResult:
     return CliResult(result.exit_code, result.stdout, stderr)
 
 
+def hybrid_settings_recorded(
+    out, *options: str, course: str = "flat", time_limit: str = "0.5"
+) -> dict:
+    """The ``mppi_settings`` that a short hybrid ``navigate`` (8 samples, no video) with
+    the extra ``options`` records in ``out/result.json``; the run must succeed."""
+    import json
+
+    result = run_cli(
+        "navigate", "--course", course, "--controller", "hybrid", "--samples", "8",
+        *options, "--time-limit", time_limit, "--no-video", "--out", str(out),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    return json.loads((out / "result.json").read_text())["mppi_settings"]
+
+
+def assert_option_refused(out, flag: str, value: str, message: str) -> None:
+    """``navigate --controller hybrid FLAG VALUE`` exits 2 with ``message`` in one line, no
+    traceback, and writes nothing to ``out``."""
+    refused = run_cli(
+        "navigate", "--course", "flat", "--controller", "hybrid", flag, value, "--out", str(out)
+    )
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert message in refused.stderr
+    assert not out.exists()
+
+
 def run_cli_process(*arguments: str):
     """Run ``python -m tensegrity_mpc ARGUMENTS`` in a new process (for what needs one:
     the entry point itself, signals, several processes)."""

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from conftest import assert_option_refused, hybrid_settings_recorded
 from test_ceiling_turns import AlwaysMPPI
 
 from tensegrity_mpc import geometry
@@ -85,20 +84,14 @@ def test_corridor_rolls_climb_the_passage_and_a_roll_that_gains_nothing_hands_ov
 
 
 def test_the_corridor_width_reaches_the_hybrid_and_is_validated(tmp_path: Path):
-    out = tmp_path / "run"
-    result = run_cli(
-        "navigate", "--course", "narrow_passage", "--controller", "hybrid", "--samples", "8",
-        "--corridor-width", "0.45", "--time-limit", "1", "--no-video", "--out", str(out),
+    settings = hybrid_settings_recorded(
+        tmp_path / "run", "--corridor-width", "0.45", course="narrow_passage", time_limit="1"
+    )
+    assert settings["corridor_width"] == 0.45
+    assert_option_refused(
+        tmp_path / "bad", "--corridor-width", "-1",
+        "--corridor-width: Input should be greater than or equal to 0",
     )  # fmt: skip
-    assert result.returncode == 0, result.stderr
-    assert json.loads((out / "result.json").read_text())["mppi_settings"]["corridor_width"] == 0.45
-    refused = run_cli(
-        "navigate", "--course", "flat", "--controller", "hybrid", "--corridor-width", "-1",
-        "--out", str(tmp_path / "bad"),
-    )  # fmt: skip
-    assert refused.returncode == 2 and "Traceback" not in refused.stderr
-    assert "--corridor-width: Input should be greater than or equal to 0" in refused.stderr
-    assert not (tmp_path / "bad").exists()
 
 
 @pytest.mark.parametrize("name", ["flat_obstacles", "obstacle_course_3d", "narrow_passage"])

@@ -4,11 +4,10 @@ gets closer; a robot that stays there facing across the way gets Algorithm 1's t
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 
-from conftest import run_cli
+from conftest import assert_option_refused, hybrid_settings_recorded
 from test_ceiling_turns import AlwaysMPPI
 
 from tensegrity_mpc import geometry
@@ -83,25 +82,13 @@ def test_progress_towards_the_goal_restarts_the_clock_and_leaving_does_not():
 
 
 def test_the_patience_reaches_the_hybrid_and_is_validated(tmp_path: Path):
-    out = tmp_path / "run"
-    result = run_cli(
-        "navigate", "--course", "flat", "--controller", "hybrid", "--samples", "8",
-        "--near-goal-patience", "7.5", "--time-limit", "1", "--no-video", "--out", str(out),
-    )  # fmt: skip
-    assert result.returncode == 0, result.stderr
-    settings = json.loads((out / "result.json").read_text())["mppi_settings"]
+    settings = hybrid_settings_recorded(
+        tmp_path / "run", "--near-goal-patience", "7.5", time_limit="1"
+    )
     assert settings["near_goal_patience"] == 7.5
-    paper = run_cli(
-        "navigate", "--course", "flat", "--controller", "hybrid", "--samples", "8",
-        "--preset", "paper", "--time-limit", "0.5", "--no-video", "--out", str(tmp_path / "p"),
-    )  # fmt: skip
-    assert paper.returncode == 0, paper.stderr
-    paper_settings = json.loads((tmp_path / "p" / "result.json").read_text())["mppi_settings"]
+    paper_settings = hybrid_settings_recorded(tmp_path / "p", "--preset", "paper")
     assert paper_settings["near_goal_patience"] == 0.0, "the paper's hybrid: MPPI near the goal"
-    refused = run_cli(
-        "navigate", "--course", "flat", "--controller", "hybrid", "--near-goal-patience", "-1",
-        "--out", str(tmp_path / "bad"),
+    assert_option_refused(
+        tmp_path / "bad", "--near-goal-patience", "-1",
+        "--near-goal-patience: Input should be greater than or equal to 0",
     )  # fmt: skip
-    assert refused.returncode == 2 and "Traceback" not in refused.stderr
-    assert "--near-goal-patience: Input should be greater than or equal to 0" in refused.stderr
-    assert not (tmp_path / "bad").exists()

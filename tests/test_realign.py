@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
-from conftest import run_cli
+from conftest import assert_option_refused, hybrid_settings_recorded
 from test_ceiling_turns import AlwaysMPPI
 
 from tensegrity_mpc import geometry
@@ -73,18 +72,9 @@ def test_stall_recovery_releases_and_the_hybrid_then_turns():
 
 
 def test_the_realign_tolerance_reaches_the_hybrid_and_is_validated(tmp_path: Path):
-    out = tmp_path / "run"
-    result = run_cli(
-        "navigate", "--course", "flat", "--controller", "hybrid", "--samples", "8",
-        "--realign-tolerance", "10", "--time-limit", "0.5", "--no-video", "--out", str(out),
-    )  # fmt: skip
-    assert result.returncode == 0, result.stderr
-    recorded = json.loads((out / "result.json").read_text())["mppi_settings"]
+    recorded = hybrid_settings_recorded(tmp_path / "run", "--realign-tolerance", "10")
     assert math.degrees(recorded["realign_tolerance"]) == 10.0
-    refused = run_cli(
-        "navigate", "--course", "flat", "--controller", "hybrid", "--realign-tolerance", "91",
-        "--out", str(tmp_path / "bad"),
+    assert_option_refused(
+        tmp_path / "bad", "--realign-tolerance", "91",
+        "--realign-tolerance: Input should be less than or equal to 90",
     )  # fmt: skip
-    assert refused.returncode == 2 and "Traceback" not in refused.stderr
-    assert "--realign-tolerance: Input should be less than or equal to 90" in refused.stderr
-    assert not (tmp_path / "bad").exists()

@@ -29,6 +29,21 @@ CORRIDOR_ROLL_TOLERANCE = math.radians(25.0)
 #: Near the goal, a fall of the distance to it by at least this (m) counts as progress
 #: (``near_goal_patience``): smaller changes are the rocking of a robot that stays put.
 NEAR_GOAL_PROGRESS = 0.05
+#: Algorithm 1's neighbourhood radius R (m): the descent is read over a square of this
+#: half-side, and MPPI decides within it of the goal's circle.
+NEIGHBOURHOOD_RADIUS = 0.3
+
+
+def last_progress(
+    last: tuple[float, float] | None, distance: float, now: float
+) -> tuple[float, float]:
+    """The near-goal clock: ``(distance m, time s)`` of the last progress towards the
+    goal, given the previous one ``last`` (``None`` at the start) and the robot
+    ``distance`` from the goal at ``now``: a fall by ``NEAR_GOAL_PROGRESS`` below the
+    distance last counted is progress."""
+    if last is None or distance < last[0] - NEAR_GOAL_PROGRESS:
+        return (distance, now)
+    return last
 
 
 def free_width(point: np.ndarray, across: np.ndarray, walls: list, limit: float) -> float:
@@ -104,7 +119,7 @@ class HybridController(BaseController):
         mppi: Controller,
         cost_map: CostMap,
         course: Course,
-        radius: float = 0.3,
+        radius: float = NEIGHBOURHOOD_RADIUS,
         alpha: float = math.radians(ORIENTATION_TOLERANCE_DEGREES),
         switchbacks: bool = False,
         mppi_near_ceilings: bool = False,
@@ -165,10 +180,8 @@ class HybridController(BaseController):
         to 0.68 m for 90 s) makes no progress by it."""
         if self.near_goal_patience <= 0:
             return True
-        best = self._near_goal_best
-        if best is None or distance < best[0] - NEAR_GOAL_PROGRESS:
-            self._near_goal_best = best = (distance, now)
-        return now - best[1] < self.near_goal_patience
+        self._near_goal_best = last_progress(self._near_goal_best, distance, now)
+        return now - self._near_goal_best[1] < self.near_goal_patience
 
     @staticmethod
     def aligned(heading: np.ndarray, descent: np.ndarray) -> bool:

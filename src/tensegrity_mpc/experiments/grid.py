@@ -332,9 +332,10 @@ def check_resumed_settings(out: Path, settings: dict[str, MPPISettings]) -> None
     settings than ``settings`` gives it now: the config's text is the same, but a preset's
     values changed since (e.g. an option that joined ``tuned``), and resuming would mix two
     controllers in one cell. A setting absent from an older ``result.json`` counts with
-    ``MPPISettings``' default (the paper's value, which every run had before the option
-    existed); the hybrid-only settings are not compared for MPPI alone, which ignores them."""
-    defaults = dataclasses.asdict(MPPISettings())
+    the paper preset's value, which every run had before the option existed (as
+    ``data.manifest.read_manifest`` reads old datasets); the hybrid-only settings are not
+    compared for MPPI alone, which ignores them."""
+    defaults = dataclasses.asdict(MPPIOptions(preset="paper").settings())
     for controller, expected in settings.items():
         current = dataclasses.asdict(expected)
         ignored = {"preset", *(() if controller in HYBRID_CONTROLLERS else HYBRID_ONLY_SETTINGS)}
