@@ -197,6 +197,49 @@ def test_a_config_with_more_iterations_continues_a_finished_loop(tmp_path: Path,
     assert all(planned["iterations"][k]["planning"]["flat"]["states"] == 1 for k in ("0", "1"))
 
 
+def test_iteration_zero_has_its_own_recipe_and_controllers_their_own_episodes(
+    tmp_path: Path, heldout: Path, monkeypatch
+):
+    """``initial_training_config`` trains iteration 0 (and its baselines), the
+    ``training_config`` every later one; controller episodes take ``controller_duration``
+    and ``controller_starts``, the primitive episodes ``duration`` and ``starts``."""
+    scratch = tmp_path / "scratch.toml"
+    scratch.write_text(TRAINING.replace("steps = 2", "steps = 3"))
+    config = write_config(
+        tmp_path,
+        heldout,
+        initial_training_config=f'"{scratch}"',
+        controller_duration=1.5,
+        controller_starts='"course"',
+        baselines='["flat_ground"]',
+    )
+    collected, trained = [], []
+    original_collect, original_train = loop_module.collect, loop_module._train_and_evaluate
+
+    def recording_collect(settings, folder, **kwargs):
+        collected.append((settings.controller, settings.episode_duration, settings.starts))
+        return original_collect(settings, folder, **kwargs)
+
+    def recording_train(title, label, folder, training, *args, **kwargs):
+        trained.append((label, training.steps, training.variant))
+        return original_train(title, label, folder, training, *args, **kwargs)
+
+    monkeypatch.setattr(loop_module, "collect", recording_collect)
+    monkeypatch.setattr(loop_module, "_train_and_evaluate", recording_train)
+    run_loop(config, tmp_path / "run")
+    assert collected == [("primitives", 1.0, "anywhere"), ("mppi", 1.5, "course")]
+    assert trained == [
+        ("iteration-0", 3, None),  # the recipe's own variant (full)
+        ("iteration-0-flat_ground", 3, "flat_ground"),
+        ("iteration-1", 2, None),
+        ("iteration-1-flat_ground", 2, "flat_ground"),
+    ]
+    missing = write_config(tmp_path, heldout, initial_training_config='"nowhere.toml"')
+    with pytest.raises(UserError, match="nowhere.toml"):
+        run_loop(missing, tmp_path / "other")
+    assert not (tmp_path / "other").exists()
+
+
 def test_bad_loop_configs_are_refused(tmp_path: Path, heldout: Path):
     config = write_config(tmp_path, heldout, controllers='["teleport"]')
     with pytest.raises(UserError, match="unknown controllers teleport"):
@@ -209,6 +252,12 @@ def test_bad_loop_configs_are_refused(tmp_path: Path, heldout: Path):
         run_loop(config, tmp_path / "out")
     config = write_config(tmp_path, heldout, starts='"nowhere"')
     with pytest.raises(UserError, match="starts"):
+        run_loop(config, tmp_path / "out")
+    config = write_config(tmp_path, heldout, controller_starts='"nowhere"')
+    with pytest.raises(UserError, match="controller_starts"):
+        run_loop(config, tmp_path / "out")
+    config = write_config(tmp_path, heldout, controller_duration=-1.0)
+    with pytest.raises(UserError, match="controller_duration"):
         run_loop(config, tmp_path / "out")
     config = write_config(tmp_path, heldout, mppi_horizon=1.3)
     with pytest.raises(UserError, match=r"mppi_horizon.*not a whole number of 0\.5 s knots"):

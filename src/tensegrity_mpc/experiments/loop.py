@@ -69,8 +69,24 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
         description="where collection episodes start (data.manifest.CollectionSettings): "
         "anywhere over the course, or at its own start so controllers meet its obstacles",
     )
+    controller_duration: float | None = Field(
+        None,
+        gt=0.0,
+        description="s per controller episode (iterations >= 1); default: duration. "
+        "Long enough for the controllers to reach a course's hard parts",
+    )
+    controller_starts: Starts | None = Field(
+        None, description="where controller episodes start (iterations >= 1); default: starts"
+    )
     seed: Seed = 0
     training_config: str = Field(description="training config TOML (path)")
+    initial_training_config: str | None = Field(
+        None,
+        description="training config TOML (path) of iteration 0 and of its baselines; "
+        "default: training_config. With fine_tune, iteration 0 trains from scratch, so it "
+        "wants the from-scratch recipe (e.g. configs/train_control.toml) while later "
+        "iterations fine-tune with a shorter one",
+    )
     fine_tune: bool = Field(False, description="start each retraining from the last model")
     heldout: str = Field(description="held-out dataset folder, the same for every iteration")
     evaluation_starts: int = Field(10, ge=1)
@@ -170,6 +186,8 @@ def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
         if not load_course(course).training:
             raise UserError(f"loop config {path}: course {course} is kept out of training")
     load_train_config(Path(config.training_config))
+    if config.initial_training_config is not None:
+        load_train_config(Path(config.initial_training_config))
     if not (Path(config.heldout) / "manifest.json").is_file():
         raise UserError(f"loop config {path}: held-out dataset {config.heldout} has no manifest")
     return config, text
@@ -219,20 +237,26 @@ def run_loop(
             "and restart: every step resumes from its own files"
         )
     training = load_train_config(Path(config.training_config))
+    initial_training = load_train_config(
+        Path(config.initial_training_config or config.training_config)
+    )
 
     def say(message: str) -> None:
         if progress is not None:
             progress(message)
 
     with parallel_session(parallel or ParallelSettings(workers=1)):
-        _run_iterations(config, out, training, status, status_path, say, parallel)
+        _run_iterations(
+            config, out, initial_training, training, status, status_path, say, parallel
+        )
     return status
 
 
 def _run_iterations(
     config: LoopConfig,
     out: Path,
-    training,
+    initial_training: TrainConfig,
+    training: TrainConfig,
     status: dict,
     status_path: Path,
     say: Callable[[str], None],
@@ -247,8 +271,11 @@ def _run_iterations(
         record = status["iterations"].setdefault(str(iteration), {})
         if iteration == 0:
             plans = [("primitives", config.primitive_episodes, None)]
+            duration, starts = config.duration, config.starts
         else:
             plans = [(c, config.controller_episodes, previous_model) for c in config.controllers]
+            duration = config.controller_duration or config.duration
+            starts = config.controller_starts or config.starts
         for controller, episodes, model in plans:
             data = folder / f"data-{controller}"
             say(f"iteration {iteration}: collecting with {controller}")
@@ -259,10 +286,10 @@ def _run_iterations(
                     courses=list(config.courses),
                     episodes=episodes,
                     seed=config.seed + 1000 * iteration,
-                    episode_duration=config.duration,
+                    episode_duration=duration,
                     end_cap_noise=0.0,
                     rest_length_noise=0.0,
-                    starts=config.starts,
+                    starts=starts,
                     **{
                         f"mppi_{name}": getattr(config, f"mppi_{name}")
                         for name in MPPI_OPTION_NAMES
@@ -274,11 +301,12 @@ def _run_iterations(
             )
             datasets.append(data)
         initial = previous_model if config.fine_tune else None
+        recipe = initial_training if iteration == 0 else training
         previous_model = _train_and_evaluate(
             f"iteration {iteration}",
             f"iteration-{iteration}",
             folder,
-            training,
+            recipe,
             datasets,
             initial,
             record,
@@ -306,7 +334,7 @@ def _run_iterations(
                 f"iteration {iteration} baseline {variant}",
                 f"iteration-{iteration}-{variant}",
                 folder / f"baseline-{variant}",
-                TrainConfig.model_validate({**training.model_dump(), "variant": variant}),
+                TrainConfig.model_validate({**recipe.model_dump(), "variant": variant}),
                 datasets,
                 initial,
                 baseline_record,
