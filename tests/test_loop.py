@@ -235,7 +235,7 @@ def test_iteration_zero_has_its_own_recipe_and_controllers_their_own_episodes(
         ("iteration-1-flat_ground", 2, "flat_ground"),
     ]
     missing = write_config(tmp_path, heldout, initial_training_config='"nowhere.toml"')
-    with pytest.raises(UserError, match="nowhere.toml"):
+    with pytest.raises(UserError, match=r"nowhere\.toml"):
         run_loop(missing, tmp_path / "other")
     assert not (tmp_path / "other").exists()
 

@@ -246,9 +246,7 @@ def run_loop(
             progress(message)
 
     with parallel_session(parallel or ParallelSettings(workers=1)):
-        _run_iterations(
-            config, out, initial_training, training, status, status_path, say, parallel
-        )
+        _run_iterations(config, out, initial_training, training, status, status_path, say, parallel)
     return status
 
 
