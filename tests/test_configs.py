@@ -33,3 +33,25 @@ def test_shipped_course_file_loads(path: Path):
     from tensegrity_mpc.courses import load_course
 
     assert load_course(str(path)).training
+
+
+NESTED = sorted(
+    p for p in CONFIGS.glob("*/**/*.toml") if p.relative_to(CONFIGS).parts[0] != "courses"
+)
+
+
+@pytest.mark.parametrize("path", NESTED, ids=lambda p: str(p.relative_to(CONFIGS)))
+def test_shipped_config_in_a_folder_parses(path: Path):
+    """The experiment, loop and training files of the write-ups' folders (configs/*/):
+    a loop names its training_config, a training file has a [model] table, the rest are
+    experiments."""
+    text = path.read_text(encoding="utf-8")
+    if "training_config" in text:
+        config = parse_toml_model(LoopConfig, text, str(path))
+        for training in (config.training_config, config.initial_training_config):
+            if training is not None:
+                load_train_config(CONFIGS.parent / training)
+    elif "[model]" in text:
+        load_train_config(path)
+    else:
+        parse_toml_model(ExperimentConfig, text, str(path))
