@@ -44,6 +44,10 @@ def test_mujoco_as_the_model_ranks_perfectly(evaluated: Path):
     assert overall["spearman"] == pytest.approx(1.0)
     assert overall["regret"] == pytest.approx(0.0, abs=1e-9)
     assert overall["top10"] == 1.0
+    assert overall["cost_error"] == pytest.approx(0.0, abs=1e-9)
+    assert overall["spread"] > 0.0
+    assert "cost error (m)" in (evaluated / "planning.md").read_text()
+    assert "cost_error,spread" in (evaluated / "planning.csv").read_text().splitlines()[0]
     for name in ("planning.csv", "planning.md", "planning.png"):
         assert (evaluated / name).stat().st_size > 0
     assert (evaluated / "episodes" / "manifest.json").is_file(), "the states are kept"
@@ -78,6 +82,11 @@ def test_a_model_that_predicts_no_motion_scores_clearly_worse(evaluated: Path):
     oracle, still = results["models"]["oracle"]["all"], results["models"]["still"]["all"]
     assert still["spearman"] == 0.0 < oracle["spearman"]
     assert still["regret"] > oracle["regret"] == pytest.approx(0.0, abs=1e-9)
+    # Its costs are off by about as much as the candidates' real progress (every state's
+    # spread is the same for both models: MuJoCo's).
+    assert still["cost_error"] > 0.0
+    assert oracle["cost_error"] == pytest.approx(0.0, abs=1e-9)
+    assert still["spread"] == oracle["spread"] > 0.0
 
 
 def test_states_recorded_from_the_course_start(tmp_path: Path):

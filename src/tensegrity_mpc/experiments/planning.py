@@ -13,9 +13,16 @@ with the navigation cost (``control.cost.NavigationCost``, tuned preset). Per st
   gives every candidate one cost);
 - ``regret`` (m of cost-to-go): MuJoCo's cost of the model's best candidate less MuJoCo's
   best cost;
-- ``top10``: whether the model's best candidate is among MuJoCo's best 10 %.
+- ``top10``: whether the model's best candidate is among MuJoCo's best 10 %;
+- ``cost_error`` (m): the median over candidates of the model's cost less MuJoCo's, in
+  magnitude, beside the state's ``spread`` (m): the interquartile range of MuJoCo's costs
+  over the candidates (one number per state, the same for every model). A model ranks the
+  candidates well only where its errors are small against their spread, so the two say
+  why a Spearman is low: errors that are large in themselves, or candidates that differ
+  too little for errors of that size.
 
-Per course and model: the medians of the first two over states, the share of the third.
+Per course and model: the medians of ``spearman``, ``regret``, ``cost_error`` and
+``spread`` over states, the share of ``top10``.
 A model is a ``Dynamics`` factory: ``course -> BatchedDynamics``; checkpoints become GNNs,
 and the name ``oracle`` (as a path) is MuJoCo itself (Spearman 1, regret 0: a check).
 """
@@ -210,7 +217,13 @@ def evaluate_planning(
             true = cost(oracle.rollout(episode["physics_state"][index], controls), controls)
             true = true.double().numpy()
             threshold = np.quantile(true, TOP_SHARE)
-            record = {"course": course_name, "episode": entry.file, "index": index}
+            lower, upper = np.quantile(true, [0.25, 0.75])
+            record = {
+                "course": course_name,
+                "episode": entry.file,
+                "index": index,
+                "spread": float(upper - lower),
+            }
             history = history_at(episode, index, history_length)
             history.physics_state = episode["physics_state"][index]  # for the oracle only
             for name, model in dynamics.items():
@@ -223,6 +236,7 @@ def evaluate_planning(
                     "spearman": spearman(predicted, true),
                     "regret": float(true[choice] - true.min()),
                     "top10": bool(true[choice] <= threshold),
+                    "cost_error": float(np.median(np.abs(predicted - true))),
                 }
             per_state.append(record)
             done += 1
@@ -236,7 +250,8 @@ def evaluate_planning(
     for name in models:
         summary[name] = {}
         for course_name in [*by_course, "all"]:
-            rows = [s[name] for s in per_state if course_name in ("all", s["course"])]
+            chosen = [s for s in per_state if course_name in ("all", s["course"])]
+            rows = [s[name] for s in chosen]
             if not rows:
                 continue
             summary[name][course_name] = {
@@ -244,6 +259,8 @@ def evaluate_planning(
                 "spearman": float(np.median([r["spearman"] for r in rows])),
                 "regret": float(np.median([r["regret"] for r in rows])),
                 "top10": float(np.mean([r["top10"] for r in rows])),
+                "cost_error": float(np.median([r["cost_error"] for r in rows])),
+                "spread": float(np.median([s["spread"] for s in chosen])),
             }
     return {
         "dataset": str(dataset),
@@ -268,7 +285,17 @@ def write_planning(results: dict, out: Path) -> dict[str, Path]:
     ]
     buffer = io.StringIO()
     writer = csv.DictWriter(
-        buffer, fieldnames=["model", "course", "states", "spearman", "regret", "top10"]
+        buffer,
+        fieldnames=[
+            "model",
+            "course",
+            "states",
+            "spearman",
+            "regret",
+            "top10",
+            "cost_error",
+            "spread",
+        ],
     )
     writer.writeheader()
     writer.writerows(rows)
@@ -277,13 +304,15 @@ def write_planning(results: dict, out: Path) -> dict[str, Path]:
         f"Planning-relevant accuracy: {results['samples']} candidates of "
         f"{results['horizon_s']:g} s per state, {results['preset']} preset, seed "
         f"{results['seed']}; medians over states.\n",
-        "| model | course | states | Spearman | top-1 regret (m) | choice in the true best 10 % |",
-        "|---|---|---|---|---|---|",
+        "| model | course | states | Spearman | top-1 regret (m) | choice in the true best 10 % "
+        "| cost error (m) | true cost spread (m) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
             f"| {row['model']} | {row['course']} | {row['states']} | {row['spearman']:.2f} | "
-            f"{row['regret']:.3f} | {100 * row['top10']:.0f} % |"
+            f"{row['regret']:.3f} | {100 * row['top10']:.0f} % | {row['cost_error']:.3f} | "
+            f"{row['spread']:.3f} |"
         )
     write_text_atomic(paths["md"], "\n".join(lines) + "\n")
     _plot(results, paths["png"])
