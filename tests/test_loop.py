@@ -304,7 +304,7 @@ def test_the_loop_on_ray_with_a_baseline_and_its_report(tmp_path: Path, heldout:
     assert len(read_manifest(out / "planning-states").episodes) == 1
     assert "## Planning-relevant accuracy per loop iteration" in summary
     assert "| 1 | flat_ground | flat | 2 |" in summary
-    assert "| cost error (m) | true cost spread (m) |" in summary
+    assert "| cost bias (m) | cost error about it (m) | true cost spread (m) |" in summary
     assert all(
         record["planning"]["flat"]["spread"] >= 0 for record in status["iterations"].values()
     )
@@ -316,9 +316,9 @@ def test_the_planning_table_reads_a_loop_recorded_before_cost_errors():
     from tensegrity_mpc.report.build import _planning_table
 
     old = {"states": 3, "spearman": 0.5, "regret": 0.02, "top10": 0.5}
-    new = {**old, "cost_error": 0.012, "spread": 0.034}
+    new = {**old, "cost_bias": -0.005, "cost_error": 0.012, "spread": 0.034}
     table = _planning_table(
         {"iterations": {"0": {"planning": {"flat": old}}, "1": {"planning": {"flat": new}}}}
     )
-    assert "| 0 | full | flat | 3 | 0.50 | 0.020 | 50 % | - | - |" in table
-    assert "| 1 | full | flat | 3 | 0.50 | 0.020 | 50 % | 0.012 | 0.034 |" in table
+    assert "| 0 | full | flat | 3 | 0.50 | 0.020 | 50 % | - | - | - |" in table
+    assert "| 1 | full | flat | 3 | 0.50 | 0.020 | 50 % | -0.005 | 0.012 | 0.034 |" in table

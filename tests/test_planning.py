@@ -46,8 +46,9 @@ def test_mujoco_as_the_model_ranks_perfectly(evaluated: Path):
     assert overall["top10"] == 1.0
     assert overall["cost_error"] == pytest.approx(0.0, abs=1e-9)
     assert overall["spread"] > 0.0
-    assert "cost error (m)" in (evaluated / "planning.md").read_text()
-    assert "cost_error,spread" in (evaluated / "planning.csv").read_text().splitlines()[0]
+    assert overall["cost_bias"] == pytest.approx(0.0, abs=1e-9)
+    assert "cost error about it (m)" in (evaluated / "planning.md").read_text()
+    assert "cost_bias,cost_error,spread" in (evaluated / "planning.csv").read_text().splitlines()[0]
     for name in ("planning.csv", "planning.md", "planning.png"):
         assert (evaluated / name).stat().st_size > 0
     assert (evaluated / "episodes" / "manifest.json").is_file(), "the states are kept"

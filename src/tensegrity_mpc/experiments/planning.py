@@ -14,15 +14,18 @@ with the navigation cost (``control.cost.NavigationCost``, tuned preset). Per st
 - ``regret`` (m of cost-to-go): MuJoCo's cost of the model's best candidate less MuJoCo's
   best cost;
 - ``top10``: whether the model's best candidate is among MuJoCo's best 10 %;
-- ``cost_error`` (m): the median over candidates of the model's cost less MuJoCo's, in
-  magnitude, beside the state's ``spread`` (m): the interquartile range of MuJoCo's costs
-  over the candidates (one number per state, the same for every model). A model ranks the
-  candidates well only where its errors are small against their spread, so the two say
-  why a Spearman is low: errors that are large in themselves, or candidates that differ
-  too little for errors of that size.
+- ``cost_bias`` (m): the median over candidates of the model's cost less MuJoCo's (the
+  part of the error that every candidate shares, which changes no ranking);
+- ``cost_error`` (m): the median over candidates of that error's distance from
+  ``cost_bias`` (the part that differs from candidate to candidate, which does), beside
+  the state's ``spread`` (m): the interquartile range of MuJoCo's costs over the
+  candidates (one number per state, the same for every model). A model ranks the
+  candidates well only where ``cost_error`` is small against ``spread``, so the two say
+  why a Spearman is low: errors large in themselves, or candidates that differ too little
+  for errors of that size.
 
-Per course and model: the medians of ``spearman``, ``regret``, ``cost_error`` and
-``spread`` over states, the share of ``top10``.
+Per course and model: the medians of ``spearman``, ``regret``, ``cost_bias``,
+``cost_error`` and ``spread`` over states, the share of ``top10``.
 A model is a ``Dynamics`` factory: ``course -> BatchedDynamics``; checkpoints become GNNs,
 and the name ``oracle`` (as a path) is MuJoCo itself (Spearman 1, regret 0: a check).
 """
@@ -232,11 +235,14 @@ def evaluate_planning(
                     prediction = model.rollout(belief, controls)
                 predicted = cost(prediction, controls).double().numpy()
                 choice = int(np.argmin(predicted))
+                error = predicted - true
+                bias = float(np.median(error))
                 record[name] = {
                     "spearman": spearman(predicted, true),
                     "regret": float(true[choice] - true.min()),
                     "top10": bool(true[choice] <= threshold),
-                    "cost_error": float(np.median(np.abs(predicted - true))),
+                    "cost_bias": bias,
+                    "cost_error": float(np.median(np.abs(error - bias))),
                 }
             per_state.append(record)
             done += 1
@@ -259,6 +265,7 @@ def evaluate_planning(
                 "spearman": float(np.median([r["spearman"] for r in rows])),
                 "regret": float(np.median([r["regret"] for r in rows])),
                 "top10": float(np.mean([r["top10"] for r in rows])),
+                "cost_bias": float(np.median([r["cost_bias"] for r in rows])),
                 "cost_error": float(np.median([r["cost_error"] for r in rows])),
                 "spread": float(np.median([s["spread"] for s in chosen])),
             }
@@ -293,6 +300,7 @@ def write_planning(results: dict, out: Path) -> dict[str, Path]:
             "spearman",
             "regret",
             "top10",
+            "cost_bias",
             "cost_error",
             "spread",
         ],
@@ -305,13 +313,14 @@ def write_planning(results: dict, out: Path) -> dict[str, Path]:
         f"{results['horizon_s']:g} s per state, {results['preset']} preset, seed "
         f"{results['seed']}; medians over states.\n",
         "| model | course | states | Spearman | top-1 regret (m) | choice in the true best 10 % "
-        "| cost error (m) | true cost spread (m) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| cost bias (m) | cost error about it (m) | true cost spread (m) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
             f"| {row['model']} | {row['course']} | {row['states']} | {row['spearman']:.2f} | "
-            f"{row['regret']:.3f} | {100 * row['top10']:.0f} % | {row['cost_error']:.3f} | "
+            f"{row['regret']:.3f} | {100 * row['top10']:.0f} % | {row['cost_bias']:+.3f} | "
+            f"{row['cost_error']:.3f} | "
             f"{row['spread']:.3f} |"
         )
     write_text_atomic(paths["md"], "\n".join(lines) + "\n")

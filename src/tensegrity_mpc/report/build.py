@@ -89,12 +89,13 @@ def _planning_table(status: dict) -> str | None:
     """Planning-relevant accuracy per iteration and model (``None`` if the loop has none)."""
     lines = [
         "| iteration | model | course | states | Spearman | top-1 regret (m) | "
-        "choice in the true best 10 % | cost error (m) | true cost spread (m) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "choice in the true best 10 % | cost bias (m) | cost error about it (m) | "
+        "true cost spread (m) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
 
-    def metres(metrics: dict, name: str) -> str:  # absent from loops run before it existed
-        return f"{metrics[name]:.3f}" if name in metrics else "-"
+    def metres(metrics: dict, name: str, sign: str = "") -> str:  # absent from older loops
+        return f"{metrics[name]:{sign}.3f}" if name in metrics else "-"
 
     for k in sorted(status["iterations"], key=int):
         record = status["iterations"][k]
@@ -104,7 +105,8 @@ def _planning_table(status: dict) -> str | None:
                 lines.append(
                     f"| {k} | {name} | {course} | {metrics['states']} | "
                     f"{metrics['spearman']:.2f} | {metrics['regret']:.3f} | "
-                    f"{100 * metrics['top10']:.0f} % | {metres(metrics, 'cost_error')} | "
+                    f"{100 * metrics['top10']:.0f} % | {metres(metrics, 'cost_bias', '+')} | "
+                    f"{metres(metrics, 'cost_error')} | "
                     f"{metres(metrics, 'spread')} |"
                 )
     return "\n".join(lines) + "\n" if len(lines) > 2 else None
