@@ -234,6 +234,13 @@ def test_iteration_zero_has_its_own_recipe_and_controllers_their_own_episodes(
         ("iteration-1", 2, None),
         ("iteration-1-flat_ground", 2, "flat_ground"),
     ]
+    other_network = tmp_path / "wider.toml"
+    other_network.write_text(TRAINING.replace("latent = 8", "latent = 16"))
+    mismatched = write_config(
+        tmp_path, heldout, initial_training_config=f'"{other_network}"', fine_tune="true"
+    )
+    with pytest.raises(UserError, match="different networks"):
+        run_loop(mismatched, tmp_path / "other")
     missing = write_config(tmp_path, heldout, initial_training_config='"nowhere.toml"')
     with pytest.raises(UserError, match=r"nowhere\.toml"):
         run_loop(missing, tmp_path / "other")

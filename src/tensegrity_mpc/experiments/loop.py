@@ -185,9 +185,16 @@ def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
     for course in config.courses:
         if not load_course(course).training:
             raise UserError(f"loop config {path}: course {course} is kept out of training")
-    load_train_config(Path(config.training_config))
+    training = load_train_config(Path(config.training_config))
     if config.initial_training_config is not None:
-        load_train_config(Path(config.initial_training_config))
+        initial = load_train_config(Path(config.initial_training_config))
+        # Fine-tuning loads iteration 0's weights into the later recipe's network.
+        if config.fine_tune and initial.model != training.model:
+            raise UserError(
+                f"loop config {path}: initial_training_config {config.initial_training_config} "
+                f"and training_config {config.training_config} describe different networks "
+                "([model] tables); a fine-tuning loop needs one"
+            )
     if not (Path(config.heldout) / "manifest.json").is_file():
         raise UserError(f"loop config {path}: held-out dataset {config.heldout} has no manifest")
     return config, text
