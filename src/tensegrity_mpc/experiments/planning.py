@@ -50,6 +50,7 @@ from tensegrity_mpc.data.manifest import read_manifest
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.interfaces import BatchedDynamics, Observation, ObservationHistory
 from tensegrity_mpc.io import write_json_atomic, write_text_atomic
+from tensegrity_mpc.report.table import PLANNING_HEADER, PLANNING_METRICS, planning_cells
 from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 from tensegrity_mpc.sim.oracle import MujocoOracle
 
@@ -291,20 +292,7 @@ def write_planning(results: dict, out: Path) -> dict[str, Path]:
         for course, metrics in courses.items()
     ]
     buffer = io.StringIO()
-    writer = csv.DictWriter(
-        buffer,
-        fieldnames=[
-            "model",
-            "course",
-            "states",
-            "spearman",
-            "regret",
-            "top10",
-            "cost_bias",
-            "cost_error",
-            "spread",
-        ],
-    )
+    writer = csv.DictWriter(buffer, fieldnames=["model", "course", "states", *PLANNING_METRICS])
     writer.writeheader()
     writer.writerows(rows)
     write_text_atomic(paths["csv"], buffer.getvalue())
@@ -312,16 +300,12 @@ def write_planning(results: dict, out: Path) -> dict[str, Path]:
         f"Planning-relevant accuracy: {results['samples']} candidates of "
         f"{results['horizon_s']:g} s per state, {results['preset']} preset, seed "
         f"{results['seed']}; medians over states.\n",
-        "| model | course | states | Spearman | top-1 regret (m) | choice in the true best 10 % "
-        "| cost bias (m) | cost error about it (m) | true cost spread (m) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        f"| model | course | states | {PLANNING_HEADER} |",
+        "|---|---|---|" + "---|" * len(PLANNING_METRICS),
     ]
     for row in rows:
         lines.append(
-            f"| {row['model']} | {row['course']} | {row['states']} | {row['spearman']:.2f} | "
-            f"{row['regret']:.3f} | {100 * row['top10']:.0f} % | {row['cost_bias']:+.3f} | "
-            f"{row['cost_error']:.3f} | "
-            f"{row['spread']:.3f} |"
+            f"| {row['model']} | {row['course']} | {row['states']} | {planning_cells(row)} |"
         )
     write_text_atomic(paths["md"], "\n".join(lines) + "\n")
     _plot(results, paths["png"])

@@ -29,9 +29,12 @@ from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.io import write_text_atomic
 from tensegrity_mpc.report import figures
 from tensegrity_mpc.report.table import (
+    PLANNING_HEADER,
+    PLANNING_METRICS,
     collect_results,
     details_table,
     markdown_table,
+    planning_cells,
     result_iteration,
     settings_label,
     table_rows,
@@ -88,26 +91,16 @@ def _loop_table(status: dict) -> str:
 def _planning_table(status: dict) -> str | None:
     """Planning-relevant accuracy per iteration and model (``None`` if the loop has none)."""
     lines = [
-        "| iteration | model | course | states | Spearman | top-1 regret (m) | "
-        "choice in the true best 10 % | cost bias (m) | cost error about it (m) | "
-        "true cost spread (m) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        f"| iteration | model | course | states | {PLANNING_HEADER} |",
+        "|---|---|---|---|" + "---|" * len(PLANNING_METRICS),
     ]
-
-    def metres(metrics: dict, name: str, sign: str = "") -> str:  # absent from older loops
-        return f"{metrics[name]:{sign}.3f}" if name in metrics else "-"
-
     for k in sorted(status["iterations"], key=int):
         record = status["iterations"][k]
         models = [("full", record), *sorted(record.get("baselines", {}).items())]
         for name, model_record in models:
             for course, metrics in sorted(model_record.get("planning", {}).items()):
                 lines.append(
-                    f"| {k} | {name} | {course} | {metrics['states']} | "
-                    f"{metrics['spearman']:.2f} | {metrics['regret']:.3f} | "
-                    f"{100 * metrics['top10']:.0f} % | {metres(metrics, 'cost_bias', '+')} | "
-                    f"{metres(metrics, 'cost_error')} | "
-                    f"{metres(metrics, 'spread')} |"
+                    f"| {k} | {name} | {course} | {metrics['states']} | {planning_cells(metrics)} |"
                 )
     return "\n".join(lines) + "\n" if len(lines) > 2 else None
 

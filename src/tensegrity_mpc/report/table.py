@@ -56,6 +56,29 @@ def bootstrap_mean_interval(values: list[float], seed: int = 0) -> tuple[float, 
 ITERATION_ORDER_LAST = ("model", "bundled", "oracle")
 
 
+#: The planning-relevant metrics (``experiments.planning``) as table columns: their keys in
+#: a metrics record, in the order of ``PLANNING_HEADER``'s columns.
+PLANNING_METRICS = ("spearman", "regret", "top10", "cost_bias", "cost_error", "spread")
+PLANNING_HEADER = (
+    "Spearman | top-1 regret (m) | choice in the true best 10 % | cost bias (m) | "
+    "cost error about it (m) | true cost spread (m)"
+)
+
+
+def planning_cells(metrics: dict) -> str:
+    """``PLANNING_HEADER``'s cells for one metrics record (``"-"`` for a metric the record
+    lacks: planning results written before it existed)."""
+    formats = {
+        "spearman": "{:.2f}".format,
+        "top10": lambda share: f"{100 * share:.0f} %",
+        "cost_bias": "{:+.3f}".format,
+    }
+    return " | ".join(
+        formats.get(name, "{:.3f}".format)(metrics[name]) if name in metrics else "-"
+        for name in PLANNING_METRICS
+    )
+
+
 def iteration_key(label: str) -> tuple[int, int | str]:
     """Order model labels: ``iteration-0`` .. ``iteration-K``, then the others."""
     if label.startswith("iteration-") and label[len("iteration-") :].isdigit():
