@@ -211,13 +211,16 @@ def test_iteration_zero_has_its_own_recipe_and_controllers_their_own_episodes(
         initial_training_config=f'"{scratch}"',
         controller_duration=1.5,
         controller_starts='"course"',
+        controller_explore=1.0,
         baselines='["flat_ground"]',
     )
     collected, trained = [], []
     original_collect, original_train = loop_module.collect, loop_module._train_and_evaluate
 
     def recording_collect(settings, folder, **kwargs):
-        collected.append((settings.controller, settings.episode_duration, settings.starts))
+        collected.append(
+            (settings.controller, settings.episode_duration, settings.starts, settings.explore)
+        )
         return original_collect(settings, folder, **kwargs)
 
     def recording_train(title, label, folder, training, *args, **kwargs):
@@ -227,7 +230,9 @@ def test_iteration_zero_has_its_own_recipe_and_controllers_their_own_episodes(
     monkeypatch.setattr(loop_module, "collect", recording_collect)
     monkeypatch.setattr(loop_module, "_train_and_evaluate", recording_train)
     run_loop(config, tmp_path / "run")
-    assert collected == [("primitives", 1.0, "anywhere"), ("mppi", 1.5, "course")]
+    assert collected == [("primitives", 1.0, "anywhere", 0.0), ("mppi", 1.5, "course", 1.0)]
+    explored = load_episode(tmp_path / "run" / "iteration-1" / "data-mppi" / "episode-000000.npz")
+    assert explored.mode_names == ["explore"], "every MPPI decision explored at 1.0"
     assert trained == [
         ("iteration-0", 3, None),  # the recipe's own variant (full)
         ("iteration-0-flat_ground", 3, "flat_ground"),
@@ -262,6 +267,9 @@ def test_bad_loop_configs_are_refused(tmp_path: Path, heldout: Path):
         run_loop(config, tmp_path / "out")
     config = write_config(tmp_path, heldout, controller_starts='"nowhere"')
     with pytest.raises(UserError, match="controller_starts"):
+        run_loop(config, tmp_path / "out")
+    config = write_config(tmp_path, heldout, controller_explore=1.5)
+    with pytest.raises(UserError, match="controller_explore"):
         run_loop(config, tmp_path / "out")
     config = write_config(tmp_path, heldout, controller_duration=-1.0)
     with pytest.raises(UserError, match="controller_duration"):

@@ -85,6 +85,14 @@ def collect(
             "course (the course's own start, facing the goal)."
         ),
     ] = "anywhere",
+    explore: Annotated[
+        float,
+        typer.Option(
+            help="Chance (0-1) that an MPPI decision is replaced by one of that solve's "
+            "candidates, played for its whole horizon: data on the plans the model ranks, "
+            "not only the ones it chose (controller episodes only; default 0)."
+        ),
+    ] = 0.0,
     end_cap_noise: Annotated[float, typer.Option(help="Observation noise std (m).")] = 0.0,
     rest_length_noise: Annotated[float, typer.Option(help="Encoder noise std (m).")] = 0.0,
     skip_corrupt: Annotated[
@@ -132,6 +140,7 @@ def collect(
         end_cap_noise=end_cap_noise,
         rest_length_noise=rest_length_noise,
         starts=starts,
+        explore=explore,
     )
     settings = validate(CollectionSettings, values, "collect")
     if controller != "primitives" and model is not None:

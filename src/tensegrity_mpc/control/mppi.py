@@ -59,6 +59,7 @@ class SolveInfo:
     states: object = None  # the dynamics' output for the M samples (as ``dynamics`` returns)
     proposals: int = 0  # how many of the samples (the last ones) were proposals
     round_best_costs: list[float] = field(default_factory=list)  # each round's best cost
+    samples: torch.Tensor | None = None  # [M, K, nu] the last round's clamped knots
 
 
 def _as_vector(value: float | torch.Tensor, nu: int, device, dtype) -> torch.Tensor:
@@ -253,6 +254,7 @@ class MPPI:
             timings=timings,
             states=states,
             proposals=proposed,
+            samples=samples,
         )
 
     def command(self, state: object, proposals: torch.Tensor | None = None) -> torch.Tensor:

@@ -194,6 +194,8 @@ def validate_settings(
     known = (*CONTROLLERS, *(runners or {}))
     if settings.controller not in known:
         raise UserError(f"unknown controller {settings.controller!r}; known: {', '.join(known)}")
+    if settings.explore > 0 and settings.controller == "primitives":
+        raise UserError("--explore replaces MPPI decisions: the primitives controller has none")
     if training:
         check_training_courses(settings.courses)
     else:

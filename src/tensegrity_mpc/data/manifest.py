@@ -69,6 +69,14 @@ class CollectionSettings(prefixed_mppi_options("mppi_", default_preset="paper"))
         "(manifests written before this field), or at the course's own start facing its "
         "goal, so that controller episodes meet the course's obstacles in order",
     )
+    explore: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="chance that an MPPI decision of a controller episode is replaced by one "
+        "of that solve's candidates, played for its whole horizon "
+        "(control.exploration; 0, no exploration: manifests written before this field)",
+    )
 
 
 class DatasetManifest(BaseModel):

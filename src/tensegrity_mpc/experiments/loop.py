@@ -78,6 +78,13 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
     controller_starts: Starts | None = Field(
         None, description="where controller episodes start (iterations >= 1); default: starts"
     )
+    controller_explore: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="chance that an MPPI decision of a controller episode (iterations >= 1) "
+        "plays one of that solve's candidates instead (collect --explore; 0: off)",
+    )
     seed: Seed = 0
     training_config: str = Field(description="training config TOML (path)")
     initial_training_config: str | None = Field(
@@ -157,6 +164,12 @@ def navigation_runners() -> dict[str, EpisodeRunner]:
                 int(rng.integers(2**31)),
                 collection_mppi_settings(settings),
             )
+            if settings.explore > 0:
+                from tensegrity_mpc.control.exploration import Exploration
+
+                # Drawn after the controller's seed, so that episodes without exploration
+                # are those of datasets collected before it existed.
+                controller = Exploration(controller, settings.explore, int(rng.integers(2**31)))
             observation = sim.observation()
             controller.reset(observation)
             steps = round(settings.episode_duration / sim.params.control_period)
@@ -276,11 +289,12 @@ def _run_iterations(
         record = status["iterations"].setdefault(str(iteration), {})
         if iteration == 0:
             plans = [("primitives", config.primitive_episodes, None)]
-            duration, starts = config.duration, config.starts
+            duration, starts, explore = config.duration, config.starts, 0.0
         else:
             plans = [(c, config.controller_episodes, previous_model) for c in config.controllers]
             duration = config.controller_duration or config.duration
             starts = config.controller_starts or config.starts
+            explore = config.controller_explore
         for controller, episodes, model in plans:
             data = folder / f"data-{controller}"
             say(f"iteration {iteration}: collecting with {controller}")
@@ -295,6 +309,7 @@ def _run_iterations(
                     end_cap_noise=0.0,
                     rest_length_noise=0.0,
                     starts=starts,
+                    explore=explore,
                     **{
                         f"mppi_{name}": getattr(config, f"mppi_{name}")
                         for name in MPPI_OPTION_NAMES
