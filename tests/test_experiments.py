@@ -83,6 +83,41 @@ def test_one_controller_under_several_settings_gets_a_row_each():
     assert "stall recovery 20 s, body weight 20) | 100 " in table
 
 
+def test_runs_of_different_checkpoints_are_rows_of_their_own():
+    """Two experiments, each with its own `model`, reported together: one row per
+    checkpoint, named by it (before, both were `model`: one pooled row, or a refusal
+    where their seeds met)."""
+    from tensegrity_mpc.report.table import checkpoint_label, result_iteration
+
+    def trial(model: str | None, success: bool) -> dict:
+        result = {
+            "course": "low_clearance",
+            "controller": "hybrid",
+            "success": success,
+            "time": 100.0,
+            "time_limit": 120.0,
+            "model_iteration": "model" if model else "bundled",
+        }
+        return {**result, "model": model} if model else result
+
+    results = [
+        trial("/runs/model_explore/best.pt", True),
+        trial("/runs/model_plain/best.pt", False),
+        trial("/runs/model_plain/best.pt", False),
+        trial(None, True),
+    ]
+    rows = table_rows(results)
+    assert [(row["model_iteration"], row["trials"]) for row in rows] == [
+        ("model_explore", 1),
+        ("model_plain", 2),
+        ("bundled", 1),
+    ]
+    assert checkpoint_label("runs/a/finetune_6000.pt") == "finetune_6000"
+    assert result_iteration({"controller": "hybrid", "model_iteration": "iteration-2"}) == (
+        "iteration-2"
+    )
+
+
 def test_bootstrap_interval_brackets_the_mean():
     values = [10.0, 12.0, 14.0, 30.0]
     low, high = bootstrap_mean_interval(values)

@@ -80,15 +80,36 @@ def planning_cells(metrics: dict) -> str:
 
 
 def iteration_key(label: str) -> tuple[int, int | str]:
-    """Order model labels: ``iteration-0`` .. ``iteration-K``, then the others."""
+    """Order model labels: ``iteration-0`` .. ``iteration-K``, then checkpoints named by
+    their files (in the order met), then ``model``, ``bundled``, ``oracle``."""
     if label.startswith("iteration-") and label[len("iteration-") :].isdigit():
         return (0, int(label[len("iteration-") :]))
-    return (1, ITERATION_ORDER_LAST.index(label) if label in ITERATION_ORDER_LAST else 99)
+    return (1, ITERATION_ORDER_LAST.index(label) if label in ITERATION_ORDER_LAST else -1)
+
+
+#: Checkpoint file names that say nothing of the model: such a checkpoint is named by its
+#: folder (``runs/finetune/best.pt`` is ``finetune``).
+GENERIC_CHECKPOINT_NAMES = ("best", "latest", "model", "checkpoint")
+
+
+def checkpoint_label(path: str) -> str:
+    """A short name for checkpoint ``path``: its file's stem, or its folder's name where
+    the stem is generic (``GENERIC_CHECKPOINT_NAMES``)."""
+    checkpoint = Path(path)
+    if checkpoint.stem in GENERIC_CHECKPOINT_NAMES and checkpoint.parent.name:
+        return checkpoint.parent.name
+    return checkpoint.stem
 
 
 def result_iteration(result: dict) -> str:
-    if result.get("model_iteration"):
-        return result["model_iteration"]
+    """The model label of a trial: its loop iteration, the name of the one checkpoint an
+    experiment gave (so that runs of different checkpoints are rows of their own, not one
+    ``model`` row), ``bundled`` or ``oracle``."""
+    label = result.get("model_iteration")
+    if label == "model" and result.get("model"):
+        return checkpoint_label(result["model"])
+    if label:
+        return label
     return "oracle" if result["controller"] in ORACLE_CONTROLLERS else "bundled"
 
 
