@@ -1,9 +1,14 @@
 """The planner interface: contracts, the controller registry, the one episode loop, the
 layering, and episodes unchanged by the reorganisation.
 
-The reference episodes in ``tests/data/reference_episodes.json`` were recorded with the
-code before the planner interface existed (commit 830d386); re-record them only for a
-deliberate change of behaviour, with ``python tests/test_architecture.py --record``.
+The reference episodes in ``tests/data/reference_episodes.json`` were first recorded with
+the code before the planner interface existed (commit 830d386); re-record them only for a
+deliberate change of behaviour (e.g. a new bundled model), with ``python
+tests/test_architecture.py --record``. They are kept per CPU kind (``cpu_key``): PyTorch's
+AVX2 and AVX-512 kernels round differently, and a closed-loop MPPI episode amplifies the
+last bits (measured: the hybrid case 4 mm apart within 12 s on an AMD AVX2 CPU against
+its Intel AVX-512 recording, MuJoCo's oracle case identical). On a CPU kind with no
+recording the GNN cases are skipped, saying so.
 """
 
 from __future__ import annotations
@@ -62,6 +67,26 @@ REFERENCE_CASES = {
     ),
 }
 PATH_EVERY = 5  # every 5th CoM point of the path is stored (and the last)
+
+
+def cpu_key() -> str:
+    """The CPU kind a recording holds for: its vendor and the SIMD level of PyTorch's
+    kernels here (e.g. ``AuthenticAMD AVX2``)."""
+    vendor = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("vendor_id"):
+                vendor = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{vendor} {torch.backends.cpu.get_cpu_capability()}"
+
+
+def recorded_episodes() -> dict:
+    """The reference episodes recorded on this CPU kind (name -> record; maybe empty)."""
+    stored = json.loads(REFERENCE.read_text())
+    return stored["recordings"].get(cpu_key(), {}).get("episodes", {})
 SUMMARY_KEYS = ("face", "success", "end_reason", "time", "mode_counts", "stall_releases")
 
 
@@ -82,7 +107,10 @@ def stored_path(path: list) -> list:
 
 @pytest.mark.parametrize("name", list(REFERENCE_CASES))
 def test_episodes_are_the_same_as_before_the_planner_interface(name: str, tmp_path: Path):
-    expected = json.loads(REFERENCE.read_text())["episodes"][name]
+    recorded_here = recorded_episodes()
+    if name not in recorded_here:
+        pytest.skip(f"no {name} reference episode recorded on a {cpu_key()} CPU")
+    expected = recorded_here[name]
     result = run_reference(name, tmp_path / name)
     assert {key: result[key] for key in SUMMARY_KEYS} == {
         key: expected[key] for key in SUMMARY_KEYS
@@ -329,8 +357,10 @@ if __name__ == "__main__" and sys.argv[1:] == ["--record"]:
                 path_points=len(result["path"]),
             )
     stored = json.loads(REFERENCE.read_text())
-    stored["episodes"] = episodes
-    stored["recorded_with"] = input("recorded with (commit, machine): ")
+    stored["recordings"][cpu_key()] = {
+        "recorded_with": input("recorded with (commit, machine): "),
+        "episodes": episodes,
+    }
     REFERENCE.write_text(json.dumps(stored, indent=1) + "\n")
 
 
