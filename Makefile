@@ -26,8 +26,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # The main job: hybrid MPPI with the bundled GNN on the paper's flat obstacle course,
-# with navigate's defaults (the tuned preset: clearance penalty 2 and stall recovery 20 s,
-# which got it to the goal in 5 of 5 seeds here), and a video at 5x real time; 600 s of
+# with navigate's defaults (the tuned preset: with the bundled model seed 0 reaches the goal
+# in 221 s, seeds 0-4 4 of 5: docs/results/exploration/), and a video at 5x real time; 600 s of
 # simulated time (the course allows 1200) keeps it within 10 minutes.
 demo: $(STAMP)
 	MUJOCO_GL=egl $(BIN)/tensegrity-mpc navigate --course flat_obstacles --controller hybrid \

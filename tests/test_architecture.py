@@ -87,6 +87,8 @@ def recorded_episodes() -> dict:
     """The reference episodes recorded on this CPU kind (name -> record; maybe empty)."""
     stored = json.loads(REFERENCE.read_text())
     return stored["recordings"].get(cpu_key(), {}).get("episodes", {})
+
+
 SUMMARY_KEYS = ("face", "success", "end_reason", "time", "mode_counts", "stall_releases")
 
 
