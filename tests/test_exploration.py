@@ -16,7 +16,6 @@ from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.data.episode import load_episode
 from tensegrity_mpc.data.manifest import MANIFEST_NAME, read_manifest
 from tensegrity_mpc.experiments.controllers import build_controller
-from tensegrity_mpc.primitives import PrimitiveRunner
 from tensegrity_mpc.sim import TensegritySim
 
 
@@ -70,8 +69,7 @@ def test_only_mppi_decisions_are_explored_and_bad_probabilities_are_refused():
             self.inner = inner
 
         def reset(self, observation) -> None:
-            self.runner = PrimitiveRunner("cw")
-            self.runner.start(observation)
+            pass
 
         def next_commands(self, observation):
             from tensegrity_mpc.interfaces import Decision
