@@ -1,14 +1,14 @@
 """Does the GNN see the plans MuJoCo would reward? A diagnosis for the tight spaces.
 
-Drives a GNN hybrid episode (the given settings) to ``--until`` s, then, from the state
-reached, rolls the same ``--samples`` random control sequences (0.5 s knots, N(0, 1)
-clamped to [-1, 1], over ``--horizon`` s) through the GNN and through MuJoCo itself
-(the oracle, from the full state) and prints, side by side, what each predicts: the
-progress along the cost map (cost-to-go at the start less at the end, m) of the best
-and the median sample, how many samples gain more than 2 cm, the CoM height reached,
-the end caps' distance between the two predictions, and the rank correlation of the
-two cost orderings (Spearman). A model that is "the limit" shows as an oracle that finds
-progress where the GNN predicts none.
+Drives a GNN hybrid episode (or ``--controller mppi``; the given settings) to
+``--until`` s, then, from the state reached, rolls the same ``--samples`` random control
+sequences (0.5 s knots, N(0, 1) clamped to [-1, 1], over ``--horizon`` s) through the
+GNN and through MuJoCo itself (the oracle, from the full state) and prints, side by
+side, what each predicts: the progress along the cost map (cost-to-go at the start less
+at the end, m) of the best and the median sample, how many samples gain more than 2 cm,
+the CoM height reached, the end caps' distance between the two predictions, and the rank
+correlation of the two cost orderings (Spearman). A model that is "the limit" shows as
+an oracle that finds progress where the GNN predicts none.
 
     .venv/bin/python benchmarks/planning_agreement.py --course low_clearance --until 40
 
@@ -56,6 +56,12 @@ def main() -> None:
     parser.add_argument("--horizon", type=float, default=2.0, help="s")
     parser.add_argument("--preset", default="tuned")
     parser.add_argument(
+        "--controller",
+        default="hybrid",
+        choices=("hybrid", "mppi"),
+        help="the GNN controller that drives to --until",
+    )
+    parser.add_argument(
         "--proposals", action="store_true", help="add the primitives' patterns to the plans"
     )
     parser.add_argument(
@@ -78,7 +84,7 @@ def main() -> None:
     sim = TensegritySim(course, seed=args.seed)
     observation = sim.reset()
     driver = Path(args.drive_model) if args.drive_model else bundled_model_path()
-    controller = build_controller("hybrid", course, sim, driver, args.seed, settings)
+    controller = build_controller(args.controller, course, sim, driver, args.seed, settings)
     controller.reset(observation)
     begin = time.perf_counter()
     end = drive(sim, controller, observation, lambda: sim.time >= args.until)
@@ -174,9 +180,12 @@ def proposal_names(proposals, observation) -> list[tuple[str, int]]:
 
 
 def mppi_history(controller) -> ObservationHistory:
-    """The observation history of the GNN MPPI inside the (wrapped) hybrid controller."""
+    """The observation history of the GNN MPPI controller, or of the one inside the
+    (wrapped) hybrid controller."""
     inner = controller
     for attribute in ("inner", "mppi"):
+        if hasattr(inner, "history"):
+            break
         inner = getattr(inner, attribute, inner)
     return inner.history
 
