@@ -81,8 +81,9 @@ def collect(
     starts: Annotated[
         str,
         typer.Option(
-            help="Where episodes start: anywhere (over the course, random heading) or "
-            "course (the course's own start, facing the goal)."
+            help="Where episodes start: anywhere (over the course, random heading), "
+            "course (the course's own start, facing the goal) or route (anywhere along the "
+            "cost map's path from the start to the goal, facing along it within 45 degrees)."
         ),
     ] = "anywhere",
     explore: Annotated[

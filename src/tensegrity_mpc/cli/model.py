@@ -168,7 +168,8 @@ def evaluate_planning(
         str,
         typer.Option(
             help="Where the recorded episodes start: anywhere (over the course, random "
-            "heading) or course (its own start, facing the goal)."
+            "heading), course (its own start, facing the goal) or route (along its path to "
+            "the goal, facing along it)."
         ),
     ] = "anywhere",
     seed: Annotated[

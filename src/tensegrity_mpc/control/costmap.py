@@ -304,6 +304,33 @@ class CostMap:
         iy = ((xy[..., 1] - self.origin[1]) / self.resolution).round().clamp(0, ny - 1).long()
         return table[iy, ix]
 
+    def route(self, x: float, y: float) -> np.ndarray:
+        """The wavefront's path from the cell of (x, y) to the goal: the centres ``[N, 2]``
+        (m) of the cells met going each time to the cheapest of the 8 neighbours, until no
+        neighbour is cheaper (the goal's cell; Dijkstra's values have no other minimum).
+        Empty ``[0, 2]`` where (x, y)'s cell is blocked or cannot reach the goal."""
+        ny, nx = self.values.shape
+        iy, ix = self.cell_of(x, y)
+        if not np.isfinite(self.values[iy, ix]):
+            return np.zeros((0, 2))
+        cells = [(iy, ix)]
+        # Each step strictly lowers the value, so the walk ends within the grid's size.
+        for _ in range(ny * nx):
+            best = min(
+                (
+                    (self.values[iy + dy, ix + dx], iy + dy, ix + dx)
+                    for dy, dx in NEIGHBOURS
+                    if 0 <= iy + dy < ny and 0 <= ix + dx < nx
+                ),
+                key=lambda entry: entry[0],
+            )
+            if not best[0] < self.values[iy, ix]:
+                break
+            iy, ix = best[1], best[2]
+            cells.append((iy, ix))
+        indices = np.array(cells, dtype=float)
+        return np.asarray(self.origin) + self.resolution * indices[:, ::-1]
+
     def descent_direction(self, xy: np.ndarray, radius: float) -> np.ndarray:
         """Unit vector from ``xy`` to the cheapest cell within the square of half-side
         ``radius`` around it (Algorithm 1, lines 4-8); zero if that cell is ``xy``'s own."""

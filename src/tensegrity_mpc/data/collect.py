@@ -34,6 +34,7 @@ from tensegrity_mpc.data.manifest import (
     read_manifest,
     write_manifest,
 )
+from tensegrity_mpc.data.starts import start_on_route
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.parallel import ParallelSettings, run_tasks
 from tensegrity_mpc.primitives import NAMES, PrimitiveRunner
@@ -77,13 +78,17 @@ def episode_course(settings: CollectionSettings, index: int, seed: int) -> tuple
     walls and ceilings) with a random heading, so that the data covers contact with every
     obstacle, not only the neighbourhood of the course's start; with ``"course"`` it is
     the course's own (a random variant's is already moved), so that a controller meets
-    the obstacles on its way to the goal, as in navigation.
+    the obstacles on its way to the goal, as in navigation; with ``"route"`` it is drawn
+    along the wavefront's path from there to the goal, facing along it
+    (``data.starts.start_on_route``), so that short episodes reach the hard parts.
     """
     name = settings.courses[index % len(settings.courses)]
     variant_seed = seed if name.endswith(VARIANT_SUFFIX) else 0
     course = load_course(name, variant_seed=variant_seed)
     if settings.starts == "course":
         return course, variant_seed
+    if settings.starts == "route":
+        return start_on_route(course, np.random.default_rng([seed, 1])), variant_seed
     return start_anywhere(course, np.random.default_rng([seed, 1])), variant_seed
 
 

@@ -40,7 +40,7 @@ class EpisodeEntry(BaseModel):
 
 
 #: Where collection episodes start (``CollectionSettings.starts``).
-Starts = Literal["anywhere", "course"]
+Starts = Literal["anywhere", "course", "route"]
 STARTS: tuple[str, ...] = get_args(Starts)
 
 
@@ -66,8 +66,9 @@ class CollectionSettings(prefixed_mppi_options("mppi_", default_preset="paper"))
     starts: Starts = Field(
         "anywhere",
         description="where episodes start: anywhere over the course with a random heading "
-        "(manifests written before this field), or at the course's own start facing its "
-        "goal, so that controller episodes meet the course's obstacles in order",
+        "(manifests written before this field), at the course's own start facing its "
+        "goal, so that controller episodes meet the course's obstacles in order, or along "
+        "the route from there to the goal (data.starts), so that short episodes reach them",
     )
     explore: float = Field(
         0.0,

@@ -67,7 +67,8 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
     starts: Starts = Field(
         "anywhere",
         description="where collection episodes start (data.manifest.CollectionSettings): "
-        "anywhere over the course, or at its own start so controllers meet its obstacles",
+        "anywhere over the course, at its own start so controllers meet its obstacles, or "
+        "along its route to the goal so short episodes reach them",
     )
     controller_duration: float | None = Field(
         None,
