@@ -3,17 +3,16 @@ path from the start to the goal, and episodes that start on it facing along it."
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
-from conftest import collection_settings, course_text, run_cli
+from conftest import course_text, run_cli
 
 from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.courses.summary import distance_to_footprint
-from tensegrity_mpc.data.collect import collect
+from tensegrity_mpc.data.manifest import read_manifest
 from tensegrity_mpc.data.starts import (
     ROUTE_CLEARANCE,
     ROUTE_HEADING_JITTER,
@@ -78,27 +77,17 @@ def test_route_starts_lie_on_the_route_clear_and_facing_along_it():
 
 def test_a_collection_with_route_starts_records_them(tmp_path):
     out = tmp_path / "data"
-    collect(
-        collection_settings(courses=["narrow_passage"], episodes=2, starts="route"),
-        out,
-    )
-    manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["settings"]["starts"] == "route"
-    route = route_of(load_course("narrow_passage"))
-    own_start = load_course("narrow_passage").model_dump()["start"]
+    result = run_cli(
+        "collect", "--courses", "narrow_passage", "--episodes", "2", "--duration", "1",
+        "--starts", "route", "--out", str(out),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert read_manifest(out).settings.starts == "route"
+    course = load_course("narrow_passage")
+    route, own_start = route_of(course), course.model_dump()["start"]
     for episode in TrajectoryDataset([out]).episodes:
         start = episode.course["start"]
         assert start != own_start
         assert np.linalg.norm(route - [start["x"], start["y"]], axis=1).min() < 0.05
         centre = episode.end_caps[0].mean(axis=0)
         assert math.hypot(centre[0] - start["x"], centre[1] - start["y"]) < 0.05
-
-
-def test_the_cli_takes_route_starts(tmp_path):
-    result = run_cli(
-        "collect", "--courses", "flat_obstacles", "--episodes", "1", "--duration", "0.5",
-        "--starts", "route", "--out", str(tmp_path / "data"),
-    )  # fmt: skip
-    assert result.returncode == 0, result.stderr
-    manifest = json.loads((tmp_path / "data" / "manifest.json").read_text())
-    assert manifest["settings"]["starts"] == "route"
