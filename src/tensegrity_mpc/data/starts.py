@@ -18,7 +18,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from tensegrity_mpc.control.costmap import CostMap
-from tensegrity_mpc.control.settings import FOOTPRINT_RADIUS, PRESETS, MPPISettings
+from tensegrity_mpc.control.settings import MPPIOptions
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.courses.summary import distance_to_footprint
 from tensegrity_mpc.courses.variants import MAX_ATTEMPTS
@@ -31,9 +31,9 @@ ROUTE_HEADING_JITTER = math.radians(45.0)
 ROUTE_CLEARANCE = 0.19
 #: m, beyond the goal's radius: a start closer to the goal would end its episode at once.
 ROUTE_GOAL_MARGIN = 0.2
-#: The route is the navigation controllers' own: the tuned preset's clearance penalty
-#: keeps it off the walls, as their cost map does.
-ROUTE_CLEARANCE_PENALTY = float(PRESETS["tuned"]["clearance_penalty"])
+#: The route is the navigation controllers' own: their cost map under this preset (its
+#: clearance penalty keeps the path off the walls).
+ROUTE_PRESET = "tuned"
 #: m, the distance over which the route's direction at a point is taken.
 ROUTE_DIRECTION_SPAN = 0.1
 
@@ -41,13 +41,14 @@ ROUTE_DIRECTION_SPAN = 0.1
 def route_of(course: Course) -> np.ndarray:
     """The wavefront's path ``[N, 2]`` (m) from the course's start to its goal, on the
     cost map the navigation controllers use (``CostMap.route``)."""
-    cost_map = CostMap.from_course(
-        course,
-        MPPISettings().cost_map_resolution,
-        ROUTE_CLEARANCE_PENALTY,
-        footprint_radius=FOOTPRINT_RADIUS,
-    )
+    cost_map = CostMap.from_settings(course, MPPIOptions(preset=ROUTE_PRESET).settings())
     return cost_map.route(course.start.x, course.start.y)
+
+
+def _point_at(route: np.ndarray, lengths: np.ndarray, along: float) -> np.ndarray:
+    """The point ``[2]`` (m) ``along`` m down ``route`` ``[N, 2]`` (cumulative ``lengths``
+    ``[N]``), clamped to its ends."""
+    return np.array([np.interp(along, lengths, route[:, axis]) for axis in range(2)])
 
 
 def _clear(course: Course, point: np.ndarray) -> bool:
@@ -72,14 +73,10 @@ def start_on_route(course: Course, rng: np.random.Generator) -> Course:
     lengths = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(route, axis=0), axis=1))]
     for _ in range(MAX_ATTEMPTS):
         along = rng.uniform(0.0, lengths[-1])
-        point = np.array([np.interp(along, lengths, route[:, i]) for i in range(2)])
-        ahead = np.array(
-            [np.interp(along + ROUTE_DIRECTION_SPAN, lengths, route[:, i]) for i in range(2)]
+        point = _point_at(route, lengths, along)
+        direction = _point_at(route, lengths, along + ROUTE_DIRECTION_SPAN) - _point_at(
+            route, lengths, along - ROUTE_DIRECTION_SPAN
         )
-        behind = np.array(
-            [np.interp(along - ROUTE_DIRECTION_SPAN, lengths, route[:, i]) for i in range(2)]
-        )
-        direction = ahead - behind
         heading = math.atan2(direction[1], direction[0]) + rng.uniform(
             -ROUTE_HEADING_JITTER, ROUTE_HEADING_JITTER
         )
