@@ -17,16 +17,19 @@ prints, instead, each face's rise per roll with ``roll_forward`` alone and with
 ``roll_backward`` alone (no choosing): which way of slanting up works from which face.
 ``--turns`` prints what each turn primitive costs on the slope: the CoM's change in x (m,
 uphill positive) and the heading turned (degrees), over the six faces, heading uphill.
+``--gaits FILE`` measures another gait library (e.g. one from ``primitives search
+--slope``) instead of the bundled one.
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 
 from tensegrity_mpc import geometry
-from tensegrity_mpc.courses.schema import Course
+from tensegrity_mpc.courses import Course, hill_course
 from tensegrity_mpc.primitives import execute, load_gait_library
 from tensegrity_mpc.sim import TensegritySim
 
@@ -36,16 +39,7 @@ PROGRESS = 0.05  # m over the rolls that counts as climbing
 def hill(slope: float, heading: float = 0.0) -> Course:
     """A bump-free plane rising ``slope`` degrees along +x; the robot faces ``heading``
     (rad from +x)."""
-    return Course.model_validate(
-        {
-            "name": "hill",
-            "time_limit": 600.0,
-            "bounds": [-2.0, 4.0, -2.0, 2.0],
-            "start": {"x": 0.0, "y": 0.0, "heading": heading},
-            "goal": {"x": 3.5, "y": 0.0, "radius": 0.3},
-            "terrain": {"amplitude": 0.0, "slope": slope, "resolution": 0.05},
-        }
-    )
+    return hill_course(np.radians(slope), heading)
 
 
 def climb(course: Course, face: int, rolls: int, library) -> tuple[float, float]:
@@ -81,8 +75,11 @@ def main() -> None:
         "--per-face", action="store_true", help="each face and roll alone, no choosing"
     )
     parser.add_argument("--turns", action="store_true", help="the turns' slide on each slope")
+    parser.add_argument(
+        "--gaits", type=Path, default=None, help="gait TOML file (default: the bundled gaits)"
+    )
     arguments = parser.parse_args()
-    library = load_gait_library()
+    library = load_gait_library(arguments.gaits)
     if arguments.turns:
         turns(arguments, library)
         return

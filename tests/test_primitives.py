@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,7 @@ from tensegrity_mpc.primitives.effects import (
     measure_effects,
 )
 from tensegrity_mpc.primitives.gaits import gait_library_to_toml, parse_gait_library
-from tensegrity_mpc.primitives.search import search_gaits
+from tensegrity_mpc.primitives.search import evaluate, search_gaits
 from tensegrity_mpc.primitives.symmetry import SYMMETRIES, ground_face, symmetry_onto
 from tensegrity_mpc.primitives.tracking import CableLengthTracker
 from tensegrity_mpc.robot import (
@@ -167,6 +168,28 @@ def test_the_search_is_reproducible_from_its_seed():
     ]
     assert runs[0] == runs[1]
     assert "objective_ccw" in runs[0] and "seed = 3" in runs[0]
+
+
+def test_a_search_on_a_slope_scores_the_gaits_on_the_hill_and_records_it(tmp_path):
+    library = load_gait_library()
+    level = evaluate("roll_forward", library.gait("roll_forward"), dict(library.gaits), 0)
+    hill = evaluate(
+        "roll_forward", library.gait("roll_forward"), dict(library.gaits), 0, math.radians(7)
+    )
+    # The level-ground roll loses most of its progress up 7 degrees (rough_terrain README).
+    assert hill > level + 0.05
+    on_slope = search_gaits(
+        seed=3, generations=1, population=2, names=("ccw",), slope=math.radians(7)
+    )
+    assert on_slope.search["slope"] == 7.0
+    assert on_slope.search["command"].endswith("--slope 7")
+    level_search = search_gaits(seed=3, generations=1, population=2, names=("ccw",))
+    assert "slope" not in level_search.search
+    assert on_slope.search["objective_ccw"] != level_search.search["objective_ccw"]
+    out = tmp_path / "gaits.toml"
+    result = run_cli("primitives", "search", "--slope", "31", "--out", str(out))
+    assert result.returncode != 0 and "less than or equal to 30" in result.stderr
+    assert not out.exists()
 
 
 def test_effects_take_any_dynamics():

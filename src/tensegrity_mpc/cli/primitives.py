@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated
 
@@ -11,6 +12,7 @@ import typer
 from tensegrity_mpc.cli.app import primitives_app
 from tensegrity_mpc.cli.common import SEED_MAX, check_writable_file, user_errors_as_one_line
 from tensegrity_mpc.cli.progress import progress_bar
+from tensegrity_mpc.courses.terrain import SLOPE_MAX
 from tensegrity_mpc.errors import UserError
 
 
@@ -86,6 +88,15 @@ def primitives_search(
     generations: Annotated[int, typer.Option(help="CMA-ES generations.", min=1)] = 20,
     population: Annotated[int, typer.Option(help="CMA-ES population.", min=2)] = 10,
     out: Annotated[Path, typer.Option(help="Gait TOML file to write.")] = Path("gaits.toml"),
+    slope: Annotated[
+        float,
+        typer.Option(
+            help="Search on a bump-free plane rising at this slope (degrees) instead of "
+            "level ground: gaits that climb head-on and turn without sliding.",
+            min=0.0,
+            max=SLOPE_MAX,  # a course's own limit: a searched hill is one a course can have
+        ),
+    ] = 0.0,
 ) -> None:
     """Search the gaits by CMA-ES in simulation and write them as a gait TOML file.
 
@@ -103,6 +114,7 @@ def primitives_search(
             generations=generations,
             population=population,
             progress=lambda name, generation, best: bar.advance(),
+            slope=math.radians(slope),
         )
     write_text_atomic(out, gait_library_to_toml(library))
     for name in NAMES:

@@ -7,7 +7,7 @@ from tensegrity_mpc.courses.loader import (
     parse_course,
 )
 from tensegrity_mpc.courses.schema import Box, Course, Goal, Start
-from tensegrity_mpc.courses.variants import RANDOMIZED_BASES, randomize_course
+from tensegrity_mpc.courses.variants import RANDOMIZED_BASES, hill_course, randomize_course
 
 __all__ = [
     "RANDOMIZED_BASES",
@@ -16,6 +16,7 @@ __all__ = [
     "Goal",
     "Start",
     "bundled_course_names",
+    "hill_course",
     "known_course_names",
     "load_course",
     "parse_course",

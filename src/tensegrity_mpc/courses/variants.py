@@ -159,3 +159,19 @@ def randomize_course(course: Course, seed: int) -> Course:
         if _start_is_clear(variant) and _goal_is_clear(variant):
             return variant
     raise RuntimeError(f"no valid variant of {course.name} after {MAX_ATTEMPTS} attempts")
+
+
+def hill_course(slope: float, heading: float = 0.0) -> Course:
+    """A bump-free plane rising at ``slope`` (rad) along +x, the robot at the origin facing
+    ``heading`` (rad from +x), a goal 3.5 m uphill: where gaits are measured and searched
+    for climbing (``benchmarks/climbable_slope.py``, ``primitives search --slope``)."""
+    return Course.model_validate(
+        {
+            "name": "hill",
+            "time_limit": 600.0,
+            "bounds": [-2.0, 4.0, -2.0, 2.0],
+            "start": {"x": 0.0, "y": 0.0, "heading": heading},
+            "goal": {"x": 3.5, "y": 0.0, "radius": 0.3},
+            "terrain": {"amplitude": 0.0, "slope": float(np.degrees(slope)), "resolution": 0.05},
+        }
+    )

@@ -10,6 +10,13 @@ one reached by a half-turn symmetry, and one after a random disturbance):
 - ``cw``: ``dtheta + 2 rad/m * sqrt(dx^2 + dy^2) + 0.01 rad/s * duration`` (turn
   clockwise, seen from above, on the spot, quickly); ``ccw``: with ``-dtheta``.
 
+With ``slope`` (rad, ``primitives search --slope DEG``), every start is instead on a
+bump-free plane rising at that slope (``courses.hill_course``): the rolls face up it (a
+backward roll faces down it, so that it too climbs), the turns face up it and across it,
+so that the same objectives reward a roll that climbs head-on and a turn that does not
+slide downhill. Gaits for hills, where the level-ground gaits slide back
+(``docs/results/rough_terrain``).
+
 The same seed, settings and package version give the same file.
 """
 
@@ -21,7 +28,7 @@ import cma
 import numpy as np
 
 from tensegrity_mpc import __version__
-from tensegrity_mpc.courses import Course, load_course
+from tensegrity_mpc.courses import Course, hill_course, load_course
 from tensegrity_mpc.primitives.gaits import NAMES, Gait, GaitLibrary, GaitPhase, Tracking
 from tensegrity_mpc.primitives.runner import execute
 from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
@@ -89,17 +96,19 @@ def _uphill_course() -> Course:
     return course.model_copy(update={"start": course.start.model_copy(update={"x": 2.0, "y": 0.0})})
 
 
-def evaluate(name: str, gait: Gait, base: dict[str, Gait], seed: int) -> float:
-    """Mean objective of ``gait`` for primitive ``name`` over the search runs."""
+def evaluate(name: str, gait: Gait, base: dict[str, Gait], seed: int, slope: float = 0.0) -> float:
+    """Mean objective of ``gait`` for primitive ``name`` over the search runs; on level
+    ground (and the incline's ramp for the rolls), or on a plane rising at ``slope``
+    (rad) when it is not 0."""
     library = _library_with(name, gait, base)
     objective = objective_of(name)
+    if slope != 0.0:
+        return _evaluate_on_hill(name, library, objective, seed, slope)
     sim = TensegritySim(load_course("flat"), seed=seed)
     costs = []
     for face in SEARCH_FACES:
         sim.reset(face=face)
-        for _ in range(2):
-            result = execute(sim, name, library=library, max_duration=15.0)
-            costs.append(objective(result.delta, result.duration))
+        costs.extend(_run_twice(sim, name, library, objective))
     if name in ("roll_forward", "roll_backward"):
         course = _uphill_course()
         if name == "roll_backward":
@@ -110,13 +119,48 @@ def evaluate(name: str, gait: Gait, base: dict[str, Gait], seed: int) -> float:
         incline.reset()
         result = execute(incline, name, library=library, max_duration=15.0)
         costs.append(objective(result.delta, result.duration))
-    # A disturbed start: half a second of random commands, then the primitive.
+    costs.append(_disturbed_cost(sim, name, library, objective, seed))
+    return float(np.mean(costs))
+
+
+def _run_twice(sim: TensegritySim, name: str, library: GaitLibrary, objective) -> list[float]:
+    """The objective of two consecutive runs of primitive ``name`` from the sim's state."""
+    costs = []
+    for _ in range(2):
+        result = execute(sim, name, library=library, max_duration=15.0)
+        costs.append(objective(result.delta, result.duration))
+    return costs
+
+
+def _disturbed_cost(
+    sim: TensegritySim, name: str, library: GaitLibrary, objective, seed: int
+) -> float:
+    """Half a second of random commands from the canonical face, then the primitive."""
     sim.reset(face=SEARCH_FACES[0])
     rng = np.random.default_rng(seed)
     for _ in range(50):
         sim.step(rng.uniform(-1.0, 1.0, NUM_ACTUATED_CABLES))
     result = execute(sim, name, library=library, max_duration=15.0)
-    costs.append(objective(result.delta, result.duration))
+    return objective(result.delta, result.duration)
+
+
+def _evaluate_on_hill(name: str, library: GaitLibrary, objective, seed: int, slope: float) -> float:
+    """The search runs on a plane rising at ``slope`` (rad): the rolls facing up it (a
+    backward roll down it), the turns up it and across it."""
+    if name == "roll_forward":
+        headings = (0.0,)
+    elif name == "roll_backward":
+        headings = (np.pi,)
+    else:
+        headings = (0.0, np.pi / 2)
+    costs = []
+    sim = None
+    for heading in headings:
+        sim = TensegritySim(hill_course(slope, heading), seed=seed, face=SEARCH_FACES[0])
+        for face in SEARCH_FACES:
+            sim.reset(face=face)
+            costs.extend(_run_twice(sim, name, library, objective))
+    costs.append(_disturbed_cost(sim, name, library, objective, seed))
     return float(np.mean(costs))
 
 
@@ -126,8 +170,12 @@ def search_gaits(
     population: int = 10,
     names: tuple[str, ...] = NAMES,
     progress: Callable[[str, int, float], None] | None = None,
+    slope: float = 0.0,
 ) -> GaitLibrary:
-    """Search every gait by CMA-ES; deterministic for a given seed and settings."""
+    """Search every gait by CMA-ES; deterministic for a given seed and settings.
+
+    ``slope`` (rad): search on a plane rising at it instead of level ground (see the
+    module's docstring)."""
     rest = 0.725  # normalised resting length, (0.1697 - 0.09) / 0.11, a neutral phase 2
     gaits: dict[str, Gait] = {}
     scores: dict[str, float] = {}
@@ -145,10 +193,10 @@ def search_gaits(
                 "verbose": -9,
             },
         )
-        best_value, best_vector = evaluate(name, decode(x0), placeholder, seed), x0
+        best_value, best_vector = evaluate(name, decode(x0), placeholder, seed, slope), x0
         for generation in range(generations):
             candidates = strategy.ask()
-            values = [evaluate(name, decode(c), placeholder, seed) for c in candidates]
+            values = [evaluate(name, decode(c), placeholder, seed, slope) for c in candidates]
             strategy.tell(candidates, values)
             index = int(np.argmin(values))
             if values[index] < best_value:
@@ -167,6 +215,9 @@ def search_gaits(
         "command": f"tensegrity-mpc primitives search --seed {seed} "
         f"--generations {generations} --population {population}",
     }
+    if slope != 0.0:
+        search["slope"] = round(float(np.degrees(slope)), 6)  # degrees, as written
+        search["command"] += f" --slope {search['slope']:g}"
     search.update({f"objective_{name}": round(value, 6) for name, value in scores.items()})
     return GaitLibrary(
         description="motion primitives found by CMA-ES (tensegrity_mpc.primitives.search)",
