@@ -47,8 +47,10 @@ CourseArgument = Annotated[str, typer.Argument(help="A bundled course name or a 
 
 
 def _both(name: str, unit: str = "") -> str:
-    def shown(value: float | bool) -> str:
-        return ("on" if value else "off") if isinstance(value, bool) else f"{value:g}{unit}"
+    def shown(value: float | bool | str) -> str:
+        if isinstance(value, bool):
+            return "on" if value else "off"
+        return value if isinstance(value, str) else f"{value:g}{unit}"
 
     # Parentheses, not brackets: the help is Rich markup, where "[tuned: 2; ...]" reads as
     # a style tag and vanishes.
@@ -190,6 +192,17 @@ MppiNearCeilingsOption = _switch(
     "Hybrid: MPPI decides within 0.3 m of a ceiling's footprint; no turn primitive is "
     "started there. ",
 )
+
+
+GaitsOption = Annotated[
+    str | None,
+    typer.Option(
+        help="The gaits the primitives play (hybrid turns and corridor rolls, MPPI's "
+        "primitive proposals): bundled (level ground), hill (searched on a 7 degree hill) or "
+        "a gait TOML file. " + _both("gaits"),
+        show_default=False,
+    ),
+]
 
 
 def mppi_options(preset: str = DEFAULT_PRESET, **values: float | int | None) -> MPPIOptions:

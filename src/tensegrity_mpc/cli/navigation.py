@@ -14,6 +14,7 @@ from tensegrity_mpc.cli.common import (
     ClearancePenaltyOption,
     CorridorWidthOption,
     FootprintRadiusOption,
+    GaitsOption,
     HeadingWeightOption,
     HorizonOption,
     MppiNearCeilingsOption,
@@ -94,6 +95,7 @@ def navigate(
     primitive_proposals: PrimitiveProposalsOption = None,
     switchbacks: SwitchbacksOption = None,
     mppi_near_ceilings: MppiNearCeilingsOption = None,
+    gaits: GaitsOption = None,
     primitive_effects: Annotated[
         str,
         typer.Option(

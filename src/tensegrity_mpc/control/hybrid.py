@@ -15,7 +15,7 @@ from tensegrity_mpc.control.settings import ORIENTATION_TOLERANCE_DEGREES
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.courses.summary import distance_to_footprint
 from tensegrity_mpc.interfaces import Controller, Decision, Observation
-from tensegrity_mpc.primitives import PrimitiveRunner
+from tensegrity_mpc.primitives import GaitLibrary, PrimitiveRunner, load_gait_library
 
 WIDTH_STEP = 0.01  # m between the points probed across the robot for walls
 #: A corridor roll that carried the CoM less than this (m) along the descent direction
@@ -110,7 +110,8 @@ class HybridController(BaseController):
     switch with this tolerance instead of ``alpha``, so that a robot MPPI could not move
     faces the way to go more closely before MPPI tries again: obstacle_course_3d, seed 4,
     stood at the final wall's end for 570 s, its heading 7-45 degrees off the descent,
-    inside ``alpha``, through 15 releases."""
+    inside ``alpha``, through 15 releases. ``gaits``: the library its primitives play
+    (default: the bundled gaits)."""
 
     name = "hybrid"
 
@@ -126,8 +127,10 @@ class HybridController(BaseController):
         corridor_width: float = 0.0,
         near_goal_patience: float = 0.0,
         realign_tolerance: float = 0.0,
+        gaits: GaitLibrary | None = None,
     ) -> None:
         self.mppi, self.cost_map, self.course = mppi, cost_map, course
+        self.gaits = gaits or load_gait_library()
         self.corridor_width, self.near_goal_patience = corridor_width, near_goal_patience
         self._near_goal_best: tuple[float, float] | None = None  # (distance m, time s)
         self.realign_tolerance = realign_tolerance
@@ -226,6 +229,6 @@ class HybridController(BaseController):
             else:
                 self._roll_stalled = False  # one MPPI decision, then rolling may resume
                 return self.mppi.next_commands(observation)
-        self.primitive = PrimitiveRunner(choice)
+        self.primitive = PrimitiveRunner(choice, library=self.gaits)
         self.primitive.start(observation)
         return Decision(self.primitive.command(observation)[None], choice)

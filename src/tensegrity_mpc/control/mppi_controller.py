@@ -27,6 +27,7 @@ from tensegrity_mpc.interfaces import (
     ObservationHistory,
     Prediction,
 )
+from tensegrity_mpc.primitives import load_gait_library
 from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 
 TRACE_PLANS = 32  # candidates whose predicted paths a decision carries (videos, Rerun)
@@ -77,7 +78,12 @@ class MPPIController(BaseController):
             device=getattr(dynamics, "device", "cpu"),
         )
         self.proposals = (
-            PrimitiveProposals(steps // knot, knot, knot * control_period)
+            PrimitiveProposals(
+                steps // knot,
+                knot,
+                knot * control_period,
+                library=load_gait_library(settings.gaits),
+            )
             if settings.primitive_proposals
             else None
         )

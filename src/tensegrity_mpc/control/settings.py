@@ -22,6 +22,9 @@ from typing import Annotated, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, create_model, model_validator
 
+from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.primitives.gaits import load_gait_library
+
 KNOT = 0.5  # s, controls are piecewise constant over knots (the prior work's timing)
 HORIZON_MAX = 30.0  # s: far beyond any horizon that plans well (2-6 s), still a bound
 ITERATIONS_MAX = 16  # MPPI rounds per solve: each costs a full rollout of every sample
@@ -108,6 +111,10 @@ class MPPISettings:
     # Hybrid only (not in the paper): MPPI decides within the hybrid's radius of a ceiling's
     # footprint, where no turn primitive is started (docs/results/contact_weighting).
     mppi_near_ceilings: bool = False
+    # The gaits the primitives play (hybrid turns and corridor rolls, MPPI's primitive
+    # proposals): a bundled library's name (``primitives.gaits.BUNDLED_GAITS``: bundled,
+    # hill) or a gait TOML file's path.
+    gaits: str = "bundled"
     preset: str = "paper"  # the preset the user options started from (a record only)
 
     def __post_init__(self) -> None:
@@ -117,7 +124,7 @@ class MPPISettings:
 #: The option values of each preset. ``paper``: the paper's MPPI (2 s horizon, 128
 #: samples, plain wavefront); every setting this project ran before the tight-spaces
 #: work. ``tuned``: the best measured (docs/results/tight_spaces/README.md).
-PRESETS: dict[str, dict[str, float | bool]] = {
+PRESETS: dict[str, dict[str, float | bool | str]] = {
     "paper": {
         "samples": 128,
         "horizon": 2.0,
@@ -137,6 +144,7 @@ PRESETS: dict[str, dict[str, float | bool]] = {
         "realign_tolerance": 0.0,
         "switchbacks": False,
         "mppi_near_ceilings": False,
+        "gaits": "bundled",
     },
 }
 # The tuned preset differs from the paper's only where a measurement says it should:
@@ -327,6 +335,12 @@ class MPPIOptions(BaseModel):
         description="hybrid: MPPI decides near ceilings, no turn primitive there "
         "(false: the paper's)",
     )
+    gaits: str = Field(
+        "bundled",
+        min_length=1,
+        description="the gaits the primitives play: bundled (level ground, the paper's), "
+        "hill (searched on a 7 degree hill) or a gait TOML file's path",
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -341,6 +355,14 @@ class MPPIOptions(BaseModel):
                 f"give more than {PRIMITIVE_PROPOSAL_COUNT} (got {self.samples}) or turn "
                 "primitive_proposals off"
             )
+        return self
+
+    @model_validator(mode="after")
+    def _gaits_load(self) -> MPPIOptions:
+        try:
+            load_gait_library(self.gaits)
+        except UserError as error:  # pydantic reports a ValueError as the field's error
+            raise ValueError(f"gaits: {error}") from None
         return self
 
     def settings(self) -> MPPISettings:
@@ -364,6 +386,7 @@ class MPPIOptions(BaseModel):
             realign_tolerance=math.radians(self.realign_tolerance),
             switchbacks=self.switchbacks,
             mppi_near_ceilings=self.mppi_near_ceilings,
+            gaits=self.gaits,
             preset=self.preset,
         )
 

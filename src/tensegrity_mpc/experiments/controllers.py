@@ -22,6 +22,7 @@ from tensegrity_mpc.control.settings import MPPISettings
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.interfaces import Controller
+from tensegrity_mpc.primitives import load_gait_library
 from tensegrity_mpc.sim import TensegritySim
 
 PRIMITIVE_EFFECTS = ("model", "table")
@@ -125,6 +126,7 @@ def hybrid_over(mppi: MPPIController, context: ControllerContext) -> Controller:
         corridor_width=context.settings.corridor_width,
         near_goal_patience=context.settings.near_goal_patience,
         realign_tolerance=context.settings.realign_tolerance,
+        gaits=load_gait_library(context.settings.gaits),
     )
     return with_stall_recovery(hybrid, context)
 
@@ -188,6 +190,12 @@ def astar_controller(name: str, context: ControllerContext) -> Controller:
     from tensegrity_mpc.control.astar import AStarController, AStarPlanner, deltas_from_effects
     from tensegrity_mpc.primitives.effect_table import load_effects_table
 
+    if context.settings.gaits != "bundled":
+        # Its primitive deltas (the GNN's or the stored table) are those of the bundled gaits.
+        raise UserError(
+            f"{name} plays the bundled gaits only; gaits {context.settings.gaits!r} is for "
+            "hybrid and MPPI"
+        )
     if context.primitive_effects == "table":
         table = load_effects_table()
     else:

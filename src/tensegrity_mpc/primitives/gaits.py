@@ -78,11 +78,20 @@ def parse_gait_library(text: str, source: str) -> GaitLibrary:
     return library
 
 
+#: The bundled gait libraries by name: ``bundled``, searched on level ground (the paper's
+#: primitives); ``hill``, searched on a 7 degree hill (``primitives search --slope 7``):
+#: rolls that climb 7-10 degrees head-on from every face, turns that slide about half as
+#: far down it (docs/results/rough_terrain/README.md).
+BUNDLED_GAITS = {"bundled": "gaits.toml", "hill": "hill_gaits.toml"}
+
+
 def load_gait_library(path: Path | str | None = None) -> GaitLibrary:
-    """The bundled gaits, or those in the TOML file at ``path``."""
-    if path is None:
-        text = resources.files("tensegrity_mpc.primitives.data").joinpath("gaits.toml").read_text()
-        return parse_gait_library(text, "<bundled gaits.toml>")
+    """The bundled gaits (``None`` or ``"bundled"``), another bundled library by its name in
+    ``BUNDLED_GAITS``, or the gaits in the TOML file at ``path``."""
+    if path is None or (isinstance(path, str) and path in BUNDLED_GAITS):
+        file = BUNDLED_GAITS[path or "bundled"]
+        text = resources.files("tensegrity_mpc.primitives.data").joinpath(file).read_text()
+        return parse_gait_library(text, f"<bundled {file}>")
     path = Path(path)
     require_file(path, f"gait file {path}")
     return parse_gait_library(path.read_text(encoding="utf-8"), str(path))
