@@ -4,6 +4,7 @@ differentiable contact against it (against brute force and against MuJoCo's own)
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import mujoco
@@ -12,14 +13,20 @@ import pytest
 import torch
 from conftest import run_cli
 
+from tensegrity_mpc import geometry
+from tensegrity_mpc.cli.common import mppi_settings
 from tensegrity_mpc.courses import Course, load_course
+from tensegrity_mpc.courses import hill_course as plane_hill
 from tensegrity_mpc.courses.terrain import TerrainSpec, make_heightfield
+from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.experiments.controllers import build_controller
 from tensegrity_mpc.model.terrain_contact import (
     TerrainTensors,
     capsule_terrain,
     point_terrain,
     sphere_terrain,
 )
+from tensegrity_mpc.primitives import execute, load_gait_library
 from tensegrity_mpc.sim import TensegritySim
 from tensegrity_mpc.sim.contacts import sphere_terrain_contact
 
@@ -373,3 +380,45 @@ def test_the_switchbacks_option_reaches_the_hybrid_and_its_record(tmp_path: Path
     refused = run_cli("experiment", "--config", str(config), "--out", str(tmp_path / "grid"))
     assert refused.returncode == 2 and "Traceback" not in refused.stderr
     assert "switchbacks" in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
+
+
+def test_the_hill_gaits_climb_a_seven_degree_hill_head_on():
+    """The bundled hill gaits (``primitives search --slope 7``) roll up 7 degrees from a
+    face the search never started from; measured over all six faces: at least 6.5 cm per
+    roll (``benchmarks/climbable_slope.py --gaits``)."""
+    hill = load_gait_library("hill")
+    assert hill.search["slope"] == 7.0
+    sim = TensegritySim(plane_hill(math.radians(7.0)), seed=0, face=1)
+    start = geometry.robot_center_of_mass(sim.reset().end_caps)[0]
+    for _ in range(2):
+        execute(sim, "roll_forward", hill)
+    climbed = geometry.robot_center_of_mass(sim.observation().end_caps)[0] - start
+    assert climbed > 0.10, f"two hill rolls climbed {climbed:.3f} m"
+
+
+def test_the_gaits_option_reaches_the_hybrids_primitives_and_mppis_proposals(tmp_path: Path):
+    settings = mppi_settings(
+        "tuned", samples=12, horizon=1.0, gaits="hill", primitive_proposals=True
+    )
+    course = load_course("rough_hill")
+    sim = TensegritySim(course, seed=0)
+    controller = build_controller("hybrid", course, sim, None, 0, settings)
+    hybrid = controller.inner  # inside the stall recovery of the tuned preset
+    assert hybrid.gaits.search["slope"] == 7.0
+    assert hybrid.mppi.proposals.library.search["slope"] == 7.0
+    with pytest.raises(UserError, match="astar-wavefront plays the bundled gaits only"):
+        build_controller("astar-wavefront", course, sim, None, 0, settings)
+    out = tmp_path / "run"
+    result = run_cli(
+        "navigate", "--course", "rough_hill", "--controller", "hybrid", "--gaits", "hill",
+        "--samples", "12", "--time-limit", "1", "--no-video", "--out", str(out),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert json.loads((out / "result.json").read_text())["mppi_settings"]["gaits"] == "hill"
+    refused = run_cli(
+        "navigate", "--course", "rough_hill", "--controller", "hybrid", "--gaits",
+        str(tmp_path / "none.toml"), "--out", str(tmp_path / "refused"),
+    )  # fmt: skip
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert "--gaits: gait file" in refused.stderr and "no such file" in refused.stderr
+    assert not (tmp_path / "refused").exists()
