@@ -194,6 +194,11 @@ MppiNearCeilingsOption = _switch(
 )
 
 
+HillRollingOption = _switch(
+    "hill_rolling",
+    "Hybrid: up hills steeper than 3 degrees the roll primitive climbs instead of MPPI "
+    "(with --gaits hill: rolls that climb 7 degrees head-on). ",
+)
 GaitsOption = Annotated[
     str | None,
     typer.Option(

@@ -16,6 +16,7 @@ from tensegrity_mpc.cli.common import (
     FootprintRadiusOption,
     GaitsOption,
     HeadingWeightOption,
+    HillRollingOption,
     HorizonOption,
     MppiNearCeilingsOption,
     NearGoalPatienceOption,
@@ -95,6 +96,7 @@ def navigate(
     primitive_proposals: PrimitiveProposalsOption = None,
     switchbacks: SwitchbacksOption = None,
     mppi_near_ceilings: MppiNearCeilingsOption = None,
+    hill_rolling: HillRollingOption = None,
     gaits: GaitsOption = None,
     primitive_effects: Annotated[
         str,

@@ -79,6 +79,13 @@ SWITCHBACK_LOOKAHEAD = 0.3  # m along the slant that must stay inside the margin
 #: Smoothing (m) of the terrain's gradient whose direction is a switchback's fall line:
 #: about the robot's size, so that single bumps do not swing it.
 SWITCHBACK_SMOOTHING = 0.3
+#: Slope (degrees) of the fall line above which the hybrid's ``hill_rolling`` hands the
+#: climb to the roll primitive: on level ground MPPI rolls as well as the primitive does,
+#: from 5 degrees on the level-ground gaits lose progress and MPPI over the GNN does not
+#: see which rolls gain (rough_terrain README: rank correlation 0.16 on rough_hill); the
+#: hill gaits climb 5 degrees at 9.6 cm per roll. 3 degrees: above the median slope of
+#: ``rough`` (1.8), below that of ``rough_hill`` (7.1).
+HILL_ROLL_GRADE = 3.0
 
 
 def terrain_step_weight(slope_degrees: np.ndarray) -> np.ndarray:
@@ -354,6 +361,17 @@ class CostMap:
         length = float(np.linalg.norm(offset))
         return offset / length if length > 1e-12 else np.zeros(2)
 
+    def leads_up_a_hill(self, xy: np.ndarray, descent: np.ndarray, grade: float) -> bool:
+        """Whether ``descent`` (unit ``[2]``) at ``xy`` (m) leads up ground steeper than
+        ``grade`` (degrees; the terrain's gradient smoothed over ``SWITCHBACK_SMOOTHING``),
+        within 60 degrees of the fall line. False without terrain."""
+        if self.ground_gradient is None:
+            return False
+        uphill = self._smoothed_gradient()[self.cell_of(float(xy[0]), float(xy[1]))]
+        if float(gradient_slope(uphill)) <= grade:
+            return False
+        return float(descent @ uphill) >= 0.5 * float(np.linalg.norm(uphill))
+
     def switchback_direction(
         self, xy: np.ndarray, descent: np.ndarray, heading: np.ndarray
     ) -> tuple[np.ndarray, float | None]:
@@ -369,17 +387,12 @@ class CostMap:
         ``SWITCHBACK_MARGIN`` of the bounds or onto a blocked cell within
         ``SWITCHBACK_LOOKAHEAD``: then the other side (the switchback's turn).
         """
-        if self.ground_gradient is None:
-            return descent, None
-        uphill = self._smoothed_gradient()[self.cell_of(float(xy[0]), float(xy[1]))]
-        steepness = float(np.linalg.norm(uphill))
         # Only where the wavefront leads up the hill (within 60 degrees of the fall line)
         # and the hill is steeper than the robot climbs head-on.
-        if float(gradient_slope(uphill)) <= SWITCHBACK_GRADE:
+        if not self.leads_up_a_hill(xy, descent, SWITCHBACK_GRADE):
             return descent, None
-        if float(descent @ uphill) < 0.5 * steepness:
-            return descent, None
-        fall_line = uphill / steepness
+        uphill = self._smoothed_gradient()[self.cell_of(float(xy[0]), float(xy[1]))]
+        fall_line = uphill / float(np.linalg.norm(uphill))
         sides = [_rotated(fall_line, SWITCHBACK_ANGLE), _rotated(fall_line, -SWITCHBACK_ANGLE)]
         sides.sort(key=lambda side: -abs(float(side @ heading)))
         for side in sides:

@@ -10,7 +10,7 @@ import numpy as np
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.control.base import BaseController
-from tensegrity_mpc.control.costmap import CostMap, inside_inflated_footprint
+from tensegrity_mpc.control.costmap import HILL_ROLL_GRADE, CostMap, inside_inflated_footprint
 from tensegrity_mpc.control.settings import ORIENTATION_TOLERANCE_DEGREES
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.courses.summary import distance_to_footprint
@@ -111,7 +111,10 @@ class HybridController(BaseController):
     faces the way to go more closely before MPPI tries again: obstacle_course_3d, seed 4,
     stood at the final wall's end for 570 s, its heading 7-45 degrees off the descent,
     inside ``alpha``, through 15 releases. ``gaits``: the library its primitives play
-    (default: the bundled gaits)."""
+    (default: the bundled gaits). ``hill_rolling`` (not in the paper): where MPPI would
+    decide but the way leads up ground steeper than ``HILL_ROLL_GRADE``, the roll
+    primitive rolls along it instead, as in a corridor: with the hill gaits it climbs
+    7 degrees head-on, which MPPI over the GNN does not find."""
 
     name = "hybrid"
 
@@ -128,9 +131,11 @@ class HybridController(BaseController):
         near_goal_patience: float = 0.0,
         realign_tolerance: float = 0.0,
         gaits: GaitLibrary | None = None,
+        hill_rolling: bool = False,
     ) -> None:
         self.mppi, self.cost_map, self.course = mppi, cost_map, course
         self.gaits = gaits or load_gait_library()
+        self.hill_rolling = hill_rolling
         self.corridor_width, self.near_goal_patience = corridor_width, near_goal_patience
         self._near_goal_best: tuple[float, float] | None = None  # (distance m, time s)
         self.realign_tolerance = realign_tolerance
@@ -219,6 +224,8 @@ class HybridController(BaseController):
         # keeps turning and rolling (in two probe episodes MPPI alone stalled there, 0.38
         # and 0.43 m short of the goal).
         corridor, ceiling = self.in_corridor(com, descent), self.near_ceiling(com)
+        if self.hill_rolling and not corridor:
+            corridor = self.cost_map.leads_up_a_hill(com, descent, HILL_ROLL_GRADE)
         mppi_decides = (near_goal and not corridor) or ceiling
         choice = "mppi" if mppi_decides else turn_choice(heading, descent, alpha)
         if choice == "mppi":

@@ -111,6 +111,9 @@ class MPPISettings:
     # Hybrid only (not in the paper): MPPI decides within the hybrid's radius of a ceiling's
     # footprint, where no turn primitive is started (docs/results/contact_weighting).
     mppi_near_ceilings: bool = False
+    # Hybrid only (not in the paper): up ground steeper than costmap.HILL_ROLL_GRADE the
+    # roll primitive rolls instead of MPPI, as in a corridor (with the hill gaits).
+    hill_rolling: bool = False
     # The gaits the primitives play (hybrid turns and corridor rolls, MPPI's primitive
     # proposals): a bundled library's name (``primitives.gaits.BUNDLED_GAITS``: bundled,
     # hill) or a gait TOML file's path.
@@ -144,6 +147,7 @@ PRESETS: dict[str, dict[str, float | bool | str]] = {
         "realign_tolerance": 0.0,
         "switchbacks": False,
         "mppi_near_ceilings": False,
+        "hill_rolling": False,
         "gaits": "bundled",
     },
 }
@@ -193,6 +197,7 @@ HYBRID_ONLY_SETTINGS = (
     "realign_tolerance",
     "switchbacks",
     "mppi_near_ceilings",
+    "hill_rolling",
 )
 
 
@@ -335,6 +340,11 @@ class MPPIOptions(BaseModel):
         description="hybrid: MPPI decides near ceilings, no turn primitive there "
         "(false: the paper's)",
     )
+    hill_rolling: bool = Field(
+        False,
+        description="hybrid: up hills steeper than 3 degrees the roll primitive climbs "
+        "instead of MPPI (false: the paper's)",
+    )
     gaits: str = Field(
         "bundled",
         min_length=1,
@@ -386,6 +396,7 @@ class MPPIOptions(BaseModel):
             realign_tolerance=math.radians(self.realign_tolerance),
             switchbacks=self.switchbacks,
             mppi_near_ceilings=self.mppi_near_ceilings,
+            hill_rolling=self.hill_rolling,
             gaits=self.gaits,
             preset=self.preset,
         )

@@ -127,6 +127,7 @@ def hybrid_over(mppi: MPPIController, context: ControllerContext) -> Controller:
         near_goal_patience=context.settings.near_goal_patience,
         realign_tolerance=context.settings.realign_tolerance,
         gaits=load_gait_library(context.settings.gaits),
+        hill_rolling=context.settings.hill_rolling,
     )
     return with_stall_recovery(hybrid, context)
 
