@@ -422,3 +422,25 @@ def test_the_gaits_option_reaches_the_hybrids_primitives_and_mppis_proposals(tmp
     assert refused.returncode == 2 and "Traceback" not in refused.stderr
     assert "--gaits: gait file" in refused.stderr and "no such file" in refused.stderr
     assert not (tmp_path / "refused").exists()
+
+
+def test_hill_rolling_hands_the_climb_to_the_roll_primitive_only_uphill():
+    settings = dict(samples=12, horizon=1.0, gaits="hill")
+    hill = plane_hill(math.radians(7.0))
+    for rolling, expected in ((True, {"roll_forward", "roll_backward"}), (False, {"mppi"})):
+        sim = TensegritySim(hill, seed=0, face=0)
+        observation = sim.reset()
+        controller = build_controller(
+            "hybrid", hill, sim, None, 0, mppi_settings("tuned", hill_rolling=rolling, **settings)
+        )
+        controller.reset(observation)
+        assert controller.next_commands(observation).mode in expected
+    hybrid = controller.inner
+    # The same test on level ground and down the hill: no terrain / not uphill.
+    assert not hybrid.cost_map.leads_up_a_hill(np.zeros(2), np.array([-1.0, 0.0]), 3.0)
+    assert hybrid.cost_map.leads_up_a_hill(np.zeros(2), np.array([1.0, 0.0]), 3.0)
+    assert not hybrid.cost_map.leads_up_a_hill(np.zeros(2), np.array([1.0, 0.0]), 8.0)
+    flat = load_course("flat")
+    sim = TensegritySim(flat, seed=0)
+    level = build_controller("hybrid", flat, sim, None, 0, mppi_settings("tuned", **settings))
+    assert not level.inner.cost_map.leads_up_a_hill(np.zeros(2), np.array([1.0, 0.0]), 0.0)
