@@ -17,19 +17,19 @@ prints, instead, each face's rise per roll with ``roll_forward`` alone and with
 ``roll_backward`` alone (no choosing): which way of slanting up works from which face.
 ``--turns`` prints what each turn primitive costs on the slope: the CoM's change in x (m,
 uphill positive) and the heading turned (degrees), over the six faces, heading uphill.
-``--gaits FILE`` measures another gait library (e.g. one from ``primitives search
---slope``) instead of the bundled one.
+``--gaits`` measures another gait library (``hill``, or a file from ``primitives search
+--slope``) instead of the bundled one; ``--course`` measures the rolls on a course (e.g.
+``rough_hill``, heading 0 = +x, up its hill) from its start instead of on the planes.
 """
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
 
 from tensegrity_mpc import geometry
-from tensegrity_mpc.courses import Course, hill_course
+from tensegrity_mpc.courses import Course, hill_course, load_course
 from tensegrity_mpc.primitives import execute, load_gait_library
 from tensegrity_mpc.sim import TensegritySim
 
@@ -40,6 +40,12 @@ def hill(slope: float, heading: float = 0.0) -> Course:
     """A bump-free plane rising ``slope`` degrees along +x; the robot faces ``heading``
     (rad from +x)."""
     return hill_course(np.radians(slope), heading)
+
+
+def on_course(name: str, heading: float) -> Course:
+    """Course ``name`` (bundled or a TOML path) with its start facing ``heading`` (rad)."""
+    course = load_course(name)
+    return course.model_copy(update={"start": course.start.model_copy(update={"heading": heading})})
 
 
 def climb(course: Course, face: int, rolls: int, library) -> tuple[float, float]:
@@ -76,7 +82,13 @@ def main() -> None:
     )
     parser.add_argument("--turns", action="store_true", help="the turns' slide on each slope")
     parser.add_argument(
-        "--gaits", type=Path, default=None, help="gait TOML file (default: the bundled gaits)"
+        "--gaits", default=None, help="bundled, hill or a gait TOML file (default: bundled)"
+    )
+    parser.add_argument(
+        "--course",
+        default=None,
+        help="measure the rolls on this course (name or TOML) from its start instead of on "
+        "the bump-free planes (--slopes is then ignored)",
     )
     arguments = parser.parse_args()
     library = load_gait_library(arguments.gaits)
@@ -94,15 +106,20 @@ def main() -> None:
         "| worst face (m per roll) | median rise per roll (m) | faces gaining >= 5 cm |"
     )
     print("|---|---|---|---|---|---|")
-    for slope in arguments.slopes:
+    for slope in [None] if arguments.course else arguments.slopes:
         for heading in arguments.headings:
-            course = hill(slope, np.radians(heading))
+            course = (
+                hill(slope, np.radians(heading))
+                if slope is not None
+                else on_course(arguments.course, np.radians(heading))
+            )
             results = np.array([climb(course, face, arguments.rolls, library) for face in range(6)])
             per_roll = results[:, 0] / arguments.rolls
             rise = results[:, 1] / arguments.rolls
             gaining = int((results[:, 0] >= PROGRESS).sum())
             print(
-                f"| {slope:g} | {heading:g} | {np.median(per_roll):+.3f} | {per_roll.min():+.3f} "
+                f"| {arguments.course or format(slope, 'g')} | {heading:g} "
+                f"| {np.median(per_roll):+.3f} | {per_roll.min():+.3f} "
                 f"| {np.median(rise):+.3f} | {gaining} of 6 |"
             )
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import run_cli
 
-from tensegrity_mpc.courses import load_course
+from tensegrity_mpc.courses import hill_course, load_course
 from tensegrity_mpc.courses.schema import Course
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.primitives import NAMES, PrimitiveRunner, execute, load_gait_library
@@ -186,6 +186,14 @@ def test_a_search_on_a_slope_scores_the_gaits_on_the_hill_and_records_it(tmp_pat
     level_search = search_gaits(seed=3, generations=1, population=2, names=("ccw",))
     assert "slope" not in level_search.search
     assert on_slope.search["objective_ccw"] != level_search.search["objective_ccw"]
+    bumpy = search_gaits(
+        seed=3, generations=1, population=2, names=("ccw",), slope=math.radians(7), bumps=0.05
+    )
+    assert bumpy.search["bumps"] == 0.05 and bumpy.search["command"].endswith("--bumps 0.05")
+    assert bumpy.search["objective_ccw"] != on_slope.search["objective_ccw"]
+    assert np.ptp(hill_course(0.0, bumps=0.05).heightfield().heights) == pytest.approx(
+        0.05, abs=1e-3
+    )
     out = tmp_path / "gaits.toml"
     result = run_cli("primitives", "search", "--slope", "31", "--out", str(out))
     assert result.returncode != 0 and "less than or equal to 30" in result.stderr

@@ -12,7 +12,7 @@ import typer
 from tensegrity_mpc.cli.app import primitives_app
 from tensegrity_mpc.cli.common import SEED_MAX, check_writable_file, user_errors_as_one_line
 from tensegrity_mpc.cli.progress import progress_bar
-from tensegrity_mpc.courses.terrain import SLOPE_MAX
+from tensegrity_mpc.courses.terrain import AMPLITUDE_MAX, SLOPE_MAX
 from tensegrity_mpc.errors import UserError
 
 
@@ -97,6 +97,15 @@ def primitives_search(
             max=SLOPE_MAX,  # a course's own limit: a searched hill is one a course can have
         ),
     ] = 0.0,
+    bumps: Annotated[
+        float,
+        typer.Option(
+            help="Bumps (m, lowest to highest, 0.4 m wide) on the searched plane: gaits for "
+            "rough hills.",
+            min=0.0,
+            max=AMPLITUDE_MAX,
+        ),
+    ] = 0.0,
 ) -> None:
     """Search the gaits by CMA-ES in simulation and write them as a gait TOML file.
 
@@ -115,6 +124,7 @@ def primitives_search(
             population=population,
             progress=lambda name, generation, best: bar.advance(),
             slope=math.radians(slope),
+            bumps=bumps,
         )
     write_text_atomic(out, gait_library_to_toml(library))
     for name in NAMES:

@@ -161,10 +161,12 @@ def randomize_course(course: Course, seed: int) -> Course:
     raise RuntimeError(f"no valid variant of {course.name} after {MAX_ATTEMPTS} attempts")
 
 
-def hill_course(slope: float, heading: float = 0.0) -> Course:
-    """A bump-free plane rising at ``slope`` (rad) along +x, the robot at the origin facing
-    ``heading`` (rad from +x), a goal 3.5 m uphill: where gaits are measured and searched
-    for climbing (``benchmarks/climbable_slope.py``, ``primitives search --slope``)."""
+def hill_course(slope: float, heading: float = 0.0, bumps: float = 0.0) -> Course:
+    """A plane rising at ``slope`` (rad) along +x, bump-free or with ``bumps`` (m, lowest to
+    highest; 0.4 m wide, as the bundled rough courses, from a training terrain seed), the
+    robot at the origin facing ``heading`` (rad from +x), a goal 3.5 m uphill: where gaits
+    are measured and searched for climbing (``benchmarks/climbable_slope.py``,
+    ``primitives search --slope``)."""
     return Course.model_validate(
         {
             "name": "hill",
@@ -172,6 +174,13 @@ def hill_course(slope: float, heading: float = 0.0) -> Course:
             "bounds": [-2.0, 4.0, -2.0, 2.0],
             "start": {"x": 0.0, "y": 0.0, "heading": heading},
             "goal": {"x": 3.5, "y": 0.0, "radius": 0.3},
-            "terrain": {"amplitude": 0.0, "slope": float(np.degrees(slope)), "resolution": 0.05},
+            "terrain": {
+                "amplitude": bumps,
+                "seed": TERRAIN_SEED_FLOOR,
+                "feature_size": 0.4,
+                "slope": float(np.degrees(slope)),
+                # the bundled rough courses' sampling where there are bumps to sample
+                "resolution": 0.025 if bumps > 0.0 else 0.05,
+            },
         }
     )

@@ -14,8 +14,8 @@ With ``slope`` (rad, ``primitives search --slope DEG``), every start is instead 
 bump-free plane rising at that slope (``courses.hill_course``): the rolls face up it (a
 backward roll faces down it, so that it too climbs), the turns face up it and across it,
 so that the same objectives reward a roll that climbs head-on and a turn that does not
-slide downhill. Gaits for hills, where the level-ground gaits slide back
-(``docs/results/rough_terrain``).
+slide downhill; ``bumps`` (m, ``--bumps``) adds bumps to that plane. Gaits for hills,
+where the level-ground gaits slide back (``docs/results/rough_terrain``).
 
 The same seed, settings and package version give the same file.
 """
@@ -96,14 +96,21 @@ def _uphill_course() -> Course:
     return course.model_copy(update={"start": course.start.model_copy(update={"x": 2.0, "y": 0.0})})
 
 
-def evaluate(name: str, gait: Gait, base: dict[str, Gait], seed: int, slope: float = 0.0) -> float:
+def evaluate(
+    name: str,
+    gait: Gait,
+    base: dict[str, Gait],
+    seed: int,
+    slope: float = 0.0,
+    bumps: float = 0.0,
+) -> float:
     """Mean objective of ``gait`` for primitive ``name`` over the search runs; on level
     ground (and the incline's ramp for the rolls), or on a plane rising at ``slope``
-    (rad) when it is not 0."""
+    (rad) with ``bumps`` (m) when either is not 0."""
     library = _library_with(name, gait, base)
     objective = objective_of(name)
-    if slope != 0.0:
-        return _evaluate_on_hill(name, library, objective, seed, slope)
+    if slope != 0.0 or bumps != 0.0:
+        return _evaluate_on_hill(name, library, objective, seed, slope, bumps)
     sim = TensegritySim(load_course("flat"), seed=seed)
     costs = []
     for face in SEARCH_FACES:
@@ -144,9 +151,11 @@ def _disturbed_cost(
     return objective(result.delta, result.duration)
 
 
-def _evaluate_on_hill(name: str, library: GaitLibrary, objective, seed: int, slope: float) -> float:
-    """The search runs on a plane rising at ``slope`` (rad): the rolls facing up it (a
-    backward roll down it), the turns up it and across it."""
+def _evaluate_on_hill(
+    name: str, library: GaitLibrary, objective, seed: int, slope: float, bumps: float
+) -> float:
+    """The search runs on a plane rising at ``slope`` (rad) with ``bumps`` (m): the rolls
+    facing up it (a backward roll down it), the turns up it and across it."""
     if name == "roll_forward":
         headings = (0.0,)
     elif name == "roll_backward":
@@ -156,7 +165,8 @@ def _evaluate_on_hill(name: str, library: GaitLibrary, objective, seed: int, slo
     costs = []
     sim = None
     for heading in headings:
-        sim = TensegritySim(hill_course(slope, heading), seed=seed, face=SEARCH_FACES[0])
+        course = hill_course(slope, heading, bumps)
+        sim = TensegritySim(course, seed=seed, face=SEARCH_FACES[0])
         for face in SEARCH_FACES:
             sim.reset(face=face)
             costs.extend(_run_twice(sim, name, library, objective))
@@ -171,11 +181,12 @@ def search_gaits(
     names: tuple[str, ...] = NAMES,
     progress: Callable[[str, int, float], None] | None = None,
     slope: float = 0.0,
+    bumps: float = 0.0,
 ) -> GaitLibrary:
     """Search every gait by CMA-ES; deterministic for a given seed and settings.
 
-    ``slope`` (rad): search on a plane rising at it instead of level ground (see the
-    module's docstring)."""
+    ``slope`` (rad), ``bumps`` (m): search on a plane rising at ``slope`` with bumps
+    instead of level ground (see the module's docstring)."""
     rest = 0.725  # normalised resting length, (0.1697 - 0.09) / 0.11, a neutral phase 2
     gaits: dict[str, Gait] = {}
     scores: dict[str, float] = {}
@@ -193,10 +204,12 @@ def search_gaits(
                 "verbose": -9,
             },
         )
-        best_value, best_vector = evaluate(name, decode(x0), placeholder, seed, slope), x0
+        best_value, best_vector = evaluate(name, decode(x0), placeholder, seed, slope, bumps), x0
         for generation in range(generations):
             candidates = strategy.ask()
-            values = [evaluate(name, decode(c), placeholder, seed, slope) for c in candidates]
+            values = [
+                evaluate(name, decode(c), placeholder, seed, slope, bumps) for c in candidates
+            ]
             strategy.tell(candidates, values)
             index = int(np.argmin(values))
             if values[index] < best_value:
@@ -218,6 +231,9 @@ def search_gaits(
     if slope != 0.0:
         search["slope"] = round(float(np.degrees(slope)), 6)  # degrees, as written
         search["command"] += f" --slope {search['slope']:g}"
+    if bumps != 0.0:
+        search["bumps"] = round(float(bumps), 6)  # m
+        search["command"] += f" --bumps {search['bumps']:g}"
     search.update({f"objective_{name}": round(value, 6) for name, value in scores.items()})
     return GaitLibrary(
         description="motion primitives found by CMA-ES (tensegrity_mpc.primitives.search)",
