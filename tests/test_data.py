@@ -265,3 +265,15 @@ def test_a_tuned_manifest_from_before_an_option_existed_reads_the_papers_value(
     settings = read_manifest(copy).settings
     assert settings.mppi_corridor_width == 0.0
     assert settings.mppi_clearance_penalty == 2.0, "what the file says stays"
+
+
+def test_primitive_collection_plays_the_chosen_gaits_and_they_decide_the_dataset():
+    from tensegrity_mpc.data.collect import deciding, record_episode
+
+    bundled = collection_settings(courses=["flat"], episode_duration=6.0)
+    hill = collection_settings(courses=["flat"], episode_duration=6.0, mppi_gaits="hill")
+    assert deciding(bundled) != deciding(hill)
+    first, _ = record_episode(bundled, 0)
+    second, _ = record_episode(hill, 0)
+    assert set(first.mode_names) - {"random"}, "the episode plays a primitive"
+    assert not np.array_equal(first.arrays["commands"], second.arrays["commands"])

@@ -37,7 +37,7 @@ from tensegrity_mpc.data.manifest import (
 from tensegrity_mpc.data.starts import start_on_route
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.parallel import ParallelSettings, run_tasks
-from tensegrity_mpc.primitives import NAMES, PrimitiveRunner
+from tensegrity_mpc.primitives import NAMES, PrimitiveRunner, load_gait_library
 from tensegrity_mpc.provenance import provenance
 from tensegrity_mpc.robot import NUM_ACTUATED_CABLES, RobotParameters
 from tensegrity_mpc.sim import ObservationNoise, TensegritySim
@@ -93,9 +93,15 @@ def episode_course(settings: CollectionSettings, index: int, seed: int) -> tuple
 
 
 def _run_primitives_controller(
-    sim: TensegritySim, recorder: EpisodeRecorder, duration: float, rng: np.random.Generator
+    sim: TensegritySim,
+    recorder: EpisodeRecorder,
+    duration: float,
+    rng: np.random.Generator,
+    gaits: str = "bundled",
 ) -> None:
-    """Random primitives and random-command stretches until ``duration`` or out of bounds."""
+    """Random primitives (of the gait library ``gaits``: a bundled name or a file) and
+    random-command stretches until ``duration`` or out of bounds."""
+    library = load_gait_library(gaits)
     dt = sim.params.control_period
     steps = round(duration / dt)
 
@@ -114,7 +120,7 @@ def _run_primitives_controller(
     while going:
         if rng.random() < PRIMITIVE_PROBABILITY:
             name = NAMES[int(rng.integers(len(NAMES)))]
-            runner = PrimitiveRunner(name, params=sim.params)
+            runner = PrimitiveRunner(name, library=library, params=sim.params)
             runner.start(sim.observation())
             while going:
                 command = runner.command(sim.observation())
@@ -160,7 +166,9 @@ def record_episode(
     recorder.record_state()
     rng = np.random.default_rng([seed, 2])
     if settings.controller == "primitives":
-        _run_primitives_controller(sim, recorder, settings.episode_duration, rng)
+        _run_primitives_controller(
+            sim, recorder, settings.episode_duration, rng, settings.mppi_gaits
+        )
     elif runners and settings.controller in runners:
         runners[settings.controller](sim, recorder, settings, rng)
     else:  # guarded by validate_settings()
@@ -179,11 +187,15 @@ def record_episode(
 
 def deciding(settings: CollectionSettings) -> dict:
     """The settings that decide the episodes: all of them, but for primitive-driven
-    collection the MPPI options (no MPPI runs, so a dataset collected under another preset
-    is the same dataset)."""
+    collection the MPPI options other than the gaits (no MPPI runs, so a dataset collected
+    under another preset is the same dataset; the gaits are what the primitives play)."""
     values = settings.model_dump()
     if settings.controller == "primitives":
-        values = {key: value for key, value in values.items() if not key.startswith("mppi_")}
+        values = {
+            key: value
+            for key, value in values.items()
+            if not key.startswith("mppi_") or key == "mppi_gaits"
+        }
     return values
 
 
