@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -103,6 +104,16 @@ def assert_option_refused(out, flag: str, value: str, message: str) -> None:
     assert refused.returncode == 2 and "Traceback" not in refused.stderr
     assert message in refused.stderr
     assert not out.exists()
+
+
+def navigate_result(out: Path, *arguments: str) -> dict:
+    """Run ``tensegrity-mpc navigate ARGUMENTS --no-video --out OUT``, check that it
+    succeeded, and return its ``result.json``."""
+    import json
+
+    result = run_cli("navigate", *arguments, "--no-video", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    return json.loads((out / "result.json").read_text())
 
 
 def run_cli_process(*arguments: str):

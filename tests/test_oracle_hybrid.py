@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
-from conftest import run_cli
+from conftest import navigate_result, run_cli
 from test_corridor_rolling import in_the_passage
 
 from tensegrity_mpc.cli.common import mppi_settings
@@ -33,12 +32,10 @@ def test_the_oracle_hybrid_rolls_in_the_passage_and_plans_with_mujoco_elsewhere(
 
 def test_an_oracle_hybrid_episode_has_no_model_and_reports_in_the_oracle_column(tmp_path: Path):
     out = tmp_path / "episode"
-    result = run_cli(
-        "navigate", "--course", "flat", "--controller", "oracle-hybrid", "--samples", "4",
-        "--horizon", "1.0", "--time-limit", "1.0", "--no-video", "--out", str(out),
+    saved = navigate_result(
+        out, "--course", "flat", "--controller", "oracle-hybrid", "--samples", "4",
+        "--horizon", "1.0", "--time-limit", "1.0",
     )  # fmt: skip
-    assert result.returncode == 0, result.stderr
-    saved = json.loads((out / "result.json").read_text())
     assert saved["controller"] == "oracle-hybrid" and saved["model"] is None
     assert saved["mppi_settings"]["preset"] == "tuned", "the hybrid's default preset"
     assert set(saved["mode_counts"]) <= {"oracle-mppi", "cw", "ccw"}

@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 import torch
-from conftest import run_cli
+from conftest import navigate_result, run_cli
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.cli.common import mppi_settings
@@ -408,13 +408,11 @@ def test_the_gaits_option_reaches_the_hybrids_primitives_and_mppis_proposals(tmp
     assert hybrid.mppi.proposals.library.search["slope"] == 7.0
     with pytest.raises(UserError, match="astar-wavefront plays the bundled gaits only"):
         build_controller("astar-wavefront", course, sim, None, 0, settings)
-    out = tmp_path / "run"
-    result = run_cli(
-        "navigate", "--course", "rough_hill", "--controller", "hybrid", "--gaits", "hill",
-        "--samples", "12", "--time-limit", "1", "--no-video", "--out", str(out),
+    saved = navigate_result(
+        tmp_path / "run", "--course", "rough_hill", "--controller", "hybrid", "--gaits", "hill",
+        "--samples", "12", "--time-limit", "1",
     )  # fmt: skip
-    assert result.returncode == 0, result.stderr
-    assert json.loads((out / "result.json").read_text())["mppi_settings"]["gaits"] == "hill"
+    assert saved["mppi_settings"]["gaits"] == "hill"
     refused = run_cli(
         "navigate", "--course", "rough_hill", "--controller", "hybrid", "--gaits",
         str(tmp_path / "none.toml"), "--out", str(tmp_path / "refused"),
