@@ -382,18 +382,21 @@ def test_the_switchbacks_option_reaches_the_hybrid_and_its_record(tmp_path: Path
     assert "switchbacks" in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
 
 
-def test_the_hill_gaits_climb_a_seven_degree_hill_head_on():
-    """The bundled hill gaits (``primitives search --slope 7``) roll up 7 degrees from a
-    face the search never started from; measured over all six faces: at least 6.5 cm per
-    roll (``benchmarks/climbable_slope.py --gaits``)."""
-    hill = load_gait_library("hill")
+@pytest.mark.parametrize("gaits", ["hill", "bumpy_hill"])
+def test_the_hill_gaits_climb_a_seven_degree_hill_head_on(gaits: str):
+    """The bundled hill gaits (``primitives search --slope 7``, ``--bumps 0.05`` for
+    ``bumpy_hill``) roll up 7 degrees from a face the search never started from; measured
+    over all six faces: at least 6.5 cm per roll (``benchmarks/climbable_slope.py
+    --gaits``)."""
+    hill = load_gait_library(gaits)
     assert hill.search["slope"] == 7.0
+    assert hill.search.get("bumps", 0.0) == (0.05 if gaits == "bumpy_hill" else 0.0)
     sim = TensegritySim(plane_hill(math.radians(7.0)), seed=0, face=1)
     start = geometry.robot_center_of_mass(sim.reset().end_caps)[0]
     for _ in range(2):
         execute(sim, "roll_forward", hill)
     climbed = geometry.robot_center_of_mass(sim.observation().end_caps)[0] - start
-    assert climbed > 0.10, f"two hill rolls climbed {climbed:.3f} m"
+    assert climbed > 0.10, f"two {gaits} rolls climbed {climbed:.3f} m"
 
 
 def test_the_gaits_option_reaches_the_hybrids_primitives_and_mppis_proposals(tmp_path: Path):

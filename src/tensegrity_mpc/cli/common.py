@@ -203,8 +203,8 @@ GaitsOption = Annotated[
     str | None,
     typer.Option(
         help="The gaits the primitives play (hybrid turns and corridor rolls, MPPI's "
-        "primitive proposals): bundled (level ground), hill (searched on a 7 degree hill) or "
-        "a gait TOML file. " + _both("gaits"),
+        "primitive proposals): bundled (level ground), hill (searched on a 7 degree hill), "
+        "bumpy_hill (the same with 5 cm bumps) or a gait TOML file. " + _both("gaits"),
         show_default=False,
     ),
 ]

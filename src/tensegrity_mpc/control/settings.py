@@ -349,7 +349,8 @@ class MPPIOptions(BaseModel):
         "bundled",
         min_length=1,
         description="the gaits the primitives play: bundled (level ground, the paper's), "
-        "hill (searched on a 7 degree hill) or a gait TOML file's path",
+        "hill (searched on a 7 degree hill), bumpy_hill (the same with 5 cm bumps) or a gait "
+        "TOML file's path",
     )
 
     @model_validator(mode="before")

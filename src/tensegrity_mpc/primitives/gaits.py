@@ -81,8 +81,14 @@ def parse_gait_library(text: str, source: str) -> GaitLibrary:
 #: The bundled gait libraries by name: ``bundled``, searched on level ground (the paper's
 #: primitives); ``hill``, searched on a 7 degree hill (``primitives search --slope 7``):
 #: rolls that climb 7-10 degrees head-on from every face, turns that slide about half as
-#: far down it (docs/results/rough_terrain/README.md).
-BUNDLED_GAITS = {"bundled": "gaits.toml", "hill": "hill_gaits.toml"}
+#: far down it; ``bumpy_hill``, searched on the same hill with 5 cm bumps (``--bumps
+#: 0.05``): rolls that climb further, on smooth and bumpy hills alike
+#: (docs/results/rough_terrain/README.md).
+BUNDLED_GAITS = {
+    "bundled": "gaits.toml",
+    "hill": "hill_gaits.toml",
+    "bumpy_hill": "bumpy_hill_gaits.toml",
+}
 
 
 def load_gait_library(path: Path | str | None = None) -> GaitLibrary:
