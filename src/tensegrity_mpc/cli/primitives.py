@@ -91,8 +91,8 @@ def primitives_search(
     slope: Annotated[
         float,
         typer.Option(
-            help="Search on a bump-free plane rising at this slope (degrees) instead of "
-            "level ground: gaits that climb head-on and turn without sliding.",
+            help="Search on a plane rising at this slope (degrees) instead of level "
+            "ground: gaits that climb head-on and turn without sliding.",
             min=0.0,
             max=SLOPE_MAX,  # a course's own limit: a searched hill is one a course can have
         ),

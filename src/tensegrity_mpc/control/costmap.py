@@ -80,11 +80,10 @@ SWITCHBACK_LOOKAHEAD = 0.3  # m along the slant that must stay inside the margin
 #: about the robot's size, so that single bumps do not swing it.
 SWITCHBACK_SMOOTHING = 0.3
 #: Slope (degrees) of the fall line above which the hybrid's ``hill_rolling`` hands the
-#: climb to the roll primitive: on level ground MPPI rolls as well as the primitive does,
-#: from 5 degrees on the level-ground gaits lose progress and MPPI over the GNN does not
-#: see which rolls gain (rough_terrain README: rank correlation 0.16 on rough_hill); the
-#: hill gaits climb 5 degrees at 9.6 cm per roll. 3 degrees: above the median slope of
-#: ``rough`` (1.8), below that of ``rough_hill`` (7.1).
+#: climb to the roll primitive: on a hill MPPI over the GNN does not see which rolls gain
+#: (rough_terrain README: rank correlation 0.16 on rough_hill), and the hill gaits climb
+#: 5 degrees at 9.6 cm per roll. 3 degrees: above the median slope of ``rough`` (1.8),
+#: where the hybrid already reaches the goal 10 of 10, below that of ``rough_hill`` (7.1).
 HILL_ROLL_GRADE = 3.0
 
 

@@ -224,12 +224,14 @@ class HybridController(BaseController):
         # keeps turning and rolling (in two probe episodes MPPI alone stalled there, 0.38
         # and 0.43 m short of the goal).
         corridor, ceiling = self.in_corridor(com, descent), self.near_ceiling(com)
-        if self.hill_rolling and not corridor:
-            corridor = self.cost_map.leads_up_a_hill(com, descent, HILL_ROLL_GRADE)
-        mppi_decides = (near_goal and not corridor) or ceiling
+        # Up a hill (hill_rolling) the roll primitive climbs as it rolls along a corridor.
+        roll_along = corridor or (
+            self.hill_rolling and self.cost_map.leads_up_a_hill(com, descent, HILL_ROLL_GRADE)
+        )
+        mppi_decides = (near_goal and not roll_along) or ceiling
         choice = "mppi" if mppi_decides else turn_choice(heading, descent, alpha)
         if choice == "mppi":
-            rolls = corridor and not ceiling and not self._roll_stalled
+            rolls = roll_along and not ceiling and not self._roll_stalled
             if rolls and self.aligned(heading, descent):
                 choice = "roll_forward" if heading @ descent >= 0 else "roll_backward"
                 self._roll_start = (com, descent / max(np.linalg.norm(descent), 1e-12))

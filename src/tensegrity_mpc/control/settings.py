@@ -115,8 +115,8 @@ class MPPISettings:
     # roll primitive rolls instead of MPPI, as in a corridor (with the hill gaits).
     hill_rolling: bool = False
     # The gaits the primitives play (hybrid turns and corridor rolls, MPPI's primitive
-    # proposals): a bundled library's name (``primitives.gaits.BUNDLED_GAITS``: bundled,
-    # hill) or a gait TOML file's path.
+    # proposals): a bundled library's name (``primitives.gaits.BUNDLED_GAITS``) or a gait
+    # TOML file's path.
     gaits: str = "bundled"
     preset: str = "paper"  # the preset the user options started from (a record only)
 

@@ -11,7 +11,7 @@ one reached by a half-turn symmetry, and one after a random disturbance):
   clockwise, seen from above, on the spot, quickly); ``ccw``: with ``-dtheta``.
 
 With ``slope`` (rad, ``primitives search --slope DEG``), every start is instead on a
-bump-free plane rising at that slope (``courses.hill_course``): the rolls face up it (a
+plane rising at that slope (``courses.hill_course``): the rolls face up it (a
 backward roll faces down it, so that it too climbs), the turns face up it and across it,
 so that the same objectives reward a roll that climbs head-on and a turn that does not
 slide downhill; ``bumps`` (m, ``--bumps``) adds bumps to that plane. Gaits for hills,
@@ -163,14 +163,13 @@ def _evaluate_on_hill(
     else:
         headings = (0.0, np.pi / 2)
     costs = []
-    sim = None
     for heading in headings:
         course = hill_course(slope, heading, bumps)
         sim = TensegritySim(course, seed=seed, face=SEARCH_FACES[0])
         for face in SEARCH_FACES:
             sim.reset(face=face)
             costs.extend(_run_twice(sim, name, library, objective))
-    costs.append(_disturbed_cost(sim, name, library, objective, seed))
+    costs.append(_disturbed_cost(sim, name, library, objective, seed))  # the last heading's
     return float(np.mean(costs))
 
 
