@@ -15,6 +15,8 @@ from conftest import navigate_result, run_cli
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.cli.common import mppi_settings
+from tensegrity_mpc.control.costmap import CostMap
+from tensegrity_mpc.control.settings import FOOTPRINT_RADIUS
 from tensegrity_mpc.courses import Course, load_course
 from tensegrity_mpc.courses import hill_course as plane_hill
 from tensegrity_mpc.courses.terrain import TerrainSpec, make_heightfield
@@ -445,3 +447,45 @@ def test_hill_rolling_hands_the_climb_to_the_roll_primitive_only_uphill():
     sim = TensegritySim(flat, seed=0)
     level = build_controller("hybrid", flat, sim, None, 0, mppi_settings("tuned", **settings))
     assert not level.inner.cost_map.leads_up_a_hill(np.zeros(2), np.array([1.0, 0.0]), 0.0)
+
+
+def test_bounds_as_walls_turn_the_descent_back_from_the_edge_of_the_course(tmp_path: Path):
+    """On rough_hill the slope-weighted wavefront leads out at the side (the bumps there
+    are gentler than the hill's axis): 2 m up, 0.2 m inside the lower bound, its descent
+    points further out. With the bounds as walls the cells within the footprint of them
+    are blocked and the descent turns back inward; the option reaches ``result.json``."""
+    course = load_course("rough_hill")
+    edge = np.array([2.0, -0.8])
+    plain = CostMap.from_course(course, 0.02, 2.0)
+    walled = CostMap.from_course(course, 0.02, 2.0, bounds_as_walls=True)
+    assert not plain.blocked.any()
+    assert plain.descent_direction(edge, 0.3)[1] < -0.3  # out of the course
+    assert walled.descent_direction(edge, 0.3)[1] > 0.1  # back into it
+    xmin, xmax, ymin, ymax = course.bounds
+    ys = walled.origin[1] + walled.resolution * np.arange(walled.shape[0])
+    xs = walled.origin[0] + walled.resolution * np.arange(walled.shape[1])
+    inner_x = (xs >= xmin + FOOTPRINT_RADIUS) & (xs <= xmax - FOOTPRINT_RADIUS)
+    inner_y = (ys >= ymin + FOOTPRINT_RADIUS) & (ys <= ymax - FOOTPRINT_RADIUS)
+    np.testing.assert_array_equal(~walled.blocked, inner_y[:, None] & inner_x[None, :])
+    settings = mppi_settings("tuned", samples=12, horizon=1.0, bounds_as_walls=True)
+    sim = TensegritySim(course, seed=0)
+    hybrid = build_controller("hybrid", course, sim, None, 0, settings).inner
+    assert hybrid.cost_map.blocked.any() and hybrid.mppi.cost_map is hybrid.cost_map
+    saved = navigate_result(
+        tmp_path / "run", "--course", "rough_hill", "--controller", "hybrid",
+        "--bounds-as-walls", "--samples", "12", "--time-limit", "1",
+    )  # fmt: skip
+    assert saved["mppi_settings"]["bounds_as_walls"] is True
+
+
+def test_the_report_names_the_hill_options_a_trial_ran_with():
+    from dataclasses import asdict
+
+    from tensegrity_mpc.report.table import settings_label
+
+    plain = asdict(mppi_settings("tuned"))
+    hill = {**plain, "hill_rolling": True, "bounds_as_walls": True, "gaits": "runs/g/best.toml"}
+    label = settings_label({"controller": "hybrid", "mppi_settings": hill})
+    assert "hill rolling" in label and "bounds as walls" in label and "best.toml gaits" in label
+    plain_label = settings_label({"controller": "hybrid", "mppi_settings": plain})
+    assert "hill" not in plain_label and "bounds" not in plain_label and "gaits" not in plain_label

@@ -199,6 +199,11 @@ HillRollingOption = _switch(
     "Hybrid: up hills steeper than 3 degrees the roll primitive climbs instead of MPPI "
     "(with --gaits hill: rolls that climb 7 degrees head-on). ",
 )
+BoundsAsWallsOption = _switch(
+    "bounds_as_walls",
+    "The course bounds count as walls on the cost map (blocked within the footprint "
+    "radius, the clearance penalty beside them): its descent turns back from the edge. ",
+)
 GaitsOption = Annotated[
     str | None,
     typer.Option(

@@ -11,6 +11,7 @@ from tensegrity_mpc.cli.app import app
 from tensegrity_mpc.cli.common import (
     SEED_MAX,
     BodyWeightOption,
+    BoundsAsWallsOption,
     ClearancePenaltyOption,
     CorridorWidthOption,
     FootprintRadiusOption,
@@ -78,6 +79,7 @@ def collect(
     switchbacks: SwitchbacksOption = None,
     mppi_near_ceilings: MppiNearCeilingsOption = None,
     hill_rolling: HillRollingOption = None,
+    bounds_as_walls: BoundsAsWallsOption = None,
     gaits: GaitsOption = None,
     episodes: Annotated[int, typer.Option(help="Number of episodes.")] = 10,
     seed: Annotated[int, typer.Option(help="Dataset seed.", min=0, max=SEED_MAX)] = 0,

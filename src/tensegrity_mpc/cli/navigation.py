@@ -11,6 +11,7 @@ from tensegrity_mpc.cli.app import app
 from tensegrity_mpc.cli.common import (
     SEED_MAX,
     BodyWeightOption,
+    BoundsAsWallsOption,
     ClearancePenaltyOption,
     CorridorWidthOption,
     FootprintRadiusOption,
@@ -97,6 +98,7 @@ def navigate(
     switchbacks: SwitchbacksOption = None,
     mppi_near_ceilings: MppiNearCeilingsOption = None,
     hill_rolling: HillRollingOption = None,
+    bounds_as_walls: BoundsAsWallsOption = None,
     gaits: GaitsOption = None,
     primitive_effects: Annotated[
         str,

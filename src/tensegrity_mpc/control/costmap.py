@@ -145,8 +145,12 @@ class CostMap:
         clearance_penalty: float = 0.0,
         block_ceilings: bool = False,
         footprint_radius: float = FOOTPRINT_RADIUS,
+        bounds_as_walls: bool = False,
     ) -> CostMap:
-        """The wavefront of ``course``. Ceilings block only when ``block_ceilings``."""
+        """The wavefront of ``course``. Ceilings block only when ``block_ceilings``; the
+        course bounds only when ``bounds_as_walls`` (cells within ``footprint_radius`` of
+        them, as a wall's footprint is inflated; with a clearance penalty the cells
+        beside them then cost more too)."""
         if resolution <= 0:
             raise ValueError("resolution must be > 0")
         xmin, xmax, ymin, ymax = course.bounds
@@ -166,6 +170,16 @@ class CostMap:
         for box in course.boxes:
             if box.kind == "wall" or (box.kind == "ceiling" and block_ceilings):
                 blocked |= inside_inflated_footprint(points, box, footprint_radius).reshape(ny, nx)
+        if bounds_as_walls:
+            # Leaving the bounds ends an episode, as a wall would stop the robot; without
+            # this the descent runs along the edge of the course wherever the goal lies
+            # ahead (rough_hill: out at the side 1.5-2.2 m up the hill, 7 of 10 episodes).
+            blocked |= (
+                (grid_x < xmin + footprint_radius)
+                | (grid_x > xmax - footprint_radius)
+                | (grid_y < ymin + footprint_radius)
+                | (grid_y > ymax - footprint_radius)
+            )
         climb_weight, gradient = np.ones((ny, nx)), None
         if course.terrain is not None:
             gradient = terrain_gradient(course, xs, ys, max(footprint_radius, resolution))
@@ -187,13 +201,15 @@ class CostMap:
 
     @classmethod
     def from_settings(cls, course: Course, settings: MPPISettings) -> CostMap:
-        """The MPPI's wavefront of ``course``: the settings' resolution, clearance penalty
-        and footprint radius (ceilings do not block: MPPI may squeeze under them)."""
+        """The MPPI's wavefront of ``course``: the settings' resolution, clearance penalty,
+        footprint radius and bounds as walls (ceilings do not block: MPPI may squeeze
+        under them)."""
         return cls.from_course(
             course,
             settings.cost_map_resolution,
             settings.clearance_penalty,
             footprint_radius=settings.footprint_radius,
+            bounds_as_walls=settings.bounds_as_walls,
         )
 
     @property

@@ -114,6 +114,10 @@ class MPPISettings:
     # Hybrid only (not in the paper): up ground steeper than costmap.HILL_ROLL_GRADE the
     # roll primitive rolls instead of MPPI, as in a corridor (with the hill gaits).
     hill_rolling: bool = False
+    # Not in the paper: the course bounds count as walls on the cost map (blocked within
+    # footprint_radius, the clearance penalty beside them), so its descent turns back
+    # from the edge of the course instead of running along it (control.costmap).
+    bounds_as_walls: bool = False
     # The gaits the primitives play (hybrid turns and corridor rolls, MPPI's primitive
     # proposals): a bundled library's name (``primitives.gaits.BUNDLED_GAITS``) or a gait
     # TOML file's path.
@@ -148,6 +152,7 @@ PRESETS: dict[str, dict[str, float | bool | str]] = {
         "switchbacks": False,
         "mppi_near_ceilings": False,
         "hill_rolling": False,
+        "bounds_as_walls": False,
         "gaits": "bundled",
     },
 }
@@ -345,6 +350,11 @@ class MPPIOptions(BaseModel):
         description="hybrid: up hills steeper than 3 degrees the roll primitive climbs "
         "instead of MPPI (false: the paper's)",
     )
+    bounds_as_walls: bool = Field(
+        False,
+        description="the course bounds count as walls on the cost map, so that its descent "
+        "turns back from the edge of the course (false: the paper's)",
+    )
     gaits: str = Field(
         "bundled",
         min_length=1,
@@ -398,6 +408,7 @@ class MPPIOptions(BaseModel):
             switchbacks=self.switchbacks,
             mppi_near_ceilings=self.mppi_near_ceilings,
             hill_rolling=self.hill_rolling,
+            bounds_as_walls=self.bounds_as_walls,
             gaits=self.gaits,
             preset=self.preset,
         )

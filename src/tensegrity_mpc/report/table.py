@@ -7,7 +7,7 @@ As in the paper, a failed trial counts with the course's time limit in the mean 
 from __future__ import annotations
 
 import math
-from pathlib import Path
+from pathlib import Path, PurePath
 
 import numpy as np
 from scipy.stats import binomtest, bootstrap
@@ -201,6 +201,13 @@ def settings_label(result: dict) -> str:
         extras.append("switchbacks")
     if settings.get("mppi_near_ceilings", False):
         extras.append("MPPI near ceilings")
+    if settings.get("hill_rolling", False):
+        extras.append("hill rolling")
+    if settings.get("bounds_as_walls", False):
+        extras.append("bounds as walls")
+    if settings.get("gaits", "bundled") != "bundled":
+        # A bundled library's name, or a gait file's path: its file name is enough here.
+        extras.append(f"{PurePath(str(settings['gaits'])).name} gaits")
     return ", ".join([label, *extras])
 
 
