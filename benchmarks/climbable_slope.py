@@ -48,9 +48,10 @@ def on_course(name: str, heading: float) -> Course:
     return course.model_copy(update={"start": course.start.model_copy(update={"heading": heading})})
 
 
-def climb(course: Course, face: int, rolls: int, library) -> tuple[float, float]:
+def climb(course: Course, face: int, rolls: int, library) -> tuple[float, float, float]:
     """Progress (m) of the CoM along the start heading over ``rolls`` rolls from ``face``,
-    and its rise in x (uphill)."""
+    its rise in x (uphill), and the rolling axis's turn (rad, counter-clockwise positive;
+    the axis is a line, so the turn is taken within +-90 degrees)."""
     sim = TensegritySim(course, seed=0, face=face)
     observation = sim.reset()
     direction = np.array([np.cos(course.start.heading), np.sin(course.start.heading)])
@@ -66,8 +67,10 @@ def climb(course: Course, face: int, rolls: int, library) -> tuple[float, float]
             if progress > best_progress:
                 best_state, best_progress = sim.physics_state(), progress
         sim.set_physics_state(best_state)
-    moved = geometry.robot_center_of_mass(sim.observation().end_caps)[:2] - start
-    return float(moved @ direction), float(moved[0])
+    end_caps = sim.observation().end_caps
+    moved = geometry.robot_center_of_mass(end_caps)[:2] - start
+    turn = geometry.heading_angle(end_caps) - geometry.heading_angle(observation.end_caps)
+    return float(moved @ direction), float(moved[0]), float(geometry.wrap_angle(2 * turn)) / 2
 
 
 def main() -> None:
@@ -103,9 +106,10 @@ def main() -> None:
     )
     print(
         "| slope (deg) | heading from uphill (deg) | median progress per roll (m) "
-        "| worst face (m per roll) | median rise per roll (m) | faces gaining >= 5 cm |"
+        "| worst face (m per roll) | median rise per roll (m) | faces gaining >= 5 cm "
+        "| median turn per roll (deg, ccw +) |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     for slope in [None] if arguments.course else arguments.slopes:
         for heading in arguments.headings:
             course = (
@@ -117,10 +121,11 @@ def main() -> None:
             per_roll = results[:, 0] / arguments.rolls
             rise = results[:, 1] / arguments.rolls
             gaining = int((results[:, 0] >= PROGRESS).sum())
+            turn = np.degrees(results[:, 2]) / arguments.rolls
             print(
                 f"| {arguments.course or format(slope, 'g')} | {heading:g} "
                 f"| {np.median(per_roll):+.3f} | {per_roll.min():+.3f} "
-                f"| {np.median(rise):+.3f} | {gaining} of 6 |"
+                f"| {np.median(rise):+.3f} | {gaining} of 6 | {np.median(turn):+.1f} |"
             )
 
 

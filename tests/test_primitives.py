@@ -235,3 +235,23 @@ def test_primitives_show_and_video_on_the_cli(tmp_path: Path):
     bad = run_cli("primitives", "video", "hop")
     assert bad.returncode == 2
     assert bad.stderr.strip().startswith("error: unknown primitive 'hop'")
+
+
+def test_a_heavier_heading_weight_prices_a_rolls_turn_and_is_recorded():
+    library = load_gait_library("bumpy_hill")
+    roll = library.gait("roll_forward")
+    hill = math.radians(7)
+    default = evaluate("roll_forward", roll, dict(library.gaits), 0, hill, 0.05)
+    heavy = evaluate("roll_forward", roll, dict(library.gaits), 0, hill, 0.05, heading_weight=1.05)
+    # The bumpy-hill roll turns the robot 2-13 degrees per roll up that hill (measured):
+    # one more m/rad costs at least 1 degree's worth on average.
+    assert heavy - default > math.radians(1.0)
+    searched = search_gaits(
+        seed=3, generations=1, population=2, names=("ccw",), slope=hill, heading_weight=0.3
+    )
+    assert searched.search["heading_weight"] == 0.3
+    assert searched.search["command"].endswith("--slope 7 --heading-weight 0.3")
+    assert (
+        "heading_weight"
+        not in search_gaits(seed=3, generations=1, population=2, names=("ccw",)).search
+    )

@@ -106,6 +106,17 @@ def primitives_search(
             max=AMPLITUDE_MAX,
         ),
     ] = 0.0,
+    heading_weight: Annotated[
+        float | None,
+        typer.Option(
+            help="m of the rolls' objective per rad a roll turns the robot (default: the "
+            "bundled gaits' weight): heavier for rolls that keep their heading (on a hill "
+            "every turn back slides downhill).",
+            min=0.0,
+            max=10.0,
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Search the gaits by CMA-ES in simulation and write them as a gait TOML file.
 
@@ -114,7 +125,7 @@ def primitives_search(
     """
     from tensegrity_mpc.io import write_text_atomic
     from tensegrity_mpc.primitives.gaits import NAMES, gait_library_to_toml
-    from tensegrity_mpc.primitives.search import search_gaits
+    from tensegrity_mpc.primitives.search import ROLL_HEADING_WEIGHT, search_gaits
 
     check_writable_file(out)
     with progress_bar("searching gaits", len(NAMES) * generations) as bar:
@@ -125,6 +136,7 @@ def primitives_search(
             progress=lambda name, generation, best: bar.advance(),
             slope=math.radians(slope),
             bumps=bumps,
+            heading_weight=ROLL_HEADING_WEIGHT if heading_weight is None else heading_weight,
         )
     write_text_atomic(out, gait_library_to_toml(library))
     for name in NAMES:

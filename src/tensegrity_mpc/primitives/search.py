@@ -4,8 +4,9 @@ Each gait has two phases (6 normalised targets and a hold time each: 14 numbers)
 objective, to minimise, averages over starts on several resting faces (the canonical one,
 one reached by a half-turn symmetry, and one after a random disturbance):
 
-- ``roll_forward``: ``-dx + 0.5 |dy| + 0.05 m/rad * |dtheta| + 0.005 m/s * duration``
-  (distance along the heading, little drift or turning, short);
+- ``roll_forward``: ``-dx + 0.5 |dy| + w |dtheta| + 0.005 m/s * duration`` (distance
+  along the heading, little drift or turning, short), ``w`` = 0.05 m/rad
+  (``ROLL_HEADING_WEIGHT``) unless ``heading_weight`` is given;
 - ``roll_backward``: the same with ``+dx``;
 - ``cw``: ``dtheta + 2 rad/m * sqrt(dx^2 + dy^2) + 0.01 rad/s * duration`` (turn
   clockwise, seen from above, on the spot, quickly); ``ccw``: with ``-dtheta``.
@@ -15,7 +16,9 @@ plane rising at that slope (``courses.hill_course``): the rolls face up it (a
 backward roll faces down it, so that it too climbs), the turns face up it and across it,
 so that the same objectives reward a roll that climbs head-on and a turn that does not
 slide downhill; ``bumps`` (m, ``--bumps``) adds bumps to that plane. Gaits for hills,
-where the level-ground gaits slide back (``docs/results/rough_terrain``).
+where the level-ground gaits slide back (``docs/results/rough_terrain``). A roll that
+turns the robot costs a turn back, and on a hill every turn slides downhill, so there a
+heavier ``heading_weight`` (``--heading-weight``) is worth its price in progress.
 
 The same seed, settings and package version give the same file.
 """
@@ -54,13 +57,18 @@ INITIAL_TARGETS = {
     "ccw": (0.5, 0.0, 0.0, 1.0, 1.0, 0.0),
 }
 SEARCH_FACES = (0, 3)  # canonical (0, 2, 5) and a face reached by a half-turn
+#: m of the rolls' objective per rad the roll turns the robot: the bundled gaits' weight.
+ROLL_HEADING_WEIGHT = 0.05
 
 
-def objective_of(name: str) -> Callable[[np.ndarray, float], float]:
-    """The cost of a primitive's SE(2) effect ``(dx, dy, dtheta)`` and duration (s)."""
+def objective_of(
+    name: str, heading_weight: float = ROLL_HEADING_WEIGHT
+) -> Callable[[np.ndarray, float], float]:
+    """The cost of a primitive's SE(2) effect ``(dx, dy, dtheta)`` and duration (s);
+    ``heading_weight`` (m/rad) prices a roll's turn."""
 
     def roll(sign: float) -> Callable[[np.ndarray, float], float]:
-        return lambda d, t: -sign * d[0] + 0.5 * abs(d[1]) + 0.05 * abs(d[2]) + 0.005 * t
+        return lambda d, t: -sign * d[0] + 0.5 * abs(d[1]) + heading_weight * abs(d[2]) + 0.005 * t
 
     def turn(sign: float) -> Callable[[np.ndarray, float], float]:
         return lambda d, t: -sign * d[2] + 2.0 * float(np.hypot(d[0], d[1])) + 0.01 * t
@@ -103,12 +111,14 @@ def evaluate(
     seed: int,
     slope: float = 0.0,
     bumps: float = 0.0,
+    heading_weight: float = ROLL_HEADING_WEIGHT,
 ) -> float:
     """Mean objective of ``gait`` for primitive ``name`` over the search runs; on level
     ground (and the incline's ramp for the rolls), or on a plane rising at ``slope``
-    (rad) with ``bumps`` (m) when either is not 0."""
+    (rad) with ``bumps`` (m) when either is not 0; ``heading_weight`` (m/rad) as in
+    ``objective_of``."""
     library = _library_with(name, gait, base)
-    objective = objective_of(name)
+    objective = objective_of(name, heading_weight)
     if slope != 0.0 or bumps != 0.0:
         return _evaluate_on_hill(name, library, objective, seed, slope, bumps)
     sim = TensegritySim(load_course("flat"), seed=seed)
@@ -181,11 +191,14 @@ def search_gaits(
     progress: Callable[[str, int, float], None] | None = None,
     slope: float = 0.0,
     bumps: float = 0.0,
+    heading_weight: float = ROLL_HEADING_WEIGHT,
 ) -> GaitLibrary:
     """Search every gait by CMA-ES; deterministic for a given seed and settings.
 
     ``slope`` (rad), ``bumps`` (m): search on a plane rising at ``slope`` with bumps
-    instead of level ground (see the module's docstring)."""
+    instead of level ground; ``heading_weight`` (m/rad): the price of a roll's turn in
+    the rolls' objective (see the module's docstring)."""
+    search_settings = (slope, bumps, heading_weight)
     rest = 0.725  # normalised resting length, (0.1697 - 0.09) / 0.11, a neutral phase 2
     gaits: dict[str, Gait] = {}
     scores: dict[str, float] = {}
@@ -203,11 +216,12 @@ def search_gaits(
                 "verbose": -9,
             },
         )
-        best_value, best_vector = evaluate(name, decode(x0), placeholder, seed, slope, bumps), x0
+        best_value = evaluate(name, decode(x0), placeholder, seed, *search_settings)
+        best_vector = x0
         for generation in range(generations):
             candidates = strategy.ask()
             values = [
-                evaluate(name, decode(c), placeholder, seed, slope, bumps) for c in candidates
+                evaluate(name, decode(c), placeholder, seed, *search_settings) for c in candidates
             ]
             strategy.tell(candidates, values)
             index = int(np.argmin(values))
@@ -233,6 +247,9 @@ def search_gaits(
     if bumps != 0.0:
         search["bumps"] = round(float(bumps), 6)  # m
         search["command"] += f" --bumps {search['bumps']:g}"
+    if heading_weight != ROLL_HEADING_WEIGHT:
+        search["heading_weight"] = round(float(heading_weight), 6)  # m/rad
+        search["command"] += f" --heading-weight {search['heading_weight']:g}"
     search.update({f"objective_{name}": round(value, 6) for name, value in scores.items()})
     return GaitLibrary(
         description="motion primitives found by CMA-ES (tensegrity_mpc.primitives.search)",
