@@ -237,7 +237,7 @@ def test_primitives_show_and_video_on_the_cli(tmp_path: Path):
     assert bad.stderr.strip().startswith("error: unknown primitive 'hop'")
 
 
-def test_a_heavier_heading_weight_prices_a_rolls_turn_and_is_recorded():
+def test_heavier_heading_and_slide_weights_price_a_rolls_turn_and_a_turns_slide():
     library = load_gait_library("bumpy_hill")
     roll = library.gait("roll_forward")
     hill = math.radians(7)
@@ -251,6 +251,15 @@ def test_a_heavier_heading_weight_prices_a_rolls_turn_and_is_recorded():
     )
     assert searched.search["heading_weight"] == 0.3
     assert searched.search["command"].endswith("--slope 7 --heading-weight 0.3")
+    turn = library.gait("ccw")
+    slides = evaluate("ccw", turn, dict(library.gaits), 0, hill, 0.05)
+    held = evaluate("ccw", turn, dict(library.gaits), 0, hill, 0.05, slide_weight=3.0)
+    assert held - slides > 0.02  # the bumpy-hill ccw turn slides 4-11 cm there (measured)
+    grounded = search_gaits(
+        seed=3, generations=1, population=2, names=("ccw",), slope=hill, slide_weight=5
+    )
+    assert grounded.search["command"].endswith("--slope 7 --slide-weight 5")
+    assert grounded.search["objective_ccw"] != searched.search["objective_ccw"]
     assert (
         "heading_weight"
         not in search_gaits(seed=3, generations=1, population=2, names=("ccw",)).search

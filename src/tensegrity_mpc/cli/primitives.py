@@ -117,6 +117,16 @@ def primitives_search(
             show_default=False,
         ),
     ] = None,
+    slide_weight: Annotated[
+        float | None,
+        typer.Option(
+            help="rad of the turns' objective per m a turn moves the robot (default: the "
+            "bundled gaits' weight): heavier for turns that hold their ground on a hill.",
+            min=0.0,
+            max=100.0,
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Search the gaits by CMA-ES in simulation and write them as a gait TOML file.
 
@@ -125,7 +135,11 @@ def primitives_search(
     """
     from tensegrity_mpc.io import write_text_atomic
     from tensegrity_mpc.primitives.gaits import NAMES, gait_library_to_toml
-    from tensegrity_mpc.primitives.search import ROLL_HEADING_WEIGHT, search_gaits
+    from tensegrity_mpc.primitives.search import (
+        ROLL_HEADING_WEIGHT,
+        TURN_SLIDE_WEIGHT,
+        search_gaits,
+    )
 
     check_writable_file(out)
     with progress_bar("searching gaits", len(NAMES) * generations) as bar:
@@ -137,6 +151,7 @@ def primitives_search(
             slope=math.radians(slope),
             bumps=bumps,
             heading_weight=ROLL_HEADING_WEIGHT if heading_weight is None else heading_weight,
+            slide_weight=TURN_SLIDE_WEIGHT if slide_weight is None else slide_weight,
         )
     write_text_atomic(out, gait_library_to_toml(library))
     for name in NAMES:

@@ -8,8 +8,9 @@ one reached by a half-turn symmetry, and one after a random disturbance):
   along the heading, little drift or turning, short), ``w`` = 0.05 m/rad
   (``ROLL_HEADING_WEIGHT``) unless ``heading_weight`` is given;
 - ``roll_backward``: the same with ``+dx``;
-- ``cw``: ``dtheta + 2 rad/m * sqrt(dx^2 + dy^2) + 0.01 rad/s * duration`` (turn
-  clockwise, seen from above, on the spot, quickly); ``ccw``: with ``-dtheta``.
+- ``cw``: ``dtheta + v sqrt(dx^2 + dy^2) + 0.01 rad/s * duration`` (turn clockwise,
+  seen from above, on the spot, quickly), ``v`` = 2 rad/m (``TURN_SLIDE_WEIGHT``) unless
+  ``slide_weight`` is given; ``ccw``: with ``-dtheta``.
 
 With ``slope`` (rad, ``primitives search --slope DEG``), every start is instead on a
 plane rising at that slope (``courses.hill_course``): the rolls face up it (a
@@ -18,7 +19,8 @@ so that the same objectives reward a roll that climbs head-on and a turn that do
 slide downhill; ``bumps`` (m, ``--bumps``) adds bumps to that plane. Gaits for hills,
 where the level-ground gaits slide back (``docs/results/rough_terrain``). A roll that
 turns the robot costs a turn back, and on a hill every turn slides downhill, so there a
-heavier ``heading_weight`` (``--heading-weight``) is worth its price in progress.
+heavier ``heading_weight`` (``--heading-weight``) is worth its price in progress, and a
+heavier ``slide_weight`` (``--slide-weight``) for turns that hold their ground.
 
 The same seed, settings and package version give the same file.
 """
@@ -59,19 +61,24 @@ INITIAL_TARGETS = {
 SEARCH_FACES = (0, 3)  # canonical (0, 2, 5) and a face reached by a half-turn
 #: m of the rolls' objective per rad the roll turns the robot: the bundled gaits' weight.
 ROLL_HEADING_WEIGHT = 0.05
+#: rad of the turns' objective per m a turn moves the robot: the bundled gaits' weight.
+TURN_SLIDE_WEIGHT = 2.0
 
 
 def objective_of(
-    name: str, heading_weight: float = ROLL_HEADING_WEIGHT
+    name: str,
+    heading_weight: float = ROLL_HEADING_WEIGHT,
+    slide_weight: float = TURN_SLIDE_WEIGHT,
 ) -> Callable[[np.ndarray, float], float]:
     """The cost of a primitive's SE(2) effect ``(dx, dy, dtheta)`` and duration (s);
-    ``heading_weight`` (m/rad) prices a roll's turn."""
+    ``heading_weight`` (m/rad) prices a roll's turn, ``slide_weight`` (rad/m) a turn's
+    displacement."""
 
     def roll(sign: float) -> Callable[[np.ndarray, float], float]:
         return lambda d, t: -sign * d[0] + 0.5 * abs(d[1]) + heading_weight * abs(d[2]) + 0.005 * t
 
     def turn(sign: float) -> Callable[[np.ndarray, float], float]:
-        return lambda d, t: -sign * d[2] + 2.0 * float(np.hypot(d[0], d[1])) + 0.01 * t
+        return lambda d, t: -sign * d[2] + slide_weight * float(np.hypot(d[0], d[1])) + 0.01 * t
 
     return {
         "roll_forward": roll(1.0),
@@ -112,13 +119,14 @@ def evaluate(
     slope: float = 0.0,
     bumps: float = 0.0,
     heading_weight: float = ROLL_HEADING_WEIGHT,
+    slide_weight: float = TURN_SLIDE_WEIGHT,
 ) -> float:
     """Mean objective of ``gait`` for primitive ``name`` over the search runs; on level
     ground (and the incline's ramp for the rolls), or on a plane rising at ``slope``
-    (rad) with ``bumps`` (m) when either is not 0; ``heading_weight`` (m/rad) as in
-    ``objective_of``."""
+    (rad) with ``bumps`` (m) when either is not 0; ``heading_weight`` (m/rad) and
+    ``slide_weight`` (rad/m) as in ``objective_of``."""
     library = _library_with(name, gait, base)
-    objective = objective_of(name, heading_weight)
+    objective = objective_of(name, heading_weight, slide_weight)
     if slope != 0.0 or bumps != 0.0:
         return _evaluate_on_hill(name, library, objective, seed, slope, bumps)
     sim = TensegritySim(load_course("flat"), seed=seed)
@@ -192,13 +200,15 @@ def search_gaits(
     slope: float = 0.0,
     bumps: float = 0.0,
     heading_weight: float = ROLL_HEADING_WEIGHT,
+    slide_weight: float = TURN_SLIDE_WEIGHT,
 ) -> GaitLibrary:
     """Search every gait by CMA-ES; deterministic for a given seed and settings.
 
     ``slope`` (rad), ``bumps`` (m): search on a plane rising at ``slope`` with bumps
     instead of level ground; ``heading_weight`` (m/rad): the price of a roll's turn in
-    the rolls' objective (see the module's docstring)."""
-    search_settings = (slope, bumps, heading_weight)
+    the rolls' objective, ``slide_weight`` (rad/m) of a turn's displacement in the turns'
+    (see the module's docstring)."""
+    search_settings = (slope, bumps, heading_weight, slide_weight)
     rest = 0.725  # normalised resting length, (0.1697 - 0.09) / 0.11, a neutral phase 2
     gaits: dict[str, Gait] = {}
     scores: dict[str, float] = {}
@@ -250,6 +260,9 @@ def search_gaits(
     if heading_weight != ROLL_HEADING_WEIGHT:
         search["heading_weight"] = round(float(heading_weight), 6)  # m/rad
         search["command"] += f" --heading-weight {search['heading_weight']:g}"
+    if slide_weight != TURN_SLIDE_WEIGHT:
+        search["slide_weight"] = round(float(slide_weight), 6)  # rad/m
+        search["command"] += f" --slide-weight {search['slide_weight']:g}"
     search.update({f"objective_{name}": round(value, 6) for name, value in scores.items()})
     return GaitLibrary(
         description="motion primitives found by CMA-ES (tensegrity_mpc.primitives.search)",
