@@ -489,3 +489,30 @@ def test_the_report_names_the_hill_options_a_trial_ran_with():
     assert "hill rolling" in label and "bounds as walls" in label and "best.toml gaits" in label
     plain_label = settings_label({"controller": "hybrid", "mppi_settings": plain})
     assert "hill" not in plain_label and "bounds" not in plain_label and "gaits" not in plain_label
+
+
+def test_the_steep_hill_rolls_keep_their_heading_up_rough_hill():
+    """The steep-hill gaits (``primitives search --slope 9 --bumps 0.05 --heading-weight
+    0.3``): four roll_forwards up rough_hill from its start climb more than 20 cm and turn
+    the robot less than 30 degrees; the bumpy-hill rolls, searched with the default
+    heading weight, turn it more than 40 (measured from face 1: 22 against 56 degrees)."""
+    course = load_course("rough_hill")
+    turned = {}
+    for gaits in ("steep_hill", "bumpy_hill"):
+        library = load_gait_library(gaits)
+        sim = TensegritySim(course, seed=0, face=1)
+        start = sim.reset().end_caps
+        total = 0.0
+        for _ in range(4):
+            before = sim.observation().end_caps
+            execute(sim, "roll_forward", library)
+            after = sim.observation().end_caps
+            change = geometry.heading_angle(after) - geometry.heading_angle(before)
+            total += float(geometry.wrap_angle(2 * change)) / 2  # the axis is a line
+        end = sim.observation().end_caps
+        climbed = geometry.robot_center_of_mass(end)[0] - geometry.robot_center_of_mass(start)[0]
+        turned[gaits] = abs(math.degrees(total))
+        if gaits == "steep_hill":
+            assert load_gait_library(gaits).search["heading_weight"] == 0.3
+            assert climbed > 0.20, f"four steep-hill rolls climbed {climbed:.3f} m"
+    assert turned["steep_hill"] < 30.0 < 40.0 < turned["bumpy_hill"], turned

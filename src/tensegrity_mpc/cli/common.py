@@ -209,7 +209,8 @@ GaitsOption = Annotated[
     typer.Option(
         help="The gaits the primitives play (hybrid turns and corridor rolls, MPPI's "
         "primitive proposals): bundled (level ground), hill (searched on a 7 degree hill), "
-        "bumpy_hill (the same with 5 cm bumps) or a gait TOML file. " + _both("gaits"),
+        "bumpy_hill (the same with 5 cm bumps), steep_hill (on 9 degrees with bumps, rolls "
+        "that keep their heading) or a gait TOML file. " + _both("gaits"),
         show_default=False,
     ),
 ]

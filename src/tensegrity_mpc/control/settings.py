@@ -359,7 +359,8 @@ class MPPIOptions(BaseModel):
         "bundled",
         min_length=1,
         description="the gaits the primitives play: bundled (level ground, the paper's), "
-        "hill (searched on a 7 degree hill), bumpy_hill (the same with 5 cm bumps) or a gait "
+        "hill (searched on a 7 degree hill), bumpy_hill (the same with 5 cm bumps), "
+        "steep_hill (on 9 degrees with bumps, rolls that keep their heading) or a gait "
         "TOML file's path",
     )
 

@@ -88,6 +88,7 @@ BUNDLED_GAITS = {
     "bundled": "gaits.toml",
     "hill": "hill_gaits.toml",
     "bumpy_hill": "bumpy_hill_gaits.toml",
+    "steep_hill": "steep_hill_gaits.toml",
 }
 
 
