@@ -69,8 +69,8 @@ def climb(course: Course, face: int, rolls: int, library) -> tuple[float, float,
         sim.set_physics_state(best_state)
     end_caps = sim.observation().end_caps
     moved = geometry.robot_center_of_mass(end_caps)[:2] - start
-    turn = geometry.heading_angle(end_caps) - geometry.heading_angle(observation.end_caps)
-    return float(moved @ direction), float(moved[0]), float(geometry.wrap_angle(2 * turn)) / 2
+    turn = float(geometry.axis_turn(observation.end_caps, end_caps))
+    return float(moved @ direction), float(moved[0]), turn
 
 
 def main() -> None:

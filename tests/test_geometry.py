@@ -50,6 +50,15 @@ def test_batched_inputs_keep_leading_dimensions():
     np.testing.assert_allclose(poses[1], [-1.0, 1.0, -np.pi / 2], atol=1e-12)
 
 
+def test_axis_turn_ignores_which_way_the_heading_points():
+    turned = END_CAPS @ geometry.rotation_about_z(0.3).T
+    assert np.isclose(geometry.axis_turn(END_CAPS, turned), 0.3)
+    assert np.isclose(geometry.axis_turn(turned, END_CAPS), -0.3)
+    # A half-turn leaves the axis where it was.
+    half = END_CAPS @ geometry.rotation_about_z(np.pi + 0.2).T
+    assert np.isclose(geometry.axis_turn(END_CAPS, half), 0.2)
+
+
 def test_wrap_angle():
     np.testing.assert_allclose(
         geometry.wrap_angle([3 * np.pi, -3 * np.pi / 2, 0.1]), [np.pi, np.pi / 2, 0.1]

@@ -507,8 +507,7 @@ def test_the_steep_hill_rolls_keep_their_heading_up_rough_hill():
             before = sim.observation().end_caps
             execute(sim, "roll_forward", library)
             after = sim.observation().end_caps
-            change = geometry.heading_angle(after) - geometry.heading_angle(before)
-            total += float(geometry.wrap_angle(2 * change)) / 2  # the axis is a line
+            total += float(geometry.axis_turn(before, after))
         end = sim.observation().end_caps
         climbed = geometry.robot_center_of_mass(end)[0] - geometry.robot_center_of_mass(start)[0]
         turned[gaits] = abs(math.degrees(total))

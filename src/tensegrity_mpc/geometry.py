@@ -81,6 +81,13 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
     return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
 
 
+def axis_turn(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """How far (rad, counter-clockwise positive) the rolling axis turned from end caps
+    ``before`` to ``after`` ``[..., 6, 3]`` (m) -> ``[...]``: the axis is a line, so the turn
+    is taken within (-pi/2, pi/2], whichever way the heading's sign came out."""
+    return wrap_angle(2.0 * (heading_angle(after) - heading_angle(before))) / 2.0
+
+
 def rotation_about_z(angle: float) -> np.ndarray:
     """Rotation matrix ``[3, 3]`` of ``angle`` rad about +z."""
     c, s = np.cos(angle), np.sin(angle)
