@@ -11,11 +11,12 @@ import mujoco
 import numpy as np
 import pytest
 import torch
-from conftest import navigate_result, run_cli
+from conftest import assert_option_refused, navigate_result, run_cli
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.cli.common import mppi_settings
 from tensegrity_mpc.control.costmap import CostMap
+from tensegrity_mpc.control.hybrid import HybridController
 from tensegrity_mpc.control.settings import FOOTPRINT_RADIUS
 from tensegrity_mpc.courses import Course, load_course
 from tensegrity_mpc.courses import hill_course as plane_hill
@@ -447,6 +448,49 @@ def test_hill_rolling_hands_the_climb_to_the_roll_primitive_only_uphill():
     sim = TensegritySim(flat, seed=0)
     level = build_controller("hybrid", flat, sim, None, 0, mppi_settings("tuned", **settings))
     assert not level.inner.cost_map.leads_up_a_hill(np.zeros(2), np.array([1.0, 0.0]), 0.0)
+
+
+def test_the_hill_roll_tolerance_lets_the_roll_primitive_climb_at_a_slant(tmp_path: Path):
+    """Up a 7 degree hill with the rolling axis 35-45 degrees off the fall line (inside
+    Algorithm 1's 45, outside the corridor's 25): MPPI decides by default, the roll
+    primitive with ``hill_roll_tolerance`` 50; the option reaches ``result.json``, the
+    report names it and a value beyond 90 is refused in one line."""
+    from dataclasses import asdict
+
+    from test_ceiling_turns import AlwaysMPPI
+
+    from tensegrity_mpc.report.table import settings_label
+
+    hill = plane_hill(math.radians(7.0))
+    start = hill.start.model_copy(update={"heading": math.radians(40.0)})
+    hill = hill.model_copy(update={"start": start})
+    observation = TensegritySim(hill, seed=0, face=0).reset()
+    cost_map = CostMap.from_course(hill, 0.02, 2.0)
+    com = geometry.robot_center_of_mass(observation.end_caps)[:2]
+    descent = cost_map.descent_direction(com, 0.3)
+    heading = geometry.heading_vector(observation.end_caps)
+    off = math.degrees(math.acos(min(1.0, abs(float(heading @ descent) / np.linalg.norm(descent)))))
+    assert 25.0 < off < 45.0, off
+    modes = {}
+    for degrees in (None, 50.0):
+        extra = {} if degrees is None else {"hill_roll_tolerance": math.radians(degrees)}
+        hybrid = HybridController(AlwaysMPPI(), cost_map, hill, hill_rolling=True, **extra)
+        hybrid.reset(observation)
+        modes[degrees] = hybrid.next_commands(observation).mode
+    assert modes[None] == "mppi" and modes[50.0] in ("roll_forward", "roll_backward"), modes
+    saved = navigate_result(
+        tmp_path / "run", "--course", "rough_hill", "--controller", "hybrid", "--hill-rolling",
+        "--hill-roll-tolerance", "70", "--samples", "12", "--time-limit", "1",
+    )  # fmt: skip
+    assert math.degrees(saved["mppi_settings"]["hill_roll_tolerance"]) == pytest.approx(70.0)
+    label = settings_label({"controller": "hybrid", "mppi_settings": saved["mppi_settings"]})
+    assert "hill rolling within 70 degrees" in label
+    plain = asdict(mppi_settings("tuned", hill_rolling=True))
+    assert "within" not in settings_label({"controller": "hybrid", "mppi_settings": plain})
+    assert_option_refused(
+        tmp_path / "bad", "--hill-roll-tolerance", "91",
+        "--hill-roll-tolerance: Input should be less than or equal to 90",
+    )  # fmt: skip
 
 
 def test_bounds_as_walls_turn_the_descent_back_from_the_edge_of_the_course(tmp_path: Path):

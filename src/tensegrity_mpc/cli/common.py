@@ -162,6 +162,14 @@ RealignToleranceOption = _valued(
     "this (degrees) of the cost map's descent (0: off). ",
     " degrees",
 )
+HillRollToleranceOption = _valued(
+    "hill_roll_tolerance",
+    float,
+    "Hybrid with --hill-rolling: up a hill the roll primitive rolls while the heading is "
+    "within this (degrees) of the cost map's descent; MPPI decides beyond it, up to the "
+    "orientation tolerance. ",
+    " degrees",
+)
 NearGoalPatienceOption = _valued(
     "near_goal_patience",
     float,

@@ -18,6 +18,7 @@ from tensegrity_mpc.cli.common import (
     GaitsOption,
     HeadingWeightOption,
     HillRollingOption,
+    HillRollToleranceOption,
     HorizonOption,
     MppiNearCeilingsOption,
     NearGoalPatienceOption,
@@ -98,6 +99,7 @@ def navigate(
     switchbacks: SwitchbacksOption = None,
     mppi_near_ceilings: MppiNearCeilingsOption = None,
     hill_rolling: HillRollingOption = None,
+    hill_roll_tolerance: HillRollToleranceOption = None,
     bounds_as_walls: BoundsAsWallsOption = None,
     gaits: GaitsOption = None,
     primitive_effects: Annotated[

@@ -11,7 +11,10 @@ import numpy as np
 from tensegrity_mpc import geometry
 from tensegrity_mpc.control.base import BaseController
 from tensegrity_mpc.control.costmap import HILL_ROLL_GRADE, CostMap, inside_inflated_footprint
-from tensegrity_mpc.control.settings import ORIENTATION_TOLERANCE_DEGREES
+from tensegrity_mpc.control.settings import (
+    HILL_ROLL_TOLERANCE_DEGREES,
+    ORIENTATION_TOLERANCE_DEGREES,
+)
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.courses.summary import distance_to_footprint
 from tensegrity_mpc.interfaces import Controller, Decision, Observation
@@ -114,7 +117,10 @@ class HybridController(BaseController):
     (default: the bundled gaits). ``hill_rolling`` (not in the paper): where MPPI would
     decide but the way leads up ground steeper than ``HILL_ROLL_GRADE``, the roll
     primitive rolls along it instead, as in a corridor: with the hill gaits it climbs
-    7 degrees head-on, which MPPI over the GNN does not find."""
+    7 degrees head-on, which MPPI over the GNN does not find. ``hill_roll_tolerance``
+    (rad): up a hill the roll primitive rolls while the heading (either way) is within it
+    of the descent (in a corridor ``CORRIDOR_ROLL_TOLERANCE``); between it and ``alpha``
+    MPPI decides. At ``alpha`` MPPI decides up a hill only after a roll that stalled."""
 
     name = "hybrid"
 
@@ -132,10 +138,11 @@ class HybridController(BaseController):
         realign_tolerance: float = 0.0,
         gaits: GaitLibrary | None = None,
         hill_rolling: bool = False,
+        hill_roll_tolerance: float = math.radians(HILL_ROLL_TOLERANCE_DEGREES),
     ) -> None:
         self.mppi, self.cost_map, self.course = mppi, cost_map, course
         self.gaits = gaits or load_gait_library()
-        self.hill_rolling = hill_rolling
+        self.hill_rolling, self.hill_roll_tolerance = hill_rolling, hill_roll_tolerance
         self.corridor_width, self.near_goal_patience = corridor_width, near_goal_patience
         self._near_goal_best: tuple[float, float] | None = None  # (distance m, time s)
         self.realign_tolerance = realign_tolerance
@@ -192,10 +199,12 @@ class HybridController(BaseController):
         return now - self._near_goal_best[1] < self.near_goal_patience
 
     @staticmethod
-    def aligned(heading: np.ndarray, descent: np.ndarray) -> bool:
-        """Is the rolling direction ``heading`` ``[2]`` (either way) within
-        ``CORRIDOR_ROLL_TOLERANCE`` of ``descent`` ``[2]``?"""
-        return turn_choice(heading, descent, CORRIDOR_ROLL_TOLERANCE) == "mppi"
+    def aligned(
+        heading: np.ndarray, descent: np.ndarray, tolerance: float = CORRIDOR_ROLL_TOLERANCE
+    ) -> bool:
+        """Is the rolling direction ``heading`` ``[2]`` (either way) within ``tolerance``
+        (rad) of ``descent`` ``[2]``?"""
+        return turn_choice(heading, descent, tolerance) == "mppi"
 
     def next_commands(self, observation: Observation) -> Decision:
         com = geometry.robot_center_of_mass(observation.end_caps)[:2]
@@ -225,14 +234,15 @@ class HybridController(BaseController):
         # and 0.43 m short of the goal).
         corridor, ceiling = self.in_corridor(com, descent), self.near_ceiling(com)
         # Up a hill (hill_rolling) the roll primitive climbs as it rolls along a corridor.
-        roll_along = corridor or (
-            self.hill_rolling and self.cost_map.leads_up_a_hill(com, descent, HILL_ROLL_GRADE)
-        )
+        uphill = self.hill_rolling and self.cost_map.leads_up_a_hill(com, descent, HILL_ROLL_GRADE)
+        roll_along = corridor or uphill
+        # A corridor's walls leave less room to roll at a slant than a hill does.
+        roll_tolerance = CORRIDOR_ROLL_TOLERANCE if corridor else self.hill_roll_tolerance
         mppi_decides = (near_goal and not roll_along) or ceiling
         choice = "mppi" if mppi_decides else turn_choice(heading, descent, alpha)
         if choice == "mppi":
             rolls = roll_along and not ceiling and not self._roll_stalled
-            if rolls and self.aligned(heading, descent):
+            if rolls and self.aligned(heading, descent, roll_tolerance):
                 choice = "roll_forward" if heading @ descent >= 0 else "roll_backward"
                 self._roll_start = (com, descent / max(np.linalg.norm(descent), 1e-12))
             else:

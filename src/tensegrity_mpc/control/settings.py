@@ -32,6 +32,10 @@ SAMPLES_MAX = 65536  # MPPI samples: 512 x 2 s already takes seconds per solve h
 #: Algorithm 1's orientation tolerance alpha (degrees, as users write it): the paper leaves
 #: it to the user; 45 is this project's.
 ORIENTATION_TOLERANCE_DEGREES = 45.0
+#: Hill rolling's roll tolerance (degrees, as users write it): up a hill the roll
+#: primitive rolls while the heading is within this of the cost map's descent; the
+#: corridor's (``control.hybrid.CORRIDOR_ROLL_TOLERANCE``), where hill rolling came from.
+HILL_ROLL_TOLERANCE_DEGREES = 25.0
 #: MPPI's temperature (m of cost; the paper's beta): the importance weights are
 #: ``exp(-(S - min S) / temperature)``; the value of the earlier work's controller.
 TEMPERATURE = 0.005
@@ -114,6 +118,10 @@ class MPPISettings:
     # Hybrid only (not in the paper): up ground steeper than costmap.HILL_ROLL_GRADE the
     # roll primitive rolls instead of MPPI, as in a corridor (with the hill gaits).
     hill_rolling: bool = False
+    # Hybrid only, with hill_rolling: up a hill the roll primitive rolls while the heading
+    # (either way) is within this (rad) of the cost map's descent; MPPI decides between it
+    # and orientation_tolerance.
+    hill_roll_tolerance: float = math.radians(HILL_ROLL_TOLERANCE_DEGREES)
     # Not in the paper: the course bounds count as walls on the cost map (blocked within
     # footprint_radius, the clearance penalty beside them), so its descent turns back
     # from the edge of the course instead of running along it (control.costmap).
@@ -152,6 +160,7 @@ PRESETS: dict[str, dict[str, float | bool | str]] = {
         "switchbacks": False,
         "mppi_near_ceilings": False,
         "hill_rolling": False,
+        "hill_roll_tolerance": HILL_ROLL_TOLERANCE_DEGREES,
         "bounds_as_walls": False,
         "gaits": "bundled",
     },
@@ -203,6 +212,7 @@ HYBRID_ONLY_SETTINGS = (
     "switchbacks",
     "mppi_near_ceilings",
     "hill_rolling",
+    "hill_roll_tolerance",
 )
 
 
@@ -350,6 +360,13 @@ class MPPIOptions(BaseModel):
         description="hybrid: up hills steeper than 3 degrees the roll primitive climbs "
         "instead of MPPI (false: the paper's)",
     )
+    hill_roll_tolerance: float = Field(
+        HILL_ROLL_TOLERANCE_DEGREES,
+        gt=0.0,
+        le=90.0,
+        description="degrees, hybrid with hill_rolling: up a hill the roll primitive rolls "
+        "while the heading is within this of the cost map's descent, MPPI decides beyond it",
+    )
     bounds_as_walls: bool = Field(
         False,
         description="the course bounds count as walls on the cost map, so that its descent "
@@ -409,6 +426,7 @@ class MPPIOptions(BaseModel):
             switchbacks=self.switchbacks,
             mppi_near_ceilings=self.mppi_near_ceilings,
             hill_rolling=self.hill_rolling,
+            hill_roll_tolerance=math.radians(self.hill_roll_tolerance),
             bounds_as_walls=self.bounds_as_walls,
             gaits=self.gaits,
             preset=self.preset,

@@ -128,6 +128,7 @@ def hybrid_over(mppi: MPPIController, context: ControllerContext) -> Controller:
         realign_tolerance=context.settings.realign_tolerance,
         gaits=load_gait_library(context.settings.gaits),
         hill_rolling=context.settings.hill_rolling,
+        hill_roll_tolerance=context.settings.hill_roll_tolerance,
     )
     return with_stall_recovery(hybrid, context)
 

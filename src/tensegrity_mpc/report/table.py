@@ -14,6 +14,7 @@ from scipy.stats import binomtest, bootstrap
 
 from tensegrity_mpc.control.settings import (
     FOOTPRINT_RADIUS,
+    HILL_ROLL_TOLERANCE_DEGREES,
     HYBRID_CONTROLLERS,
     ORACLE_CONTROLLERS,
     ORIENTATION_TOLERANCE_DEGREES,
@@ -202,7 +203,11 @@ def settings_label(result: dict) -> str:
     if settings.get("mppi_near_ceilings", False):
         extras.append("MPPI near ceilings")
     if settings.get("hill_rolling", False):
-        extras.append("hill rolling")
+        roll_tolerance = settings.get("hill_roll_tolerance", HILL_ROLL_TOLERANCE)
+        if abs(roll_tolerance - HILL_ROLL_TOLERANCE) > 1e-9:
+            extras.append(f"hill rolling within {math.degrees(roll_tolerance):g} degrees")
+        else:
+            extras.append("hill rolling")
     if settings.get("bounds_as_walls", False):
         extras.append("bounds as walls")
     if settings.get("gaits", "bundled") != "bundled":
@@ -221,6 +226,8 @@ TIGHT_SPACES_LABELS = (
 )
 #: The hybrid's orientation tolerance (rad) in every run before it was an option.
 ORIENTATION_TOLERANCE = math.radians(ORIENTATION_TOLERANCE_DEGREES)
+#: Hill rolling's roll tolerance (rad) in every run before it was an option.
+HILL_ROLL_TOLERANCE = math.radians(HILL_ROLL_TOLERANCE_DEGREES)
 
 
 # The paper's row order within a course.
