@@ -478,6 +478,23 @@ def test_the_hill_roll_tolerance_lets_the_roll_primitive_climb_at_a_slant(tmp_pa
         hybrid.reset(observation)
         modes[degrees] = hybrid.next_commands(observation).mode
     assert modes[None] == "mppi" and modes[50.0] in ("roll_forward", "roll_backward"), modes
+    # The same slanted roll beside the course's edge (the bound 0.2 m to the side the roll
+    # leads to, the bounds as walls, no clearance penalty to turn the descent away): 0.2 m
+    # along the roll the cost map is blocked, so MPPI decides instead; straight down the
+    # descent a roll would still descend.
+    along = heading if modes[50.0] == "roll_forward" else -heading
+    xmin, xmax, ymin, ymax = hill.bounds
+    bounds = (xmin, xmax, ymin, 0.2) if along[1] > 0 else (xmin, xmax, -0.2, ymax)
+    narrow = hill.model_copy(update={"bounds": bounds})
+    walled = CostMap.from_course(narrow, 0.02, bounds_as_walls=True)
+    wide = math.radians(70.0)  # Algorithm 1's too: the edge turns the descent
+    hybrid = HybridController(
+        AlwaysMPPI(), walled, narrow, alpha=wide, hill_rolling=True, hill_roll_tolerance=wide
+    )
+    assert hybrid.aligned(heading, walled.descent_direction(com, 0.3), wide)
+    assert not hybrid.roll_descends(com, along) and hybrid.roll_descends(com, descent)
+    hybrid.reset(observation)
+    assert hybrid.next_commands(observation).mode == "mppi"
     saved = navigate_result(
         tmp_path / "run", "--course", "rough_hill", "--controller", "hybrid", "--hill-rolling",
         "--hill-roll-tolerance", "70", "--samples", "12", "--time-limit", "1",

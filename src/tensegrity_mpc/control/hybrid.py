@@ -29,6 +29,13 @@ CORRIDOR_ROLL_PROGRESS = 0.02
 #: 30 s up the narrow passage, benchmarks/roll_in_passage.py), so past it MPPI and the
 #: turns (beyond ``alpha``) realign it.
 CORRIDOR_ROLL_TOLERANCE = math.radians(25.0)
+#: Up a hill a roll at a slant wider than ``CORRIDOR_ROLL_TOLERANCE`` (``hill_roll_tolerance``
+#: above it) starts only where the cost map, this far (m) along the rolling direction, is
+#: finite and lower than under the CoM: two to three rolls' climb up rough_hill (8 cm each,
+#: benchmarks/climbable_slope.py). Without it rolls 55 degrees off the descent carried the
+#: robot into the blocked band at the course's side and out of it (rough_hill, faces 0 and
+#: 3, 4 of the 12 trials of hybrid_hill_rolling_steep_roll70_faces).
+SLANTED_ROLL_LOOKAHEAD = 0.2
 #: Near the goal, a fall of the distance to it by at least this (m) counts as progress
 #: (``near_goal_patience``): smaller changes are the rocking of a robot that stays put.
 NEAR_GOAL_PROGRESS = 0.05
@@ -206,6 +213,13 @@ class HybridController(BaseController):
         (rad) of ``descent`` ``[2]``?"""
         return turn_choice(heading, descent, tolerance) == "mppi"
 
+    def roll_descends(self, com: np.ndarray, along: np.ndarray) -> bool:
+        """Is the cost map ``SLANTED_ROLL_LOOKAHEAD`` along the unit rolling direction
+        ``along`` ``[2]`` from ``com`` ``[2]`` (m) finite and lower than at ``com``?"""
+        ahead = com + SLANTED_ROLL_LOOKAHEAD * along / max(float(np.linalg.norm(along)), 1e-12)
+        here, there = self.cost_map.value_at(*com), self.cost_map.value_at(*ahead)
+        return bool(np.isfinite(there) and there < here)
+
     def next_commands(self, observation: Observation) -> Decision:
         com = geometry.robot_center_of_mass(observation.end_caps)[:2]
         if self.primitive is not None:
@@ -244,6 +258,10 @@ class HybridController(BaseController):
             rolls = roll_along and not ceiling and not self._roll_stalled
             if rolls and self.aligned(heading, descent, roll_tolerance):
                 choice = "roll_forward" if heading @ descent >= 0 else "roll_backward"
+                along = heading if choice == "roll_forward" else -heading
+                if not self.aligned(heading, descent) and not self.roll_descends(com, along):
+                    choice = "mppi"
+            if choice != "mppi":
                 self._roll_start = (com, descent / max(np.linalg.norm(descent), 1e-12))
             else:
                 self._roll_stalled = False  # one MPPI decision, then rolling may resume
