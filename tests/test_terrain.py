@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 import torch
-from conftest import assert_option_refused, navigate_result, run_cli
+from conftest import assert_option_refused, hybrid_settings_recorded, navigate_result, run_cli
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.cli.common import mppi_settings
@@ -508,6 +508,23 @@ def test_the_hill_roll_tolerance_lets_the_roll_primitive_climb_at_a_slant(tmp_pa
         tmp_path / "bad", "--hill-roll-tolerance", "91",
         "--hill-roll-tolerance: Input should be less than or equal to 90",
     )  # fmt: skip
+
+
+def test_the_hill_preset_is_tuned_plus_the_hill_settings(tmp_path: Path):
+    from tensegrity_mpc.control.settings import PRESETS
+
+    hill, tuned = PRESETS["hill"], PRESETS["tuned"]
+    changed = {name for name in hill if hill[name] != tuned[name]}
+    assert changed == {
+        "gaits", "hill_rolling", "bounds_as_walls", "orientation_tolerance", "hill_roll_tolerance"
+    }  # fmt: skip
+    recorded = hybrid_settings_recorded(
+        tmp_path / "run", "--preset", "hill", "--hill-roll-tolerance", "60", course="rough_hill"
+    )
+    assert recorded["preset"] == "hill" and recorded["gaits"] == "steep_hill"
+    assert recorded["hill_rolling"] and recorded["bounds_as_walls"]
+    assert math.degrees(recorded["orientation_tolerance"]) == pytest.approx(70.0)
+    assert math.degrees(recorded["hill_roll_tolerance"]) == pytest.approx(60.0)  # given wins
 
 
 def test_bounds_as_walls_turn_the_descent_back_from_the_edge_of_the_course(tmp_path: Path):

@@ -64,7 +64,9 @@ PresetOption = Annotated[
         "oracle-mppi, tuned for the others]: tuned (the best measured), "
         "paper (the paper's settings, as in Table I's paper rows) or turning (tuned, plus "
         "primitive proposals, heading weight 1 and a 4 s horizon, without stall recovery: "
-        "MPPI that turns by itself).",
+        "MPPI that turns by itself) or hill (tuned, plus hill rolling within 70 degrees with "
+        "the steep-hill gaits, the bounds as walls and an orientation tolerance of 70: the "
+        "hybrid that climbs rough hills).",
         show_default=False,
     ),
 ]

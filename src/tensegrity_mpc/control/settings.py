@@ -192,6 +192,20 @@ PRESETS["turning"] = {
     "horizon": 4.0,
     "stall_recovery": 0.0,
 }
+#: ``hill``: tuned, plus what climbs rough hills (docs/results/rough_terrain/README.md):
+#: up ground steeper than 3 degrees the roll primitive climbs, with gaits searched on a
+#: bumpy 9 degree hill whose rolls keep their heading, at up to 70 degrees off the cost
+#: map's descent, where Algorithm 1 turns only beyond 70 too (every turn slides down a
+#: hill); the bounds count as walls (the slope-weighted wavefront otherwise leads out at
+#: the side). Not the default: on level ground it is not measured better than tuned.
+PRESETS["hill"] = {
+    **PRESETS["tuned"],
+    "gaits": "steep_hill",
+    "hill_rolling": True,
+    "bounds_as_walls": True,
+    "orientation_tolerance": 70.0,
+    "hill_roll_tolerance": 70.0,
+}
 DEFAULT_PRESET = "tuned"
 #: The preset a controller runs with where none is named (``DEFAULT_PRESET`` for any
 #: other): MPPI alone with ``turning``, measured better than ``tuned`` for it
@@ -237,7 +251,7 @@ def fill_from_preset(data: object, prefix: str = "", default_preset: str = DEFAU
     return filled
 
 
-PresetName = Literal["paper", "tuned", "turning"]
+PresetName = Literal["paper", "tuned", "turning", "hill"]
 
 
 class MPPIOptions(BaseModel):
@@ -249,8 +263,8 @@ class MPPIOptions(BaseModel):
 
     preset: PresetName = Field(
         DEFAULT_PRESET,
-        description="tuned (the best measured), paper (the paper's settings) or turning "
-        "(tuned with what makes MPPI alone turn)",
+        description="tuned (the best measured), paper (the paper's settings), turning "
+        "(tuned with what makes MPPI alone turn) or hill (tuned with what climbs rough hills)",
     )
     samples: int = Field(128, ge=1, le=SAMPLES_MAX, description="MPPI samples")
     horizon: Annotated[float, AfterValidator(whole_knots)] = Field(
