@@ -33,8 +33,8 @@ CORRIDOR_ROLL_TOLERANCE = math.radians(25.0)
 #: above it) starts only where the cost map, this far (m) along the rolling direction, is
 #: finite and lower than under the CoM: two to three rolls' climb up rough_hill (8 cm each,
 #: benchmarks/climbable_slope.py). Without it rolls 55 degrees off the descent carried the
-#: robot into the blocked band at the course's side and out of it (rough_hill, faces 0 and
-#: 3, 4 of the 12 trials of hybrid_hill_rolling_steep_roll70_faces).
+#: robot into the blocked band at the course's side and out of it (rough_hill, faces 0, 1
+#: and 3: 5 of the 12 trials of hybrid_hill_rolling_steep_roll70_faces.toml before it).
 SLANTED_ROLL_LOOKAHEAD = 0.2
 #: Near the goal, a fall of the distance to it by at least this (m) counts as progress
 #: (``near_goal_patience``): smaller changes are the rocking of a robot that stays put.
