@@ -35,6 +35,17 @@ def test_shipped_course_file_loads(path: Path):
     assert load_course(str(path)).training
 
 
+@pytest.mark.parametrize(
+    "path", sorted(CONFIGS.glob("courses/*/*.toml")), ids=lambda p: str(p.relative_to(CONFIGS))
+)
+def test_shipped_held_out_course_file_loads(path: Path):
+    """The course files in folders under configs/courses/ (the held-out hills) load and
+    are kept out of training."""
+    from tensegrity_mpc.courses import load_course
+
+    assert not load_course(str(path)).training
+
+
 NESTED = sorted(
     p for p in CONFIGS.glob("*/**/*.toml") if p.relative_to(CONFIGS).parts[0] != "courses"
 )
