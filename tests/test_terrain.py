@@ -527,6 +527,22 @@ def test_the_hill_preset_is_tuned_plus_the_hill_settings(tmp_path: Path):
     assert math.degrees(recorded["hill_roll_tolerance"]) == pytest.approx(60.0)  # given wins
 
 
+def test_navigate_names_the_hill_preset_on_a_hill_run_without_it(tmp_path: Path):
+    def note(*options: str) -> str:
+        out = tmp_path / "-".join(options).replace("-", "")
+        result = run_cli(
+            "navigate", "--controller", "hybrid", "--samples", "8", "--time-limit", "0.5",
+            "--no-video", "--out", str(out), *options,
+        )  # fmt: skip
+        assert result.returncode == 0, result.stderr
+        return result.stderr
+
+    assert "--preset hill" in note("--course", "rough_hill")
+    assert "--preset hill" not in note("--course", "rough_hill", "--preset", "hill")
+    assert "--preset hill" not in note("--course", "rough")  # level bumps
+    assert "--preset hill" not in note("--course", "rough_hill", "--preset", "tuned")
+
+
 def test_bounds_as_walls_turn_the_descent_back_from_the_edge_of_the_course(tmp_path: Path):
     """On rough_hill the slope-weighted wavefront leads out at the side (the bumps there
     are gentler than the hill's axis): 2 m up, 0.2 m inside the lower bound, its descent

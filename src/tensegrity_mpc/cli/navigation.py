@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -39,6 +39,10 @@ from tensegrity_mpc.cli.common import (
 )
 from tensegrity_mpc.cli.progress import progress_bar
 from tensegrity_mpc.errors import UserError
+
+if TYPE_CHECKING:
+    from tensegrity_mpc.control.settings import MPPISettings
+    from tensegrity_mpc.courses import Course
 
 NAVIGATION_LOG_PERIOD = 10.0  # s of simulated time between progress lines in a log file
 
@@ -121,6 +125,7 @@ def navigate(
     ] = None,
 ) -> None:
     """Run one navigation episode in MuJoCo."""
+    from tensegrity_mpc.control.settings import HYBRID_CONTROLLERS
     from tensegrity_mpc.courses import load_course
     from tensegrity_mpc.experiments.controllers import CONTROLLERS, check_device
     from tensegrity_mpc.experiments.navigate import run_episode
@@ -131,7 +136,14 @@ def navigate(
     settings = mppi_options_of(locals()).settings()
     check_device(device)
     check_output_folder(out)
-    limit = load_course(course).time_limit
+    loaded = load_course(course)
+    limit = loaded.time_limit
+    if preset is None and controller in HYBRID_CONTROLLERS and hill_advised(loaded, settings):
+        typer.echo(
+            f"note: {loaded.name} is a hill ({loaded.terrain.slope:g} degrees); hybrid MPPI "
+            "climbs hills with --preset hill (rough_hill: 20 of 20 with it; tuned slid back down)",
+            err=True,
+        )
     limit = limit if time_limit is None else min(limit, time_limit)
     with progress_bar(
         "simulated s",
@@ -176,3 +188,14 @@ def navigate(
         + (f"median solve {solve:.0f} ms" if solve else "no solves")
     )
     typer.echo(f"results in {out}")
+
+
+def hill_advised(course: Course, settings: MPPISettings) -> bool:
+    """Does ``course`` rise along its procedural terrain's slope by more than
+    ``HILL_ROLL_GRADE`` degrees where ``settings`` climb without hill rolling? (Then
+    ``navigate`` names the hill preset: the plain tuned hybrid slides back down hills.)"""
+    from tensegrity_mpc.control.costmap import HILL_ROLL_GRADE
+
+    terrain = course.terrain
+    slope = 0.0 if terrain is None else abs(terrain.slope)
+    return slope > HILL_ROLL_GRADE and not settings.hill_rolling
