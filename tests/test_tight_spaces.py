@@ -186,7 +186,7 @@ def test_correlated_noise_has_the_asked_correlation_and_unit_variance():
         (("--orientation-tolerance", "0"), "--orientation-tolerance: Input should be greater"),
         (("--orientation-tolerance", "120"), "--orientation-tolerance: Input should be less"),
         (("--noise-anneal", "1.5"), "--noise-anneal: Input should be less than or equal to 1"),
-        (("--preset", "fancy"), "--preset: Input should be 'paper', 'tuned' or 'turning'"),
+        (("--preset", "fancy"), "--preset: Input should be 'paper', 'tuned', 'turning' or 'hill'"),
     ],
 )
 def test_each_new_option_is_refused_in_one_line(arguments, message, tmp_path: Path):

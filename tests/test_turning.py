@@ -289,5 +289,6 @@ def test_the_help_names_every_presets_value():
 
     result = run_cli("navigate", "--help")
     text = " ".join(re.sub(r"[│╭╮╰╯─]", " ", result.stdout).split())
-    assert "(paper off; tuned off; turning on)" in text, "brackets were swallowed as markup"
-    assert "(paper 2 s; tuned 2 s; turning 4 s)" in text
+    swallowed = "brackets were swallowed as markup"
+    assert "(paper off; tuned off; turning on; hill off)" in text, swallowed
+    assert "(paper 2 s; tuned 2 s; turning 4 s; hill 2 s)" in text
