@@ -12,6 +12,7 @@ from tensegrity_mpc import geometry
 from tensegrity_mpc.control.base import BaseController
 from tensegrity_mpc.control.costmap import HILL_ROLL_GRADE, CostMap, inside_inflated_footprint
 from tensegrity_mpc.control.settings import (
+    CORRIDOR_ROLL_TOLERANCE_DEGREES,
     HILL_ROLL_TOLERANCE_DEGREES,
     ORIENTATION_TOLERANCE_DEGREES,
 )
@@ -24,11 +25,8 @@ WIDTH_STEP = 0.01  # m between the points probed across the robot for walls
 #: A corridor roll that carried the CoM less than this (m) along the descent direction
 #: hands the next decision to MPPI: the roll is not what moves the robot there.
 CORRIDOR_ROLL_PROGRESS = 0.02
-#: In a corridor the roll primitive rolls only while the heading is within this (rad) of
-#: the descent (either way): the rolls turn the robot counter-clockwise (20-34 degrees in
-#: 30 s up the narrow passage, benchmarks/roll_in_passage.py), so past it MPPI and the
-#: turns (beyond ``alpha``) realign it.
-CORRIDOR_ROLL_TOLERANCE = math.radians(25.0)
+#: ``settings.CORRIDOR_ROLL_TOLERANCE_DEGREES`` in rad (why it is 25 degrees: there).
+CORRIDOR_ROLL_TOLERANCE = math.radians(CORRIDOR_ROLL_TOLERANCE_DEGREES)
 #: Up a hill a roll at a slant wider than ``CORRIDOR_ROLL_TOLERANCE`` (``hill_roll_tolerance``
 #: above it) starts only where the cost map, this far (m) along the rolling direction, is
 #: finite and lower than under the CoM: two to three rolls' climb up rough_hill (8 cm each,
@@ -257,10 +255,10 @@ class HybridController(BaseController):
         if choice == "mppi":
             rolls = roll_along and not ceiling and not self._roll_stalled
             if rolls and self.aligned(heading, descent, roll_tolerance):
-                choice = "roll_forward" if heading @ descent >= 0 else "roll_backward"
-                along = heading if choice == "roll_forward" else -heading
-                if not self.aligned(heading, descent) and not self.roll_descends(com, along):
-                    choice = "mppi"
+                forward = heading @ descent >= 0
+                slanted = not self.aligned(heading, descent)  # beyond the corridor's
+                if not slanted or self.roll_descends(com, heading if forward else -heading):
+                    choice = "roll_forward" if forward else "roll_backward"
             if choice != "mppi":
                 self._roll_start = (com, descent / max(np.linalg.norm(descent), 1e-12))
             else:

@@ -32,10 +32,14 @@ SAMPLES_MAX = 65536  # MPPI samples: 512 x 2 s already takes seconds per solve h
 #: Algorithm 1's orientation tolerance alpha (degrees, as users write it): the paper leaves
 #: it to the user; 45 is this project's.
 ORIENTATION_TOLERANCE_DEGREES = 45.0
-#: Hill rolling's roll tolerance (degrees, as users write it): up a hill the roll
-#: primitive rolls while the heading is within this of the cost map's descent; the
-#: corridor's (``control.hybrid.CORRIDOR_ROLL_TOLERANCE``), where hill rolling came from.
-HILL_ROLL_TOLERANCE_DEGREES = 25.0
+#: In a corridor the hybrid's roll primitive rolls only while the heading is within this
+#: (degrees) of the descent (either way): the rolls turn the robot counter-clockwise (20-34
+#: degrees in 30 s up the narrow passage, benchmarks/roll_in_passage.py), so past it MPPI
+#: and the turns (beyond ``alpha``) realign it.
+CORRIDOR_ROLL_TOLERANCE_DEGREES = 25.0
+#: Hill rolling's roll tolerance by default (degrees, as users write it): the corridor's,
+#: where hill rolling came from (``hill_roll_tolerance``; the hill preset's is 70).
+HILL_ROLL_TOLERANCE_DEGREES = CORRIDOR_ROLL_TOLERANCE_DEGREES
 #: MPPI's temperature (m of cost; the paper's beta): the importance weights are
 #: ``exp(-(S - min S) / temperature)``; the value of the earlier work's controller.
 TEMPERATURE = 0.005
