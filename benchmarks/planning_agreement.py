@@ -182,12 +182,14 @@ def proposal_names(proposals, observation) -> list[tuple[str, int]]:
 def mppi_history(controller) -> ObservationHistory:
     """The observation history of the GNN MPPI controller, or of the one inside the
     (wrapped) hybrid controller."""
+    # Wrappers have histories of their own (the stall recovery's positions): look for the
+    # observation history itself.
     inner = controller
-    for attribute in ("inner", "mppi"):
-        if hasattr(inner, "history"):
-            break
-        inner = getattr(inner, attribute, inner)
-    return inner.history
+    for _ in range(4):
+        if isinstance(getattr(inner, "history", None), ObservationHistory):
+            return inner.history
+        inner = getattr(inner, "inner", None) or getattr(inner, "mppi", None) or inner
+    raise TypeError(f"{type(controller).__name__} holds no GNN observation history")
 
 
 if __name__ == "__main__":

@@ -120,3 +120,31 @@ def test_bad_arguments_are_refused_in_one_line(arguments, message, tmp_path: Pat
     assert "Traceback" not in result.stderr
     assert message in result.stderr, result.stderr
     assert not out.exists()
+
+
+@pytest.mark.parametrize("preset", ["turning", "tuned"])
+def test_the_agreement_benchmark_finds_the_observation_history(preset: str):
+    """``benchmarks/planning_agreement.py`` rolls its plans out from the GNN controller's
+    observation history. With stall recovery on (``tuned``) the controller is wrapped in
+    ``StallRecovery``, whose own ``history`` is a list of positions: the benchmark once
+    took that list and failed after driving the whole episode."""
+    import importlib.util
+
+    from tensegrity_mpc.control.settings import MPPIOptions
+    from tensegrity_mpc.courses import load_course
+    from tensegrity_mpc.experiments.controllers import build_controller
+    from tensegrity_mpc.interfaces import ObservationHistory
+    from tensegrity_mpc.model.bundled import bundled_model_path
+    from tensegrity_mpc.sim import TensegritySim
+
+    path = Path(__file__).parents[1] / "benchmarks" / "planning_agreement.py"
+    spec = importlib.util.spec_from_file_location("planning_agreement", path)
+    benchmark = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(benchmark)
+    course = load_course("flat")
+    sim = TensegritySim(course, seed=0)
+    settings = MPPIOptions(preset=preset, samples=12, horizon=1.0).settings()
+    controller = build_controller("hybrid", course, sim, bundled_model_path(), 0, settings)
+    controller.reset(sim.reset())
+    assert (settings.stall_time > 0) == (preset == "tuned")
+    assert isinstance(benchmark.mppi_history(controller), ObservationHistory)
