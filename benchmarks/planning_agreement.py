@@ -105,8 +105,11 @@ def main() -> None:
     labels = []
     if args.proposals:
         from tensegrity_mpc.control.proposals import PrimitiveProposals
+        from tensegrity_mpc.primitives import load_gait_library
 
-        proposals = PrimitiveProposals(steps // knot, knot, settings.knot)
+        # The gaits the preset's controllers play (the hill preset's are steep_hill).
+        library = load_gait_library(settings.gaits)
+        proposals = PrimitiveProposals(steps // knot, knot, settings.knot, library=library)
         patterns = torch.as_tensor(proposals.plans(observation), dtype=torch.float32)
         knots = torch.cat([knots, patterns])
         labels = [

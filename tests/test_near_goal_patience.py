@@ -12,7 +12,7 @@ from test_ceiling_turns import AlwaysMPPI
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.control.costmap import CostMap
-from tensegrity_mpc.control.hybrid import NEAR_GOAL_PROGRESS, HybridController
+from tensegrity_mpc.control.hybrid import NEAR_GOAL_PROGRESS, NEAR_GOAL_TOLERANCE, HybridController
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.sim import TensegritySim
 
@@ -92,3 +92,40 @@ def test_the_patience_reaches_the_hybrid_and_is_validated(tmp_path: Path):
         tmp_path / "bad", "--near-goal-patience", "-1",
         "--near-goal-patience: Input should be greater than or equal to 0",
     )  # fmt: skip
+
+
+def test_once_patience_runs_out_a_wide_tolerance_still_turns_beyond_45_degrees():
+    """The hill preset's Algorithm 1 turns only beyond 70 degrees (turns slide down hills).
+    Near the goal that left a robot facing 60-70 degrees off the way to it to MPPI for
+    good: rough_hill, terrain-aware model, seed 18, 0.35-0.5 m from the goal for the last
+    420 s of 600 (docs/results/rough_terrain/README.md). Once the patience has run out,
+    the turns there start beyond ``NEAR_GOAL_TOLERANCE`` (45 degrees) whatever the
+    orientation tolerance."""
+    course, observation = near_the_goal()
+    course = course.model_copy(
+        update={"start": course.start.model_copy(update={"heading": math.radians(60)})}
+    )
+    observation = TensegritySim(course, seed=0, face=0).reset()
+    heading = geometry.heading_vector(observation.end_caps)
+    off = math.degrees(abs(math.atan2(heading[1], heading[0])))
+    assert NEAR_GOAL_TOLERANCE < math.radians(off) < math.radians(70.0), off
+    cost_map = CostMap.from_course(course, 0.02)
+    wide = HybridController(
+        AlwaysMPPI(), cost_map, course, alpha=math.radians(70.0), near_goal_patience=PATIENCE
+    )
+    wide.reset(observation)
+    assert wide.next_commands(at(observation, 0.0)).mode == "mppi"
+    assert wide.next_commands(at(observation, PATIENCE + 0.5)).mode in ("cw", "ccw")
+    # Within 45 degrees MPPI still decides there.
+    course = course.model_copy(
+        update={"start": course.start.model_copy(update={"heading": math.radians(20)})}
+    )
+    observation = TensegritySim(course, seed=0, face=0).reset()
+    heading = geometry.heading_vector(observation.end_caps)
+    assert abs(math.atan2(heading[1], heading[0])) < NEAR_GOAL_TOLERANCE
+    wide = HybridController(
+        AlwaysMPPI(), cost_map, course, alpha=math.radians(70.0), near_goal_patience=PATIENCE
+    )
+    wide.reset(observation)
+    assert wide.next_commands(at(observation, 0.0)).mode == "mppi"
+    assert wide.next_commands(at(observation, PATIENCE + 0.5)).mode == "mppi"

@@ -37,6 +37,13 @@ SLANTED_ROLL_LOOKAHEAD = 0.2
 #: Near the goal, a fall of the distance to it by at least this (m) counts as progress
 #: (``near_goal_patience``): smaller changes are the rocking of a robot that stays put.
 NEAR_GOAL_PROGRESS = 0.05
+#: Near the goal, once ``near_goal_patience`` has run out, Algorithm 1 turns beyond at most
+#: this (rad; its own 45 degrees) however wide ``orientation_tolerance`` is: the hill
+#: preset's 70 degrees left a robot 0.35-0.5 m from the goal, facing 60-70 degrees off the
+#: way to it, to MPPI for the last 420 s (rough_hill, terrain-aware model, seed 18), where
+#: no 2 s or 4 s plan, random or primitive, gained ground in MuJoCo
+#: (benchmarks/planning_agreement.py).
+NEAR_GOAL_TOLERANCE = math.radians(ORIENTATION_TOLERANCE_DEGREES)
 #: Algorithm 1's neighbourhood radius R (m): the descent is read over a square of this
 #: half-side, and MPPI decides within it of the goal's circle.
 NEIGHBOURHOOD_RADIUS = 0.3
@@ -109,10 +116,11 @@ class HybridController(BaseController):
     decides near the goal; not in the paper): near the goal MPPI decides only while the
     distance to the goal fell by ``NEAR_GOAL_PROGRESS`` (below the distance last counted
     as progress) within the last ``near_goal_patience`` s; after that Algorithm 1's switch
-    applies there too, until the next such fall. MPPI alone hardly turns, and a robot that
-    reaches the goal's neighbourhood facing across the way to it stays there: incline,
-    seed 4, stood 0.5-0.6 m from the goal for the last 230 s, facing 50-80 degrees off
-    it; flat_obstacles, seed 4, 0.35 m from it for 780 s before it slid in.
+    applies there too (beyond ``NEAR_GOAL_TOLERANCE`` at most), until the next such fall.
+    MPPI alone hardly turns, and a robot that reaches the goal's neighbourhood facing across
+    the way to it stays there: incline, seed 4, stood 0.5-0.6 m from the goal for the last
+    230 s, facing 50-80 degrees off it; flat_obstacles, seed 4, 0.35 m from it for 780 s
+    before it slid in.
     ``realign_tolerance`` (rad, 0: off; not in the paper): after a stall release (the
     ``forget_plan`` that ``StallRecovery`` calls), the next decision takes Algorithm 1's
     switch with this tolerance instead of ``alpha``, so that a robot MPPI could not move
@@ -232,10 +240,13 @@ class HybridController(BaseController):
         goal = np.array([self.course.goal.x, self.course.goal.y])
         distance = float(np.linalg.norm(com - goal))
         patient = self.patient_near_goal(distance, observation.time)
-        near_goal = distance < self.radius + self.course.goal.radius and patient
+        in_reach = distance < self.radius + self.course.goal.radius
+        near_goal = in_reach and patient
         descent = self.cost_map.descent_direction(com, self.radius)
         heading = geometry.heading_vector(observation.end_caps)
         alpha = self.alpha
+        if in_reach and not patient:
+            alpha = min(alpha, NEAR_GOAL_TOLERANCE)
         if self._realign:
             alpha, self._realign = self.realign_tolerance, False
         if self.switchbacks:
