@@ -200,7 +200,8 @@ PRESETS["turning"] = {
 #: up ground steeper than 3 degrees the roll primitive climbs, with gaits searched on a
 #: bumpy 9 degree hill whose rolls keep their heading, at up to 70 degrees off the cost
 #: map's descent, where Algorithm 1 turns only beyond 70 too (every turn slides down a
-#: hill); the bounds count as walls (the slope-weighted wavefront otherwise leads out at
+#: hill; near the goal, once the patience has run out, beyond 45: hybrid.NEAR_GOAL_TOLERANCE);
+#: the bounds count as walls (the slope-weighted wavefront otherwise leads out at
 #: the side). Not the default: on level ground it is not measured better than tuned.
 PRESETS["hill"] = {
     **PRESETS["tuned"],
@@ -355,7 +356,8 @@ class MPPIOptions(BaseModel):
         ge=0.0,
         le=86400.0,
         description="s, hybrid: near the goal MPPI decides only while the distance to the goal "
-        "fell 5 cm within this time, then turning primitives may take over (0: MPPI always)",
+        "fell 5 cm within this time, then turning primitives may take over, beyond 45 degrees "
+        "at most (0: MPPI always)",
     )
     realign_tolerance: float = Field(
         0.0,
