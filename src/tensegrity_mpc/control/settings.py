@@ -356,8 +356,8 @@ class MPPIOptions(BaseModel):
         ge=0.0,
         le=86400.0,
         description="s, hybrid: near the goal MPPI decides only while the distance to the goal "
-        "fell 5 cm within this time, then turning primitives may take over, beyond 45 degrees "
-        "at most (0: MPPI always)",
+        "fell 5 cm within this time, then turning primitives may take over, beyond "
+        f"{ORIENTATION_TOLERANCE_DEGREES:g} degrees at most (0: MPPI always)",
     )
     realign_tolerance: float = Field(
         0.0,
