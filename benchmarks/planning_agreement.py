@@ -32,6 +32,7 @@ import torch
 from tensegrity_mpc import geometry
 from tensegrity_mpc.control.cost import NavigationCost
 from tensegrity_mpc.control.costmap import CostMap
+from tensegrity_mpc.control.exploration import mppi_controller_of
 from tensegrity_mpc.control.settings import MPPIOptions
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.experiments.controllers import build_controller
@@ -184,15 +185,9 @@ def proposal_names(proposals, observation) -> list[tuple[str, int]]:
 
 def mppi_history(controller) -> ObservationHistory:
     """The observation history of the GNN MPPI controller, or of the one inside the
-    (wrapped) hybrid controller."""
-    # Wrappers have histories of their own (the stall recovery's positions): look for the
-    # observation history itself.
-    inner = controller
-    for _ in range(4):
-        if isinstance(getattr(inner, "history", None), ObservationHistory):
-            return inner.history
-        inner = getattr(inner, "inner", None) or getattr(inner, "mppi", None) or inner
-    raise TypeError(f"{type(controller).__name__} holds no GNN observation history")
+    (wrapped) hybrid controller. (Not the wrappers' own ``history``: the stall recovery's
+    is a list of positions.)"""
+    return mppi_controller_of(controller).history
 
 
 if __name__ == "__main__":

@@ -94,38 +94,42 @@ def test_the_patience_reaches_the_hybrid_and_is_validated(tmp_path: Path):
     )  # fmt: skip
 
 
+def facing(degrees: float):
+    """``near_the_goal``'s course with the robot facing ``degrees`` off the goal's
+    direction, its observation, and the measured heading's angle off it (rad)."""
+    course, _ = near_the_goal()
+    start = course.start.model_copy(update={"heading": math.radians(degrees)})
+    course = course.model_copy(update={"start": start})
+    observation = TensegritySim(course, seed=0, face=0).reset()
+    heading = geometry.heading_vector(observation.end_caps)
+    return course, observation, abs(math.atan2(heading[1], heading[0]))
+
+
 def test_once_patience_runs_out_a_wide_tolerance_still_turns_beyond_45_degrees():
     """The hill preset's Algorithm 1 turns only beyond 70 degrees (turns slide down hills).
     Near the goal that left a robot facing 60-70 degrees off the way to it to MPPI for
     good: rough_hill, terrain-aware model, seed 18, 0.35-0.5 m from the goal for the last
     420 s of 600 (docs/results/rough_terrain/README.md). Once the patience has run out,
     the turns there start beyond ``NEAR_GOAL_TOLERANCE`` (45 degrees) whatever the
-    orientation tolerance."""
-    course, observation = near_the_goal()
-    course = course.model_copy(
-        update={"start": course.start.model_copy(update={"heading": math.radians(60)})}
-    )
-    observation = TensegritySim(course, seed=0, face=0).reset()
-    heading = geometry.heading_vector(observation.end_caps)
-    off = math.degrees(abs(math.atan2(heading[1], heading[0])))
-    assert NEAR_GOAL_TOLERANCE < math.radians(off) < math.radians(70.0), off
-    cost_map = CostMap.from_course(course, 0.02)
-    wide = HybridController(
-        AlwaysMPPI(), cost_map, course, alpha=math.radians(70.0), near_goal_patience=PATIENCE
-    )
-    wide.reset(observation)
-    assert wide.next_commands(at(observation, 0.0)).mode == "mppi"
-    assert wide.next_commands(at(observation, PATIENCE + 0.5)).mode in ("cw", "ccw")
-    # Within 45 degrees MPPI still decides there.
-    course = course.model_copy(
-        update={"start": course.start.model_copy(update={"heading": math.radians(20)})}
-    )
-    observation = TensegritySim(course, seed=0, face=0).reset()
-    heading = geometry.heading_vector(observation.end_caps)
-    assert abs(math.atan2(heading[1], heading[0])) < NEAR_GOAL_TOLERANCE
-    wide = HybridController(
-        AlwaysMPPI(), cost_map, course, alpha=math.radians(70.0), near_goal_patience=PATIENCE
-    )
-    wide.reset(observation)
-    assert wide.next_commands(at(observation, 0.0)).mode == "mppi"
-    assert wide.next_commands(at(observation, PATIENCE + 0.5)).mode == "mppi"
+    orientation tolerance; within it MPPI still decides."""
+    modes = {}
+    for degrees in (60, 20):
+        course, observation, off = facing(degrees)
+        if degrees == 60:
+            assert NEAR_GOAL_TOLERANCE < off < math.radians(70.0), math.degrees(off)
+        else:
+            assert off < NEAR_GOAL_TOLERANCE, math.degrees(off)
+        wide = HybridController(
+            AlwaysMPPI(),
+            CostMap.from_course(course, 0.02),
+            course,
+            alpha=math.radians(70.0),
+            near_goal_patience=PATIENCE,
+        )
+        wide.reset(observation)
+        modes[degrees] = [
+            wide.next_commands(at(observation, t)).mode for t in (0.0, PATIENCE + 0.5)
+        ]
+    assert modes[60][0] == "mppi"
+    assert modes[60][1] in ("cw", "ccw")
+    assert modes[20] == ["mppi", "mppi"]
