@@ -137,6 +137,10 @@ def main() -> None:
             "height": end_caps.mean(dim=-2)[..., 2].min(dim=1).values.numpy(),
             "cost": cost(Prediction(end_caps, None), controls).numpy(),
             "end_caps": end_caps.numpy(),
+            # Degrees the rolling axis turned over the plan (counter-clockwise positive).
+            "turn": np.degrees(
+                geometry.axis_turn(observation.end_caps[None], end_caps[:, -1].numpy())
+            ),
         }
     names = list(rows)
     truth = rows["MuJoCo"]
@@ -147,6 +151,10 @@ def main() -> None:
         ("best progress (m)", lambda r: r["progress"].max()),
         ("median progress (m)", lambda r: np.median(r["progress"])),
         (f"plans gaining > {GAIN * 100:.0f} cm", lambda r: int((r["progress"] > GAIN).sum())),
+        (
+            "plans turning > 20 degrees",
+            lambda r: int((np.abs(r["turn"][: args.samples]) > 20).sum()),
+        ),
         ("lowest CoM height reached (cm)", lambda r: 100 * r["height"].min()),
         ("progress of MuJoCo's best plan (m)", lambda r: r["progress"][best_oracle]),
         ("rank correlation with MuJoCo's costs", lambda r: spearman(r["cost"], truth["cost"])),
@@ -163,10 +171,23 @@ def main() -> None:
     for label, measure in table:
         print(f"{label:40s}" + "".join(f"{measure(rows[name]):12.3f}" for name in names))
     if labels:
-        print("progress (m) of the primitives' patterns:")
+        # The cost is the whole MPPI cost (with the preset's heading and body terms), so a
+        # turn that gains no ground but faces the descent shows as a lower cost.
+        print("the primitives' patterns: progress (m) / turn (degrees) / cost (m):")
         for index, label in enumerate(labels, start=args.samples):
             print(
-                f"{label:40s}" + "".join(f"{rows[name]['progress'][index]:12.3f}" for name in names)
+                f"{label:40s}"
+                + "".join(
+                    f"{rows[name]['progress'][index]:8.3f} {rows[name]['turn'][index]:5.0f}"
+                    f" {rows[name]['cost'][index]:6.3f}"
+                    for name in names
+                )
+            )
+        for name in names:
+            random_costs = rows[name]["cost"][: args.samples]
+            print(
+                f"{name}: the random plans' least cost {random_costs.min():.3f} m,"
+                f" median {np.median(random_costs):.3f} m"
             )
 
 

@@ -118,6 +118,12 @@ HeadingWeightOption = _valued(
     float,
     "Cost (m) of rolling across the cost map's descent direction (0: off). ",
 )
+HeadingMeasureOption = _valued(
+    "heading_measure",
+    str,
+    "How the heading term measures the misalignment with the descent: cosine (1 - |cos|, "
+    "flat near 0) or angle (the angle over 90 degrees). ",
+)
 FootprintRadiusOption = _valued(
     "footprint_radius", float, "Walls' inflation on the cost map (m). ", " m"
 )

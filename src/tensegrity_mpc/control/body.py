@@ -9,8 +9,9 @@ fixed footprint; these two terms read the predicted end caps ``[M, T, 6, 3]`` (m
   box, summed over the end caps: ``[M, T]`` (m). Touching a wall costs nothing, so a plan
   may lean on a wall and slide along it; pushing into it does.
 - ``misalignment``: ``1 - |cos|`` of the angle between the robot's heading (it rolls along
-  its heading, either way) and the cost map's descent direction at its CoM: ``[M, T]``,
-  0 when it rolls straight down the wavefront, 1 when it faces across it. Turning on the
+  its heading, either way) and the cost map's descent direction at its CoM (or that
+  angle over 90 degrees: ``heading_measure = "angle"``): ``[M, T]``, 0 when it rolls
+  straight down the wavefront, 1 when it faces across it. Turning on the
   spot takes the primitives seconds; this is what tells MPPI that.
 """
 
@@ -86,9 +87,26 @@ def heading_vectors(end_caps: torch.Tensor) -> torch.Tensor:
     return torch.stack([-planar[..., 1], planar[..., 0]], dim=-1)
 
 
-def misalignment(end_caps: torch.Tensor, descent: torch.Tensor) -> torch.Tensor:
-    """``1 - |heading . descent|`` ``[...]`` for end caps ``[..., 6, 3]`` and unit descent
-    directions ``[..., 2]`` (0 where the descent is undefined: a zero vector)."""
+#: How ``misalignment`` measures the angle between the rolling axis and the descent:
+#: ``cosine`` (``1 - |cos|``, flat near 0: a 24 degree error costs 0.09) or ``angle`` (the
+#: angle itself over 90 degrees, as a turn's time grows with it: 24 degrees cost 0.27).
+HEADING_MEASURES = ("cosine", "angle")
+
+
+def misalignment(
+    end_caps: torch.Tensor, descent: torch.Tensor, measure: str = "cosine"
+) -> torch.Tensor:
+    """``1 - |heading . descent|`` (``measure="cosine"``) or the angle between the rolling
+    axis and the descent over pi / 2 (``"angle"``), in [0, 1], ``[...]``, for end caps
+    ``[..., 6, 3]`` and unit descent directions ``[..., 2]`` (0 where the descent is
+    undefined: a zero vector). The robot rolls either way along its heading, so both
+    measure the angle to the nearer of the two directions (at most 90 degrees)."""
+    if measure not in HEADING_MEASURES:
+        raise ValueError(f"heading measure must be one of {HEADING_MEASURES}, got {measure!r}")
     cosine = (heading_vectors(end_caps) * descent).sum(dim=-1).abs()
     defined = descent.norm(dim=-1) > 0.5
-    return torch.where(defined, 1.0 - cosine, torch.zeros_like(cosine))
+    if measure == "angle":
+        value = torch.arccos(cosine.clamp(max=1.0)) / (torch.pi / 2)
+    else:
+        value = 1.0 - cosine
+    return torch.where(defined, value, torch.zeros_like(cosine))

@@ -9,7 +9,8 @@ inflated zone are preferred even when the robot starts in it.
 
 Two terms read the body, not only its CoM (``control.body``; each off at weight 0, the
 paper's cost): ``body_weight * mean_t (end-cap depth into walls and ceilings)`` and
-``heading_weight * mean_t (1 - |cos(heading, descent)|)``.
+``heading_weight * mean_t (1 - |cos(heading, descent)|)`` (or of the angle over 90
+degrees: ``heading_measure``).
 """
 
 from __future__ import annotations
@@ -81,10 +82,12 @@ class NavigationCost:
         return self.settings.body_weight * depth.mean(dim=1)
 
     def heading_term(self, end_caps: torch.Tensor, com: torch.Tensor) -> torch.Tensor:
-        """``heading_weight`` x the mean over steps of ``1 - |cos|`` between the heading and
-        the cost map's descent at the CoM ``[M, T, 2]`` -> ``[M]`` (m)."""
+        """``heading_weight`` x the mean over steps of the misalignment (``1 - |cos|``, or
+        the angle over 90 degrees: ``heading_measure``) between the heading and the cost
+        map's descent at the CoM ``[M, T, 2]`` -> ``[M]`` (m)."""
         descent = self.cost_map.descent_lookup(com)
-        return self.settings.heading_weight * misalignment(end_caps, descent).mean(dim=1)
+        measure = misalignment(end_caps, descent, self.settings.heading_measure)
+        return self.settings.heading_weight * measure.mean(dim=1)
 
     def terms(self, prediction: Prediction) -> dict[str, torch.Tensor]:
         """The cost's terms ``[M]`` each (m): ``running``, ``terminal``, ``goal`` (the bonus,

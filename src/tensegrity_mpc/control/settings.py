@@ -91,6 +91,9 @@ class MPPISettings:
     # The tight-spaces terms (not in the paper; 0 = off), see ``control.cost``.
     body_weight: float = 0.0  # m of cost per m of end-cap penetration into walls and ceilings
     heading_weight: float = 0.0  # m of cost for rolling across the wavefront's descent
+    # How the heading term measures the misalignment: "cosine" (1 - |cos|) or "angle"
+    # (the angle over 90 degrees), control.body.misalignment.
+    heading_measure: str = "cosine"
     footprint_radius: float = FOOTPRINT_RADIUS  # m, walls' inflation on the cost map
     noise_correlation: float = 0.0  # correlation of successive knots' exploration noise
     # Annealed refinement (control.mppi; not in the paper): rounds of sample-roll-out-update
@@ -151,6 +154,7 @@ PRESETS: dict[str, dict[str, float | bool | str]] = {
         "stall_recovery": 0.0,
         "body_weight": 0.0,
         "heading_weight": 0.0,
+        "heading_measure": "cosine",
         "footprint_radius": FOOTPRINT_RADIUS,
         "noise_correlation": 0.0,
         "temperature": TEMPERATURE,
@@ -302,6 +306,11 @@ class MPPIOptions(BaseModel):
         le=1000.0,
         description="m of cost for rolling across the cost map's descent direction (0: off)",
     )
+    heading_measure: Literal["cosine", "angle"] = Field(
+        "cosine",
+        description="how the heading term measures the misalignment with the descent: "
+        "cosine (1 - |cos|, flat near 0) or angle (the angle over 90 degrees)",
+    )
     footprint_radius: float = Field(
         FOOTPRINT_RADIUS,
         ge=0.0,
@@ -433,6 +442,7 @@ class MPPIOptions(BaseModel):
             stall_time=self.stall_recovery,
             body_weight=self.body_weight,
             heading_weight=self.heading_weight,
+            heading_measure=self.heading_measure,
             footprint_radius=self.footprint_radius,
             noise_correlation=self.noise_correlation,
             temperature=self.temperature,

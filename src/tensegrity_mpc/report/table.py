@@ -181,6 +181,11 @@ def settings_label(result: dict) -> str:
         for key, name, unit, off in TIGHT_SPACES_LABELS
         if settings.get(key, off) != off
     ]
+    if (
+        settings.get("heading_weight", 0.0) > 0
+        and settings.get("heading_measure", "cosine") != "cosine"
+    ):
+        extras.append(f"heading measured by the {settings['heading_measure']}")
     if settings.get("solve_iterations", 1) != 1:
         extras.append(
             f"{settings['solve_iterations']} iterations (noise anneal {settings['noise_anneal']:g})"
