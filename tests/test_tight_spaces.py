@@ -12,7 +12,7 @@ import torch
 from conftest import run_cli
 
 from tensegrity_mpc import geometry
-from tensegrity_mpc.control.body import BodyClearance, heading_vectors
+from tensegrity_mpc.control.body import BodyClearance, heading_vectors, misalignment
 from tensegrity_mpc.control.cost import NavigationCost
 from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.control.mppi import MPPI
@@ -125,6 +125,48 @@ def test_the_heading_term_ranks_facing_the_passage_below_facing_the_wall(resting
     assert float(cost.terms(Prediction(backwards, None))["heading"][0]) < 0.01
 
 
+@pytest.mark.parametrize("degrees", [0.0, 24.0, 60.0, 90.0, 156.0, -24.0])
+def test_the_angle_measure_is_the_angle_to_the_nearer_rolling_direction(resting_end_caps, degrees):
+    """``heading_measure = "angle"``: the angle itself over 90 degrees (24 degrees cost
+    0.27, where ``1 - |cos|`` gives 0.09); the robot rolls either way, so 156 degrees off
+    is 24 degrees off."""
+    end_caps = torch.as_tensor(placed(resting_end_caps, 0.0, 0.0, 0.0), dtype=torch.float64)
+    heading = heading_vectors(end_caps)
+    turn = math.radians(degrees)
+    descent = torch.stack(
+        [
+            heading[0] * math.cos(turn) - heading[1] * math.sin(turn),
+            heading[0] * math.sin(turn) + heading[1] * math.cos(turn),
+        ]
+    )
+    nearer = min(abs(degrees) % 180.0, 180.0 - abs(degrees) % 180.0)
+    angle = float(misalignment(end_caps, descent, "angle"))
+    cosine = float(misalignment(end_caps, descent))
+    assert angle == pytest.approx(nearer / 90.0, abs=1e-6)
+    assert cosine == pytest.approx(1.0 - math.cos(math.radians(nearer)), abs=1e-6)
+    if 0.0 < nearer < 90.0:
+        assert angle > cosine, "the angle charges small errors more than 1 - |cos|"
+    # Where the descent is undefined (a zero vector) neither measure charges anything.
+    assert float(misalignment(end_caps, torch.zeros(2, dtype=torch.float64), "angle")) == 0.0
+
+
+def test_the_heading_measure_reaches_the_cost(resting_end_caps):
+    """A robot 30 degrees off the passage's axis costs ``weight x 30 / 90`` with the angle
+    and ``weight x (1 - cos 30)`` with the cosine; the position terms are the same."""
+    course = load_course("narrow_passage")
+    frames = rollout([placed(resting_end_caps, 2.0, 1.0, math.pi / 2 + math.radians(30))] * STEPS)
+    terms = {}
+    for measure in ("cosine", "angle"):
+        settings = MPPISettings(heading_weight=0.5, heading_measure=measure)
+        cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
+        terms[measure] = cost.terms(Prediction(frames, None))
+    assert float(terms["angle"]["heading"][0]) == pytest.approx(0.5 / 3.0, abs=0.01)
+    assert float(terms["cosine"]["heading"][0]) == pytest.approx(
+        0.5 * (1.0 - math.cos(math.radians(30))), abs=0.01
+    )
+    assert float(terms["angle"]["running"][0]) == float(terms["cosine"]["running"][0])
+
+
 def test_the_descent_field_runs_along_the_passage_and_around_the_corner():
     course = load_course("narrow_passage")
     cost_map = CostMap.from_settings(course, MPPISettings(clearance_penalty=2.0))
@@ -187,6 +229,7 @@ def test_correlated_noise_has_the_asked_correlation_and_unit_variance():
         (("--orientation-tolerance", "120"), "--orientation-tolerance: Input should be less"),
         (("--noise-anneal", "1.5"), "--noise-anneal: Input should be less than or equal to 1"),
         (("--preset", "fancy"), "--preset: Input should be 'paper', 'tuned', 'turning' or 'hill'"),
+        (("--heading-measure", "sine"), "--heading-measure: Input should be 'cosine' or 'angle'"),
     ],
 )
 def test_each_new_option_is_refused_in_one_line(arguments, message, tmp_path: Path):
@@ -240,6 +283,8 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
         "0.5",
         "--body-weight",
         "20",
+        "--heading-measure",
+        "angle",
     )
     assert result.returncode == 0, result.stderr
     record = json.loads((tmp_path / "run" / "result.json").read_text())
@@ -252,6 +297,7 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
     )
     assert (settings["horizon"], settings["primitive_proposals"]) == (4.0, True)
     assert {"heading", "body"} <= set(record["decisions"][0]["costs"])
+    assert settings["heading_measure"] == "angle"
 
 
 def test_the_hybrid_takes_its_orientation_tolerance_from_the_settings():
@@ -271,3 +317,18 @@ def test_the_hybrid_takes_its_orientation_tolerance_from_the_settings():
     off = np.array([math.cos(math.radians(30.0)), math.sin(math.radians(30.0))])
     assert turn_choice(off, np.array([1.0, 0.0]), math.radians(45.0)) == "mppi"
     assert turn_choice(off, np.array([1.0, 0.0]), math.radians(20.0)) == "cw"
+
+
+def test_the_report_names_the_angle_measure_only_where_a_trial_ran_with_it():
+    from dataclasses import asdict
+
+    from tensegrity_mpc.report.table import settings_label
+
+    turning = asdict(MPPISettings(heading_weight=1.0))
+    angle = {**turning, "heading_measure": "angle"}
+    assert "heading measured by the angle" in settings_label(
+        {"controller": "mppi", "mppi_settings": angle}
+    )
+    assert "measured" not in settings_label({"controller": "mppi", "mppi_settings": turning})
+    older = {key: value for key, value in turning.items() if key != "heading_measure"}
+    assert "measured" not in settings_label({"controller": "mppi", "mppi_settings": older})
