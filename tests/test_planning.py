@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -148,3 +149,28 @@ def test_the_agreement_benchmark_finds_the_observation_history(preset: str):
     controller.reset(sim.reset())
     assert (settings.stall_time > 0) == (preset == "tuned")
     assert isinstance(benchmark.mppi_history(controller), ObservationHistory)
+
+
+def test_the_agreement_benchmark_prints_each_primitive_s_turn_and_cost():
+    """The whole benchmark on a tiny case: every primitive's progress, turn (degrees) and
+    whole cost by the GNN and by MuJoCo, and the random plans' least cost."""
+    import subprocess
+    import sys
+
+    path = Path(__file__).parents[1] / "benchmarks" / "planning_agreement.py"
+    arguments = ["--course", "flat", "--until", "0.5", "--samples", "4", "--horizon", "1"]
+    result = subprocess.run(
+        [sys.executable, str(path), *arguments, "--controller", "mppi", "--proposals"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert any(line.startswith("plans turning > 20 degrees") for line in lines)
+    rows = [line for line in lines if " from phase " in line]
+    assert len(rows) == 8, result.stdout  # four primitives from each of two phases
+    # Per model (bundled, MuJoCo): progress (m), turn (degrees), cost (m).
+    assert all(len(row.split("phase")[1].split()) == 1 + 2 * 3 for row in rows), rows
+    assert any(line.startswith("MuJoCo: the random plans' least cost") for line in lines)
