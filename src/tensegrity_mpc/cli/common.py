@@ -124,6 +124,12 @@ HeadingMeasureOption = _valued(
     "How the heading term measures the misalignment with the descent: cosine (1 - |cos|, "
     "flat near 0) or angle (the angle over 90 degrees). ",
 )
+HeadingTerminalWeightOption = _valued(
+    "heading_terminal_weight",
+    float,
+    "Cost (m) of the misalignment with the descent at the plan's last step: a "
+    "heading-aware cost-to-go (0: off). ",
+)
 FootprintRadiusOption = _valued(
     "footprint_radius", float, "Walls' inflation on the cost map (m). ", " m"
 )

@@ -10,7 +10,8 @@ inflated zone are preferred even when the robot starts in it.
 Two terms read the body, not only its CoM (``control.body``; each off at weight 0, the
 paper's cost): ``body_weight * mean_t (end-cap depth into walls and ceilings)`` and
 ``heading_weight * mean_t (1 - |cos(heading, descent)|)`` (or of the angle over 90
-degrees: ``heading_measure``).
+degrees: ``heading_measure``), and ``heading_terminal_weight`` x the same misalignment at
+the last step (a heading-aware cost-to-go: what the turn still to come would cost).
 """
 
 from __future__ import annotations
@@ -89,10 +90,19 @@ class NavigationCost:
         measure = misalignment(end_caps, descent, self.settings.heading_measure)
         return self.settings.heading_weight * measure.mean(dim=1)
 
+    def heading_terminal_term(self, end_caps: torch.Tensor, com: torch.Tensor) -> torch.Tensor:
+        """``heading_terminal_weight`` x the misalignment at the last step only, for end
+        caps ``[M, T, 6, 3]`` and CoM ``[M, T, 2]`` -> ``[M]`` (m): a turn that ends within
+        the horizon gets its whole worth here, where the mean over steps gives it a part."""
+        last_caps, last_com = end_caps[:, -1:], com[:, -1:]
+        descent = self.cost_map.descent_lookup(last_com)
+        measure = misalignment(last_caps, descent, self.settings.heading_measure)
+        return self.settings.heading_terminal_weight * measure[:, 0]
+
     def terms(self, prediction: Prediction) -> dict[str, torch.Tensor]:
         """The cost's terms ``[M]`` each (m): ``running``, ``terminal``, ``goal`` (the bonus,
-        negative when the goal is reached), ``bounds``, and ``body`` and ``heading`` where
-        their weights are not 0; their sum is the cost."""
+        negative when the goal is reached), ``bounds``, and ``body``, ``heading`` and
+        ``heading_terminal`` where their weights are not 0; their sum is the cost."""
         end_caps = prediction.end_caps
         com = end_caps.mean(dim=-2)[..., :2]  # [M, T, 2]
         values = self.cost_to_go(com)
@@ -108,6 +118,8 @@ class NavigationCost:
             terms["body"] = self.body_term(end_caps)
         if self.settings.heading_weight > 0:
             terms["heading"] = self.heading_term(end_caps, com)
+        if self.settings.heading_terminal_weight > 0:
+            terms["heading_terminal"] = self.heading_terminal_term(end_caps, com)
         return terms
 
     def __call__(self, prediction: Prediction, controls: torch.Tensor) -> torch.Tensor:

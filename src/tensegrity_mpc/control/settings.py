@@ -94,6 +94,8 @@ class MPPISettings:
     # How the heading term measures the misalignment: "cosine" (1 - |cos|) or "angle"
     # (the angle over 90 degrees), control.body.misalignment.
     heading_measure: str = "cosine"
+    # m of cost per unit of that misalignment at the plan's last step (0 = off).
+    heading_terminal_weight: float = 0.0
     footprint_radius: float = FOOTPRINT_RADIUS  # m, walls' inflation on the cost map
     noise_correlation: float = 0.0  # correlation of successive knots' exploration noise
     # Annealed refinement (control.mppi; not in the paper): rounds of sample-roll-out-update
@@ -155,6 +157,7 @@ PRESETS: dict[str, dict[str, float | bool | str]] = {
         "body_weight": 0.0,
         "heading_weight": 0.0,
         "heading_measure": "cosine",
+        "heading_terminal_weight": 0.0,
         "footprint_radius": FOOTPRINT_RADIUS,
         "noise_correlation": 0.0,
         "temperature": TEMPERATURE,
@@ -311,6 +314,13 @@ class MPPIOptions(BaseModel):
         description="how the heading term measures the misalignment with the descent: "
         "cosine (1 - |cos|, flat near 0) or angle (the angle over 90 degrees)",
     )
+    heading_terminal_weight: float = Field(
+        0.0,
+        ge=0.0,
+        le=1000.0,
+        description="m of cost for the misalignment with the descent at the plan's last "
+        "step: a heading-aware cost-to-go (0: off)",
+    )
     footprint_radius: float = Field(
         FOOTPRINT_RADIUS,
         ge=0.0,
@@ -443,6 +453,7 @@ class MPPIOptions(BaseModel):
             body_weight=self.body_weight,
             heading_weight=self.heading_weight,
             heading_measure=self.heading_measure,
+            heading_terminal_weight=self.heading_terminal_weight,
             footprint_radius=self.footprint_radius,
             noise_correlation=self.noise_correlation,
             temperature=self.temperature,

@@ -181,10 +181,8 @@ def settings_label(result: dict) -> str:
         for key, name, unit, off in TIGHT_SPACES_LABELS
         if settings.get(key, off) != off
     ]
-    if (
-        settings.get("heading_weight", 0.0) > 0
-        and settings.get("heading_measure", "cosine") != "cosine"
-    ):
+    heading_on = settings.get("heading_weight", 0.0) + settings.get("heading_terminal_weight", 0.0)
+    if heading_on > 0 and settings.get("heading_measure", "cosine") != "cosine":
         extras.append(f"heading measured by the {settings['heading_measure']}")
     if settings.get("solve_iterations", 1) != 1:
         extras.append(
@@ -225,6 +223,7 @@ def settings_label(result: dict) -> str:
 TIGHT_SPACES_LABELS = (
     ("body_weight", "body weight", "", 0.0),
     ("heading_weight", "heading weight", "", 0.0),
+    ("heading_terminal_weight", "terminal heading weight", "", 0.0),
     ("footprint_radius", "footprint", " m", FOOTPRINT_RADIUS),
     ("noise_correlation", "noise correlation", "", 0.0),
     ("temperature", "temperature", " m", TEMPERATURE),
