@@ -167,6 +167,22 @@ def test_the_heading_measure_reaches_the_cost(resting_end_caps):
     assert float(terms["angle"]["running"][0]) == float(terms["cosine"]["running"][0])
 
 
+def test_the_terminal_heading_term_reads_the_last_step_only(resting_end_caps):
+    """``heading_terminal_weight``: a plan that ends facing the passage costs nothing by it,
+    however it began; one that turns away at its end costs the whole weight."""
+    course = load_course("narrow_passage")
+    settings = MPPISettings(heading_terminal_weight=0.5, heading_measure="angle")
+    cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
+    across = placed(resting_end_caps, 2.0, 1.0, 0.0)
+    along = placed(resting_end_caps, 2.0, 1.0, math.pi / 2)
+    turned_in = rollout([across] * (STEPS - 1) + [along])
+    turned_away = rollout([along] * (STEPS - 1) + [across])
+    terms = cost.terms(Prediction(torch.cat([turned_in, turned_away]), None))
+    assert "heading" not in terms, "the mean over steps stays off at heading_weight 0"
+    assert float(terms["heading_terminal"][0]) < 0.01
+    assert float(terms["heading_terminal"][1]) == pytest.approx(0.5, abs=0.01)
+
+
 def test_the_descent_field_runs_along_the_passage_and_around_the_corner():
     course = load_course("narrow_passage")
     cost_map = CostMap.from_settings(course, MPPISettings(clearance_penalty=2.0))
@@ -230,6 +246,7 @@ def test_correlated_noise_has_the_asked_correlation_and_unit_variance():
         (("--noise-anneal", "1.5"), "--noise-anneal: Input should be less than or equal to 1"),
         (("--preset", "fancy"), "--preset: Input should be 'paper', 'tuned', 'turning' or 'hill'"),
         (("--heading-measure", "sine"), "--heading-measure: Input should be 'cosine' or 'angle'"),
+        (("--heading-terminal-weight", "-1"), "--heading-terminal-weight: Input should be greater"),
     ],
 )
 def test_each_new_option_is_refused_in_one_line(arguments, message, tmp_path: Path):
@@ -285,6 +302,8 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
         "20",
         "--heading-measure",
         "angle",
+        "--heading-terminal-weight",
+        "0.25",
     )
     assert result.returncode == 0, result.stderr
     record = json.loads((tmp_path / "run" / "result.json").read_text())
@@ -297,7 +316,8 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
     )
     assert (settings["horizon"], settings["primitive_proposals"]) == (4.0, True)
     assert {"heading", "body"} <= set(record["decisions"][0]["costs"])
-    assert settings["heading_measure"] == "angle"
+    assert (settings["heading_measure"], settings["heading_terminal_weight"]) == ("angle", 0.25)
+    assert "heading_terminal" in record["decisions"][0]["costs"]
 
 
 def test_the_hybrid_takes_its_orientation_tolerance_from_the_settings():
@@ -332,3 +352,7 @@ def test_the_report_names_the_angle_measure_only_where_a_trial_ran_with_it():
     assert "measured" not in settings_label({"controller": "mppi", "mppi_settings": turning})
     older = {key: value for key, value in turning.items() if key != "heading_measure"}
     assert "measured" not in settings_label({"controller": "mppi", "mppi_settings": older})
+    terminal = {**angle, "heading_terminal_weight": 0.5}
+    assert "terminal heading weight 0.5" in settings_label(
+        {"controller": "mppi", "mppi_settings": terminal}
+    )
