@@ -39,8 +39,8 @@ def test_shipped_course_file_loads(path: Path):
     "path", sorted(CONFIGS.glob("courses/*/*.toml")), ids=lambda p: str(p.relative_to(CONFIGS))
 )
 def test_shipped_held_out_course_file_loads(path: Path):
-    """The course files in folders under configs/courses/ (the held-out hills) load and
-    are kept out of training."""
+    """The course files in folders under configs/courses/ (the held-out hills, the 3D
+    course's final-wall screen) load and are kept out of training."""
     from tensegrity_mpc.courses import load_course
 
     assert not load_course(str(path)).training
