@@ -106,6 +106,8 @@ def misalignment(
     cosine = (heading_vectors(end_caps) * descent).sum(dim=-1).abs()
     defined = descent.norm(dim=-1) > 0.5
     if measure == "angle":
+        # MPPI only ranks samples by this, it never differentiates it (arccos's slope is
+        # infinite where the heading meets the descent).
         value = torch.arccos(cosine.clamp(max=1.0)) / (torch.pi / 2)
     else:
         value = 1.0 - cosine
