@@ -17,9 +17,12 @@ fixed footprint; these two terms read the predicted end caps ``[M, T, 6, 3]`` (m
 
 from __future__ import annotations
 
+from typing import get_args
+
 import numpy as np
 import torch
 
+from tensegrity_mpc.control.settings import HeadingMeasure
 from tensegrity_mpc.courses import Course
 
 #: Box kinds the body must not push into (the ground is not a box).
@@ -87,14 +90,11 @@ def heading_vectors(end_caps: torch.Tensor) -> torch.Tensor:
     return torch.stack([-planar[..., 1], planar[..., 0]], dim=-1)
 
 
-#: How ``misalignment`` measures the angle between the rolling axis and the descent:
-#: ``cosine`` (``1 - |cos|``, flat near 0: a 24 degree error costs 0.09) or ``angle`` (the
-#: angle itself over 90 degrees, as a turn's time grows with it: 24 degrees cost 0.27).
-HEADING_MEASURES = ("cosine", "angle")
+HEADING_MEASURES = get_args(HeadingMeasure)
 
 
 def misalignment(
-    end_caps: torch.Tensor, descent: torch.Tensor, measure: str = "cosine"
+    end_caps: torch.Tensor, descent: torch.Tensor, measure: HeadingMeasure = "cosine"
 ) -> torch.Tensor:
     """``1 - |heading . descent|`` (``measure="cosine"``) or the angle between the rolling
     axis and the descent over pi / 2 (``"angle"``), in [0, 1], ``[...]``, for end caps

@@ -82,22 +82,30 @@ class NavigationCost:
         depth = self.body.penetration(end_caps, stride=BODY_STRIDE)
         return self.settings.body_weight * depth.mean(dim=1)
 
-    def heading_term(self, end_caps: torch.Tensor, com: torch.Tensor) -> torch.Tensor:
-        """``heading_weight`` x the mean over steps of the misalignment (``1 - |cos|``, or
-        the angle over 90 degrees: ``heading_measure``) between the heading and the cost
-        map's descent at the CoM ``[M, T, 2]`` -> ``[M]`` (m)."""
-        descent = self.cost_map.descent_lookup(com)
-        measure = misalignment(end_caps, descent, self.settings.heading_measure)
-        return self.settings.heading_weight * measure.mean(dim=1)
-
-    def heading_terminal_term(self, end_caps: torch.Tensor, com: torch.Tensor) -> torch.Tensor:
-        """``heading_terminal_weight`` x the misalignment at the last step only, for end
-        caps ``[M, T, 6, 3]`` and CoM ``[M, T, 2]`` -> ``[M]`` (m): a turn that ends within
-        the horizon gets its whole worth here, where the mean over steps gives it a part."""
-        last_caps, last_com = end_caps[:, -1:], com[:, -1:]
-        descent = self.cost_map.descent_lookup(last_com)
-        measure = misalignment(last_caps, descent, self.settings.heading_measure)
-        return self.settings.heading_terminal_weight * measure[:, 0]
+    def heading_terms(self, end_caps: torch.Tensor, com: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The heading terms whose weights are not 0, ``[M]`` each (m), for end caps
+        ``[M, T, 6, 3]`` and CoM ``[M, T, 2]``: ``heading``, ``heading_weight`` x the mean
+        over steps of the misalignment (``1 - |cos|``, or the angle over 90 degrees:
+        ``heading_measure``) between the heading and the cost map's descent at the CoM;
+        ``heading_terminal``, ``heading_terminal_weight`` x the same at the last step (a
+        turn that ends within the horizon gets its whole worth there, where the mean
+        gives it a part). One misalignment serves both; the last step alone is looked up
+        where only the terminal term is on."""
+        weight, terminal_weight = (
+            self.settings.heading_weight,
+            self.settings.heading_terminal_weight,
+        )
+        if weight <= 0 and terminal_weight <= 0:
+            return {}
+        steps = slice(None) if weight > 0 else slice(-1, None)
+        descent = self.cost_map.descent_lookup(com[:, steps])
+        measure = misalignment(end_caps[:, steps], descent, self.settings.heading_measure)
+        terms = {}
+        if weight > 0:
+            terms["heading"] = weight * measure.mean(dim=1)
+        if terminal_weight > 0:
+            terms["heading_terminal"] = terminal_weight * measure[:, -1]
+        return terms
 
     def terms(self, prediction: Prediction) -> dict[str, torch.Tensor]:
         """The cost's terms ``[M]`` each (m): ``running``, ``terminal``, ``goal`` (the bonus,
@@ -116,10 +124,7 @@ class NavigationCost:
         }
         if self.settings.body_weight > 0:
             terms["body"] = self.body_term(end_caps)
-        if self.settings.heading_weight > 0:
-            terms["heading"] = self.heading_term(end_caps, com)
-        if self.settings.heading_terminal_weight > 0:
-            terms["heading_terminal"] = self.heading_terminal_term(end_caps, com)
+        terms.update(self.heading_terms(end_caps, com))
         return terms
 
     def __call__(self, prediction: Prediction, controls: torch.Tensor) -> torch.Tensor:

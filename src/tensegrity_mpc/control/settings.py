@@ -53,6 +53,11 @@ FOOTPRINT_RADIUS = 0.16
 #: primitives from each of their two phases; ``control.proposals``, a test checks it):
 #: MPPI needs more samples than this to keep its nominal and any noise at all.
 PRIMITIVE_PROPOSAL_COUNT = 8
+#: How the heading terms measure the misalignment with the descent
+#: (``control.body.misalignment``): ``cosine`` (``1 - |cos|``, flat near 0: a 24 degree
+#: error costs 0.09) or ``angle`` (the angle itself over 90 degrees, as a turn's time
+#: grows with it: 24 degrees cost 0.27).
+HeadingMeasure = Literal["cosine", "angle"]
 
 
 def whole_knots(horizon: float, knot: float = KNOT) -> float:
@@ -93,7 +98,7 @@ class MPPISettings:
     heading_weight: float = 0.0  # m of cost for rolling across the wavefront's descent
     # How the heading term measures the misalignment: "cosine" (1 - |cos|) or "angle"
     # (the angle over 90 degrees), control.body.misalignment.
-    heading_measure: str = "cosine"
+    heading_measure: HeadingMeasure = "cosine"
     # m of cost per unit of that misalignment at the plan's last step (0 = off).
     heading_terminal_weight: float = 0.0
     footprint_radius: float = FOOTPRINT_RADIUS  # m, walls' inflation on the cost map
@@ -309,7 +314,7 @@ class MPPIOptions(BaseModel):
         le=1000.0,
         description="m of cost for rolling across the cost map's descent direction (0: off)",
     )
-    heading_measure: Literal["cosine", "angle"] = Field(
+    heading_measure: HeadingMeasure = Field(
         "cosine",
         description="how the heading term measures the misalignment with the descent: "
         "cosine (1 - |cos|, flat near 0) or angle (the angle over 90 degrees)",
