@@ -57,6 +57,17 @@ def main() -> None:
     parser.add_argument("--horizon", type=float, default=2.0, help="s")
     parser.add_argument("--preset", default="tuned")
     parser.add_argument(
+        "--heading-measure",
+        default=None,
+        help="the heading term's measure, as navigate's option (default: the preset's)",
+    )
+    parser.add_argument(
+        "--heading-terminal-weight",
+        type=float,
+        default=None,
+        help="m, the heading-aware cost-to-go, as navigate's option (default: the preset's)",
+    )
+    parser.add_argument(
         "--controller",
         default="hybrid",
         choices=("hybrid", "mppi"),
@@ -81,7 +92,14 @@ def main() -> None:
     }
 
     course = load_course(args.course)
-    settings = MPPIOptions(preset=args.preset).settings()
+    # The driving controller and the plans' cost take the same settings, so that a trial
+    # run with options on top of its preset is replayed as it ran.
+    given = {
+        "heading_measure": args.heading_measure,
+        "heading_terminal_weight": args.heading_terminal_weight,
+    }
+    options = {name: value for name, value in given.items() if value is not None}
+    settings = MPPIOptions(preset=args.preset, **options).settings()
     sim = TensegritySim(course, seed=args.seed)
     observation = sim.reset()
     driver = Path(args.drive_model) if args.drive_model else bundled_model_path()

@@ -159,8 +159,10 @@ def test_the_agreement_benchmark_prints_each_primitive_s_turn_and_cost():
 
     path = Path(__file__).parents[1] / "benchmarks" / "planning_agreement.py"
     arguments = ["--course", "flat", "--until", "0.5", "--samples", "4", "--horizon", "1"]
+    # The heading options replay a trial run with them on top of its preset.
+    terms = ["--heading-measure", "angle", "--heading-terminal-weight", "0.5"]
     result = subprocess.run(
-        [sys.executable, str(path), *arguments, "--controller", "mppi", "--proposals"],
+        [sys.executable, str(path), *arguments, "--controller", "mppi", "--proposals", *terms],
         capture_output=True,
         text=True,
         timeout=600,
