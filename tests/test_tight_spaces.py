@@ -183,6 +183,36 @@ def test_the_terminal_heading_term_reads_the_last_step_only(resting_end_caps):
     assert float(terms["heading_terminal"][1]) == pytest.approx(0.5, abs=0.01)
 
 
+def test_the_heading_terms_are_off_under_ceilings_only_where_asked(resting_end_caps):
+    """``heading_off_under_ceilings``: on low_clearance (its ceiling's footprint spans x =
+    1.0-1.5 m), a robot 45 degrees off the descent pays both heading terms in the open and,
+    without the option, under the ceiling; with it, nothing under the ceiling or within the
+    footprint radius (0.16 m) of it."""
+    course = load_course("low_clearance")
+    positions = {"open": (0.3, 0.0), "under": (1.25, 0.0), "beside": (0.9, 0.0)}
+    frames = torch.cat(
+        [
+            rollout([placed(resting_end_caps, x, y, math.radians(45))] * STEPS)
+            for x, y in positions.values()
+        ]
+    )
+    terms = {}
+    for off in (False, True):
+        settings = MPPISettings(
+            heading_weight=1.0,
+            heading_terminal_weight=0.5,
+            heading_measure="angle",
+            heading_off_under_ceilings=off,
+        )
+        cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
+        terms[off] = cost.terms(Prediction(frames, None))
+    for name, weight in (("heading", 1.0), ("heading_terminal", 0.5)):
+        # 45 degrees off the descent along +x: half the weight, wherever the option is off.
+        assert terms[False][name].tolist() == pytest.approx([weight / 2] * 3, abs=0.02)
+        assert terms[True][name].tolist() == pytest.approx([weight / 2, 0.0, 0.0], abs=0.02)
+    assert torch.equal(terms[True]["running"], terms[False]["running"])
+
+
 def test_the_descent_field_runs_along_the_passage_and_around_the_corner():
     course = load_course("narrow_passage")
     cost_map = CostMap.from_settings(course, MPPISettings(clearance_penalty=2.0))
@@ -304,6 +334,7 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
         "angle",
         "--heading-terminal-weight",
         "0.25",
+        "--heading-off-under-ceilings",
     )
     assert result.returncode == 0, result.stderr
     record = json.loads((tmp_path / "run" / "result.json").read_text())
@@ -318,6 +349,7 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
     assert {"heading", "body"} <= set(record["decisions"][0]["costs"])
     assert (settings["heading_measure"], settings["heading_terminal_weight"]) == ("angle", 0.25)
     assert "heading_terminal" in record["decisions"][0]["costs"]
+    assert settings["heading_off_under_ceilings"] is True
 
 
 def test_the_hybrid_takes_its_orientation_tolerance_from_the_settings():
@@ -355,4 +387,9 @@ def test_the_report_names_the_angle_measure_only_where_a_trial_ran_with_it():
     terminal = {**angle, "heading_terminal_weight": 0.5}
     assert "terminal heading weight 0.5" in settings_label(
         {"controller": "mppi", "mppi_settings": terminal}
+    )
+    assert "under ceilings" not in settings_label({"controller": "mppi", "mppi_settings": terminal})
+    ceilings = {**terminal, "heading_off_under_ceilings": True}
+    assert "no heading terms under ceilings" in settings_label(
+        {"controller": "mppi", "mppi_settings": ceilings}
     )

@@ -209,6 +209,11 @@ SwitchbacksOption = _switch(
     "switchbacks",
     "Hybrid: climb hills too steep to climb head-on slanting, turning at the bounds. ",
 )
+HeadingOffUnderCeilingsOption = _switch(
+    "heading_off_under_ceilings",
+    "The heading terms are 0 where the CoM is within the footprint radius of a ceiling's "
+    "footprint (a body squeezed flat swings its rod axes without turning). ",
+)
 MppiNearCeilingsOption = _switch(
     "mppi_near_ceilings",
     "Hybrid: MPPI decides within 0.3 m of a ceiling's footprint; no turn primitive is "

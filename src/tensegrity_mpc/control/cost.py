@@ -11,11 +11,14 @@ Two terms read the body, not only its CoM (``control.body``; each off at weight 
 paper's cost): ``body_weight * mean_t (end-cap depth into walls and ceilings)`` and
 ``heading_weight * mean_t (1 - |cos(heading, descent)|)`` (or of the angle over 90
 degrees: ``heading_measure``), and ``heading_terminal_weight`` x the same misalignment at
-the last step (a heading-aware cost-to-go: what the turn still to come would cost).
+the last step (a heading-aware cost-to-go: what the turn still to come would cost); with
+``heading_off_under_ceilings`` both are 0 at steps whose CoM is within the footprint
+radius of a ceiling's footprint.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from tensegrity_mpc.control.body import BodyClearance, misalignment
@@ -46,6 +49,11 @@ class NavigationCost:
     ) -> None:
         self.course, self.cost_map, self.settings = course, cost_map, settings
         self.body = BodyClearance(course, end_cap_radius)
+        # [ny, nx] bool on the cost map's grid: where the heading terms are off (None: nowhere).
+        self.heading_off: np.ndarray | None = None
+        ceilings = [box for box in course.boxes if box.kind == "ceiling"]
+        if settings.heading_off_under_ceilings and ceilings:
+            self.heading_off = cost_map.footprint_mask(ceilings, settings.footprint_radius)
 
     def cost_to_go(self, com: torch.Tensor) -> torch.Tensor:
         """``V`` at plane positions ``[M, T, 2]`` (m) -> ``[M, T]`` (m)."""
@@ -90,7 +98,10 @@ class NavigationCost:
         ``heading_terminal``, ``heading_terminal_weight`` x the same at the last step (a
         turn that ends within the horizon gets its whole worth there, where the mean
         gives it a part). One misalignment serves both; the last step alone is looked up
-        where only the terminal term is on."""
+        where only the terminal term is on. Both are 0 at steps whose CoM lies where
+        ``heading_off`` is set (near ceilings, with ``heading_off_under_ceilings``): a body
+        squeezed flat under a ceiling swings its rod axes, whose mean is the heading,
+        without turning."""
         weight, terminal_weight = (
             self.settings.heading_weight,
             self.settings.heading_terminal_weight,
@@ -100,6 +111,9 @@ class NavigationCost:
         steps = slice(None) if weight > 0 else slice(-1, None)
         descent = self.cost_map.descent_lookup(com[:, steps])
         measure = misalignment(end_caps[:, steps], descent, self.settings.heading_measure)
+        if self.heading_off is not None:
+            off = self.cost_map.nearest_cell(torch.as_tensor(self.heading_off), com[:, steps])
+            measure = measure.masked_fill(off, 0.0)
         terms = {}
         if weight > 0:
             terms["heading"] = weight * measure.mean(dim=1)

@@ -26,6 +26,7 @@ face with the heading 15-60 degrees off the fall line.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -34,7 +35,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from tensegrity_mpc.control.settings import FOOTPRINT_RADIUS, MPPISettings
-from tensegrity_mpc.courses import Course
+from tensegrity_mpc.courses import Box, Course
 from tensegrity_mpc.errors import UserError
 
 if TYPE_CHECKING:
@@ -320,7 +321,25 @@ class CostMap:
             self._tables[key] = torch.as_tensor(
                 self.descent_field(), dtype=xy.dtype, device=xy.device
             )
-        table = self._tables[key]
+        return self.nearest_cell(self._tables[key], xy)
+
+    def footprint_mask(self, boxes: Sequence[Box], radius: float) -> np.ndarray:
+        """``[ny, nx]`` bool: the cells whose centres lie within ``radius`` (m) of any of
+        ``boxes``' footprints."""
+        ny, nx = self.values.shape
+        grid_x, grid_y = np.meshgrid(
+            self.origin[0] + self.resolution * np.arange(nx),
+            self.origin[1] + self.resolution * np.arange(ny),
+        )
+        points = np.stack([grid_x.ravel(), grid_y.ravel()], axis=1)
+        mask = np.zeros(ny * nx, dtype=bool)
+        for box in boxes:
+            mask |= inside_inflated_footprint(points, box, radius)
+        return mask.reshape(ny, nx)
+
+    def nearest_cell(self, table: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:
+        """``table`` ``[ny, nx, ...]`` (a field on this map's grid) at the nearest cell to
+        points ``[..., 2]`` (m) -> ``[..., ...]``."""
         ny, nx = self.values.shape
         ix = ((xy[..., 0] - self.origin[0]) / self.resolution).round().clamp(0, nx - 1).long()
         iy = ((xy[..., 1] - self.origin[1]) / self.resolution).round().clamp(0, ny - 1).long()

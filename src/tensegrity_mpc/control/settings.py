@@ -101,6 +101,10 @@ class MPPISettings:
     heading_measure: HeadingMeasure = "cosine"
     # m of cost per unit of that misalignment at the plan's last step (0 = off).
     heading_terminal_weight: float = 0.0
+    # Both heading terms are 0 at the steps whose CoM lies within footprint_radius of a
+    # ceiling's footprint: squeezing under one flattens the body, whose rod axes then
+    # swing without the robot turning (control.cost.NavigationCost.heading_terms).
+    heading_off_under_ceilings: bool = False
     footprint_radius: float = FOOTPRINT_RADIUS  # m, walls' inflation on the cost map
     noise_correlation: float = 0.0  # correlation of successive knots' exploration noise
     # Annealed refinement (control.mppi; not in the paper): rounds of sample-roll-out-update
@@ -163,6 +167,7 @@ PRESETS: dict[str, dict[str, float | bool | str]] = {
         "heading_weight": 0.0,
         "heading_measure": "cosine",
         "heading_terminal_weight": 0.0,
+        "heading_off_under_ceilings": False,
         "footprint_radius": FOOTPRINT_RADIUS,
         "noise_correlation": 0.0,
         "temperature": TEMPERATURE,
@@ -326,6 +331,11 @@ class MPPIOptions(BaseModel):
         description="m of cost for the misalignment with the descent at the plan's last "
         "step: a heading-aware cost-to-go (0: off)",
     )
+    heading_off_under_ceilings: bool = Field(
+        False,
+        description="the heading terms are 0 where the CoM is within the footprint radius "
+        "of a ceiling's footprint (false: everywhere)",
+    )
     footprint_radius: float = Field(
         FOOTPRINT_RADIUS,
         ge=0.0,
@@ -459,6 +469,7 @@ class MPPIOptions(BaseModel):
             heading_weight=self.heading_weight,
             heading_measure=self.heading_measure,
             heading_terminal_weight=self.heading_terminal_weight,
+            heading_off_under_ceilings=self.heading_off_under_ceilings,
             footprint_radius=self.footprint_radius,
             noise_correlation=self.noise_correlation,
             temperature=self.temperature,

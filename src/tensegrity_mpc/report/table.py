@@ -184,6 +184,8 @@ def settings_label(result: dict) -> str:
     heading_on = settings.get("heading_weight", 0.0) + settings.get("heading_terminal_weight", 0.0)
     if heading_on > 0 and settings.get("heading_measure", "cosine") != "cosine":
         extras.append(f"heading measured by the {settings['heading_measure']}")
+    if heading_on > 0 and settings.get("heading_off_under_ceilings", False):
+        extras.append("no heading terms under ceilings")
     if settings.get("solve_iterations", 1) != 1:
         extras.append(
             f"{settings['solve_iterations']} iterations (noise anneal {settings['noise_anneal']:g})"
