@@ -292,3 +292,19 @@ def test_the_help_names_every_presets_value():
     swallowed = "brackets were swallowed as markup"
     assert "(paper off; tuned off; turning on; hill off)" in text, swallowed
     assert "(paper 2 s; tuned 2 s; turning 4 s; hill 2 s)" in text
+
+
+def test_the_course_sections_benchmark_times_each_section_by_the_com_s_x():
+    """``benchmarks/course_sections.py``: the time from entering each section to entering
+    the next; blank from the first section a trial never left."""
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "benchmarks" / "course_sections.py"
+    spec = importlib.util.spec_from_file_location("course_sections", path)
+    benchmark = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(benchmark)
+    xs = [0.0, 0.5, 1.4, 2.0, 3.2, 4.5]
+    decisions = [{"time": 10.0 * k, "com": [x, 0.0, 0.09]} for k, x in enumerate(xs)]
+    result = {"decisions": decisions, "time": 55.0}
+    assert benchmark.section_times(result, (1.3, 3.1, 4.1, 5.6)) == [20.0, 20.0, 10.0, None, None]
+    assert benchmark.section_times(result, (1.3, 3.1)) == [20.0, 20.0, 15.0]
