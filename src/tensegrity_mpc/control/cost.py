@@ -112,7 +112,8 @@ class NavigationCost:
         descent = self.cost_map.descent_lookup(com[:, steps])
         measure = misalignment(end_caps[:, steps], descent, self.settings.heading_measure)
         if self.heading_off is not None:
-            off = self.cost_map.nearest_cell(torch.as_tensor(self.heading_off), com[:, steps])
+            mask = torch.as_tensor(self.heading_off, device=com.device)
+            off = self.cost_map.nearest_cell(mask, com[:, steps])
             measure = measure.masked_fill(off, 0.0)
         terms = {}
         if weight > 0:
