@@ -12,27 +12,26 @@ blank, and so is every one after it.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
+
+from tensegrity_mpc.io import read_json_record
+from tensegrity_mpc.report.table import collect_results
 
 #: obstacle_course_3d's sections: (name, x where the next one begins, m).
 COURSE_3D_EDGES = (1.3, 3.1, 4.1, 5.6)
 COURSE_3D_NAMES = ("first passage", "ramp up", "platform", "ramp down", "final wall, goal")
 
 
-def results(runs: list[Path], course: str) -> list[tuple[Path, dict]]:
-    """Every ``result.json`` of ``course`` under the run folders, with its path."""
+def results(runs: list[Path], course: str) -> list[dict]:
+    """Every readable result of ``course`` in the run folders (an experiment's trials, as
+    the report reads them, or one ``navigate`` episode)."""
     found = []
     for run in runs:
-        paths = [run / "result.json"] if (run / "result.json").exists() else []
-        paths += sorted(run.glob("trials/*/*/*/trial-*/result.json"))
-        for path in paths:
-            result = json.loads(path.read_text(encoding="utf-8"))
-            if result["course"] == course:
-                found.append((path, result))
-    return found
+        episode = read_json_record(run / "result.json") if (run / "result.json").exists() else None
+        found += [episode] if episode is not None else collect_results(run)
+    return [result for result in found if result["course"] == course]
 
 
 def section_times(result: dict, edges: tuple[float, ...]) -> list[float | None]:
@@ -71,11 +70,12 @@ def main() -> None:
         else (*(f"to {edge:g} m" for edge in edges), "to the end")
     )
     print("trial | outcome | " + " | ".join(names) + "  (s)")
-    for path, result in results(args.runs, args.course):
+    for result in results(args.runs, args.course):
         spent = section_times(result, edges)
         cells = ["-" if value is None else f"{value:.0f}" for value in spent]
         outcome = "goal" if result["success"] else result["end_reason"]
-        print(f"{path.parent} seed {result['seed']} | {outcome} | " + " | ".join(cells))
+        trial = f"{result['controller']} {result['model_iteration']} seed {result['seed']}"
+        print(f"{trial} | {outcome} | " + " | ".join(cells))
 
 
 if __name__ == "__main__":

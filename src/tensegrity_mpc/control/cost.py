@@ -18,7 +18,6 @@ radius of a ceiling's footprint.
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 
 from tensegrity_mpc.control.body import BodyClearance, misalignment
@@ -50,10 +49,11 @@ class NavigationCost:
         self.course, self.cost_map, self.settings = course, cost_map, settings
         self.body = BodyClearance(course, end_cap_radius)
         # [ny, nx] bool on the cost map's grid: where the heading terms are off (None: nowhere).
-        self.heading_off: np.ndarray | None = None
+        self.heading_off: torch.Tensor | None = None
         ceilings = [box for box in course.boxes if box.kind == "ceiling"]
         if settings.heading_off_under_ceilings and ceilings:
-            self.heading_off = cost_map.footprint_mask(ceilings, settings.footprint_radius)
+            mask = cost_map.footprint_mask(ceilings, settings.footprint_radius)
+            self.heading_off = torch.as_tensor(mask)
 
     def cost_to_go(self, com: torch.Tensor) -> torch.Tensor:
         """``V`` at plane positions ``[M, T, 2]`` (m) -> ``[M, T]`` (m)."""
@@ -112,8 +112,9 @@ class NavigationCost:
         descent = self.cost_map.descent_lookup(com[:, steps])
         measure = misalignment(end_caps[:, steps], descent, self.settings.heading_measure)
         if self.heading_off is not None:
-            mask = torch.as_tensor(self.heading_off, device=com.device)
-            off = self.cost_map.nearest_cell(mask, com[:, steps])
+            if self.heading_off.device != com.device:  # moved once, not per solve
+                self.heading_off = self.heading_off.to(com.device)
+            off = self.cost_map.nearest_cell(self.heading_off, com[:, steps])
             measure = measure.masked_fill(off, 0.0)
         terms = {}
         if weight > 0:

@@ -165,12 +165,14 @@ class CostMap:
             )
         xs = xmin + resolution * np.arange(nx)
         ys = ymin + resolution * np.arange(ny)
-        blocked = np.zeros((ny, nx), dtype=bool)
         grid_x, grid_y = np.meshgrid(xs, ys)
         points = np.stack([grid_x.ravel(), grid_y.ravel()], axis=1)
-        for box in course.boxes:
-            if box.kind == "wall" or (box.kind == "ceiling" and block_ceilings):
-                blocked |= inside_inflated_footprint(points, box, footprint_radius).reshape(ny, nx)
+        blocking = [
+            box
+            for box in course.boxes
+            if box.kind == "wall" or (box.kind == "ceiling" and block_ceilings)
+        ]
+        blocked = within_footprints(points, blocking, footprint_radius).reshape(ny, nx)
         if bounds_as_walls:
             # Leaving the bounds ends an episode, as a wall would stop the robot; without
             # this the descent runs along the edge of the course wherever the goal lies
@@ -332,10 +334,7 @@ class CostMap:
             self.origin[1] + self.resolution * np.arange(ny),
         )
         points = np.stack([grid_x.ravel(), grid_y.ravel()], axis=1)
-        mask = np.zeros(ny * nx, dtype=bool)
-        for box in boxes:
-            mask |= inside_inflated_footprint(points, box, radius)
-        return mask.reshape(ny, nx)
+        return within_footprints(points, boxes, radius).reshape(ny, nx)
 
     def nearest_cell(self, table: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:
         """``table`` ``[ny, nx, ...]`` (a field on this map's grid) at the nearest cell to
@@ -459,6 +458,15 @@ class CostMap:
         high = high - SWITCHBACK_MARGIN
         inside = bool((ahead >= low).all() and (ahead <= high).all())
         return inside and np.isfinite(self.values[self.cell_of(float(ahead[0]), float(ahead[1]))])
+
+
+def within_footprints(points: np.ndarray, boxes: Sequence[Box], radius: float) -> np.ndarray:
+    """Whether each ground point ``[N, 2]`` lies within ``radius`` of any of the boxes'
+    footprints ``[N]`` (all False for no boxes)."""
+    inside = np.zeros(len(points), dtype=bool)
+    for box in boxes:
+        inside |= inside_inflated_footprint(points, box, radius)
+    return inside
 
 
 def inside_inflated_footprint(points: np.ndarray, box, radius: float) -> np.ndarray:
