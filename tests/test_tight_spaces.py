@@ -213,6 +213,54 @@ def test_the_heading_terms_are_off_under_ceilings_only_where_asked(resting_end_c
     assert torch.equal(terms[True]["running"], terms[False]["running"])
 
 
+def test_the_heading_terms_are_off_on_slopes_only_where_asked(resting_end_caps):
+    """``heading_off_on_slopes``: on the incline (a 5 degree ramp from x = 0.5 to 4.5 m, a
+    level platform beyond), a robot 45 degrees off the descent pays both heading terms on
+    level ground before the ramp and on the platform, and on the ramp only without the
+    option."""
+    course = load_course("incline")
+    positions = {"before": (0.2, 0.0), "ramp": (2.5, 0.0), "platform": (4.8, 0.0)}
+    frames = torch.cat(
+        [
+            rollout([placed(resting_end_caps, x, y, math.radians(45))] * STEPS)
+            for x, y in positions.values()
+        ]
+    )
+    terms = {}
+    for off in (False, True):
+        settings = MPPISettings(
+            heading_weight=1.0,
+            heading_terminal_weight=0.5,
+            heading_measure="angle",
+            heading_off_on_slopes=off,
+        )
+        cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
+        terms[off] = cost.terms(Prediction(frames, None))
+    for name, weight in (("heading", 1.0), ("heading_terminal", 0.5)):
+        assert terms[False][name].tolist() == pytest.approx([weight / 2] * 3, abs=0.02)
+        assert terms[True][name].tolist() == pytest.approx([weight / 2, 0.0, weight / 2], abs=0.02)
+    assert torch.equal(terms[True]["running"], terms[False]["running"])
+
+
+def test_the_sloping_mask_covers_ramps_and_steep_terrain_only():
+    """``CostMap.sloping_mask``: the incline's ramp and not its level platform; none of
+    flat_obstacles (walls only); on rough_hill (a 6-8 degree hill) nearly all of it."""
+    from tensegrity_mpc.control.costmap import HILL_ROLL_GRADE, surface_tilt
+
+    incline = load_course("incline")
+    cost_map = CostMap.from_settings(incline, MPPISettings())
+    mask = cost_map.sloping_mask(incline, HILL_ROLL_GRADE)
+    assert mask[cost_map.cell_of(2.5, 0.0)] and mask[cost_map.cell_of(1.0, 1.5)]
+    assert not mask[cost_map.cell_of(0.2, 0.0)] and not mask[cost_map.cell_of(5.0, 0.0)]
+    ramp = next(box for box in incline.boxes if box.name == "ramp")
+    assert math.degrees(surface_tilt(ramp)) == pytest.approx(5.0)
+    assert not cost_map.sloping_mask(incline, 6.0).any(), "a 5 degree ramp is not above 6"
+    flat = load_course("flat_obstacles")
+    assert not CostMap.from_settings(flat, MPPISettings()).sloping_mask(flat, 3.0).any()
+    hill = load_course("rough_hill")
+    assert CostMap.from_settings(hill, MPPISettings()).sloping_mask(hill, 3.0).mean() > 0.9
+
+
 def test_the_descent_field_runs_along_the_passage_and_around_the_corner():
     course = load_course("narrow_passage")
     cost_map = CostMap.from_settings(course, MPPISettings(clearance_penalty=2.0))
@@ -335,6 +383,7 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
         "--heading-terminal-weight",
         "0.25",
         "--heading-off-under-ceilings",
+        "--heading-off-on-slopes",
     )
     assert result.returncode == 0, result.stderr
     record = json.loads((tmp_path / "run" / "result.json").read_text())
@@ -350,6 +399,7 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
     assert (settings["heading_measure"], settings["heading_terminal_weight"]) == ("angle", 0.25)
     assert "heading_terminal" in record["decisions"][0]["costs"]
     assert settings["heading_off_under_ceilings"] is True
+    assert settings["heading_off_on_slopes"] is True
 
 
 def test_the_hybrid_takes_its_orientation_tolerance_from_the_settings():
@@ -392,4 +442,9 @@ def test_the_report_names_the_angle_measure_only_where_a_trial_ran_with_it():
     ceilings = {**terminal, "heading_off_under_ceilings": True}
     assert "no heading terms under ceilings" in settings_label(
         {"controller": "mppi", "mppi_settings": ceilings}
+    )
+    assert "on slopes" not in settings_label({"controller": "mppi", "mppi_settings": ceilings})
+    slopes = {**terminal, "heading_off_on_slopes": True}
+    assert "no heading terms on slopes" in settings_label(
+        {"controller": "mppi", "mppi_settings": slopes}
     )

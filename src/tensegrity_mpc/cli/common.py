@@ -214,6 +214,11 @@ HeadingOffUnderCeilingsOption = _switch(
     "The heading terms are 0 where the CoM is within the footprint radius of a ceiling's "
     "footprint (a body squeezed flat swings its rod axes without turning). ",
 )
+HeadingOffOnSlopesOption = _switch(
+    "heading_off_on_slopes",
+    "The heading terms are 0 where the ground under the CoM slopes more than 3 degrees "
+    "(a roll up a slope gains less than they charge for its wobble). ",
+)
 MppiNearCeilingsOption = _switch(
     "mppi_near_ceilings",
     "Hybrid: MPPI decides within 0.3 m of a ceiling's footprint; no turn primitive is "

@@ -13,15 +13,17 @@ paper's cost): ``body_weight * mean_t (end-cap depth into walls and ceilings)`` 
 degrees: ``heading_measure``), and ``heading_terminal_weight`` x the same misalignment at
 the last step (a heading-aware cost-to-go: what the turn still to come would cost); with
 ``heading_off_under_ceilings`` both are 0 at steps whose CoM is within the footprint
-radius of a ceiling's footprint.
+radius of a ceiling's footprint, and with ``heading_off_on_slopes`` where the ground
+under the CoM slopes more than ``costmap.HILL_ROLL_GRADE``.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from tensegrity_mpc.control.body import BodyClearance, misalignment
-from tensegrity_mpc.control.costmap import CostMap
+from tensegrity_mpc.control.costmap import HILL_ROLL_GRADE, CostMap
 from tensegrity_mpc.control.settings import MPPISettings
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.interfaces import Prediction
@@ -50,10 +52,14 @@ class NavigationCost:
         self.body = BodyClearance(course, end_cap_radius)
         # [ny, nx] bool on the cost map's grid: where the heading terms are off (None: nowhere).
         self.heading_off: torch.Tensor | None = None
+        off = np.zeros(cost_map.shape, dtype=bool)
         ceilings = [box for box in course.boxes if box.kind == "ceiling"]
         if settings.heading_off_under_ceilings and ceilings:
-            mask = cost_map.footprint_mask(ceilings, settings.footprint_radius)
-            self.heading_off = torch.as_tensor(mask)
+            off |= cost_map.footprint_mask(ceilings, settings.footprint_radius)
+        if settings.heading_off_on_slopes:
+            off |= cost_map.sloping_mask(course, HILL_ROLL_GRADE)
+        if off.any():
+            self.heading_off = torch.as_tensor(off)
 
     def cost_to_go(self, com: torch.Tensor) -> torch.Tensor:
         """``V`` at plane positions ``[M, T, 2]`` (m) -> ``[M, T]`` (m)."""
@@ -99,9 +105,10 @@ class NavigationCost:
         turn that ends within the horizon gets its whole worth there, where the mean
         gives it a part). One misalignment serves both; the last step alone is looked up
         where only the terminal term is on. Both are 0 at steps whose CoM lies where
-        ``heading_off`` is set (near ceilings, with ``heading_off_under_ceilings``): a body
+        ``heading_off`` is set (near ceilings, with ``heading_off_under_ceilings``: a body
         squeezed flat under a ceiling swings its rod axes, whose mean is the heading,
-        without turning."""
+        without turning; on slopes, with ``heading_off_on_slopes``: a roll up a slope
+        gains a few centimetres per plan, less than the terms charge for its wobble)."""
         weight, terminal_weight = (
             self.settings.heading_weight,
             self.settings.heading_terminal_weight,

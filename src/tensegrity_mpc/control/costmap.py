@@ -336,6 +336,21 @@ class CostMap:
         points = np.stack([grid_x.ravel(), grid_y.ravel()], axis=1)
         return within_footprints(points, boxes, radius).reshape(ny, nx)
 
+    def sloping_mask(self, course: Course, grade: float) -> np.ndarray:
+        """``[ny, nx]`` bool: the cells whose ground slopes more than ``grade`` (degrees):
+        within the footprint of a ramp or floor whose top face tilts more than that, or
+        where the terrain's gradient (smoothed over the footprint, as the wavefront's
+        climb weight reads it) is steeper."""
+        ground = [
+            box
+            for box in course.boxes
+            if box.kind in ("ramp", "floor") and surface_tilt(box) > math.radians(grade)
+        ]
+        sloping = self.footprint_mask(ground, 0.0)
+        if self.ground_gradient is not None:
+            sloping |= gradient_slope(self.ground_gradient) > grade
+        return sloping
+
     def nearest_cell(self, table: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:
         """``table`` ``[ny, nx, ...]`` (a field on this map's grid) at the nearest cell to
         points ``[..., 2]`` (m) -> ``[..., ...]``."""
@@ -458,6 +473,12 @@ class CostMap:
         high = high - SWITCHBACK_MARGIN
         inside = bool((ahead >= low).all() and (ahead <= high).all())
         return inside and np.isfinite(self.values[self.cell_of(float(ahead[0]), float(ahead[1]))])
+
+
+def surface_tilt(box: Box) -> float:
+    """The angle (rad) between vertical and the normal of the box's most nearly horizontal
+    face pair: a ramp's slope, 0 for a level box."""
+    return math.acos(min(1.0, float(np.abs(box.rotation()[2]).max())))
 
 
 def within_footprints(points: np.ndarray, boxes: Sequence[Box], radius: float) -> np.ndarray:

@@ -105,6 +105,10 @@ class MPPISettings:
     # ceiling's footprint: squeezing under one flattens the body, whose rod axes then
     # swing without the robot turning (control.cost.NavigationCost.heading_terms).
     heading_off_under_ceilings: bool = False
+    # Both heading terms are 0 at the steps whose CoM lies where the ground slopes more than
+    # costmap.HILL_ROLL_GRADE: a roll up a slope gains a few centimetres per plan, less than
+    # the heading terms charge for its wobble (CostMap.sloping_mask).
+    heading_off_on_slopes: bool = False
     footprint_radius: float = FOOTPRINT_RADIUS  # m, walls' inflation on the cost map
     noise_correlation: float = 0.0  # correlation of successive knots' exploration noise
     # Annealed refinement (control.mppi; not in the paper): rounds of sample-roll-out-update
@@ -168,6 +172,7 @@ PRESETS: dict[str, dict[str, float | bool | str]] = {
         "heading_measure": "cosine",
         "heading_terminal_weight": 0.0,
         "heading_off_under_ceilings": False,
+        "heading_off_on_slopes": False,
         "footprint_radius": FOOTPRINT_RADIUS,
         "noise_correlation": 0.0,
         "temperature": TEMPERATURE,
@@ -336,6 +341,11 @@ class MPPIOptions(BaseModel):
         description="the heading terms are 0 where the CoM is within the footprint radius "
         "of a ceiling's footprint (false: everywhere)",
     )
+    heading_off_on_slopes: bool = Field(
+        False,
+        description="the heading terms are 0 where the ground under the CoM slopes more "
+        "than 3 degrees (false: everywhere)",
+    )
     footprint_radius: float = Field(
         FOOTPRINT_RADIUS,
         ge=0.0,
@@ -470,6 +480,7 @@ class MPPIOptions(BaseModel):
             heading_measure=self.heading_measure,
             heading_terminal_weight=self.heading_terminal_weight,
             heading_off_under_ceilings=self.heading_off_under_ceilings,
+            heading_off_on_slopes=self.heading_off_on_slopes,
             footprint_radius=self.footprint_radius,
             noise_correlation=self.noise_correlation,
             temperature=self.temperature,
