@@ -183,18 +183,36 @@ def test_the_terminal_heading_term_reads_the_last_step_only(resting_end_caps):
     assert float(terms["heading_terminal"][1]) == pytest.approx(0.5, abs=0.01)
 
 
-def test_the_heading_terms_are_off_under_ceilings_only_where_asked(resting_end_caps):
-    """``heading_off_under_ceilings``: on low_clearance (its ceiling's footprint spans x =
-    1.0-1.5 m), a robot 45 degrees off the descent pays both heading terms in the open and,
-    without the option, under the ceiling; with it, nothing under the ceiling or within the
-    footprint radius (0.16 m) of it."""
-    course = load_course("low_clearance")
-    positions = {"open": (0.3, 0.0), "under": (1.25, 0.0), "beside": (0.9, 0.0)}
+@pytest.mark.parametrize(
+    ("course_name", "option", "positions", "charged"),
+    [
+        # low_clearance: its ceiling's footprint spans x = 1.0-1.5 m; off under it and
+        # within the footprint radius (0.16 m) of it.
+        (
+            "low_clearance",
+            "heading_off_under_ceilings",
+            [(0.3, 0.0), (1.25, 0.0), (0.9, 0.0)],
+            [True, False, False],
+        ),
+        # incline: a 5 degree ramp from x = 0.5 to 4.5 m, a level platform beyond; off on
+        # the ramp only.
+        (
+            "incline",
+            "heading_off_on_slopes",
+            [(0.2, 0.0), (2.5, 0.0), (4.8, 0.0)],
+            [True, False, True],
+        ),
+    ],
+)
+def test_the_heading_terms_are_off_only_where_asked(
+    resting_end_caps, course_name, option, positions, charged
+):
+    """``heading_off_under_ceilings`` and ``heading_off_on_slopes``: a robot 45 degrees
+    off the descent pays both heading terms everywhere without the option, and with it
+    only outside the masked places; the running term does not change."""
+    course = load_course(course_name)
     frames = torch.cat(
-        [
-            rollout([placed(resting_end_caps, x, y, math.radians(45))] * STEPS)
-            for x, y in positions.values()
-        ]
+        [rollout([placed(resting_end_caps, x, y, math.radians(45))] * STEPS) for x, y in positions]
     )
     terms = {}
     for off in (False, True):
@@ -202,43 +220,15 @@ def test_the_heading_terms_are_off_under_ceilings_only_where_asked(resting_end_c
             heading_weight=1.0,
             heading_terminal_weight=0.5,
             heading_measure="angle",
-            heading_off_under_ceilings=off,
+            **{option: off},
         )
         cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
         terms[off] = cost.terms(Prediction(frames, None))
     for name, weight in (("heading", 1.0), ("heading_terminal", 0.5)):
         # 45 degrees off the descent along +x: half the weight, wherever the option is off.
         assert terms[False][name].tolist() == pytest.approx([weight / 2] * 3, abs=0.02)
-        assert terms[True][name].tolist() == pytest.approx([weight / 2, 0.0, 0.0], abs=0.02)
-    assert torch.equal(terms[True]["running"], terms[False]["running"])
-
-
-def test_the_heading_terms_are_off_on_slopes_only_where_asked(resting_end_caps):
-    """``heading_off_on_slopes``: on the incline (a 5 degree ramp from x = 0.5 to 4.5 m, a
-    level platform beyond), a robot 45 degrees off the descent pays both heading terms on
-    level ground before the ramp and on the platform, and on the ramp only without the
-    option."""
-    course = load_course("incline")
-    positions = {"before": (0.2, 0.0), "ramp": (2.5, 0.0), "platform": (4.8, 0.0)}
-    frames = torch.cat(
-        [
-            rollout([placed(resting_end_caps, x, y, math.radians(45))] * STEPS)
-            for x, y in positions.values()
-        ]
-    )
-    terms = {}
-    for off in (False, True):
-        settings = MPPISettings(
-            heading_weight=1.0,
-            heading_terminal_weight=0.5,
-            heading_measure="angle",
-            heading_off_on_slopes=off,
-        )
-        cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
-        terms[off] = cost.terms(Prediction(frames, None))
-    for name, weight in (("heading", 1.0), ("heading_terminal", 0.5)):
-        assert terms[False][name].tolist() == pytest.approx([weight / 2] * 3, abs=0.02)
-        assert terms[True][name].tolist() == pytest.approx([weight / 2, 0.0, weight / 2], abs=0.02)
+        expected = [weight / 2 if paid else 0.0 for paid in charged]
+        assert terms[True][name].tolist() == pytest.approx(expected, abs=0.02)
     assert torch.equal(terms[True]["running"], terms[False]["running"])
 
 
