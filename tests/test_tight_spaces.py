@@ -195,11 +195,11 @@ def test_the_terminal_heading_term_reads_the_last_step_only(resting_end_caps):
             [True, False, False],
         ),
         # incline: a 5 degree ramp from x = 0.5 to 4.5 m, a level platform beyond; off on
-        # the ramp only.
+        # the ramp only, and not within the footprint radius of its top edge.
         (
             "incline",
             "heading_off_on_slopes",
-            [(0.2, 0.0), (2.5, 0.0), (4.8, 0.0)],
+            [(0.2, 0.0), (2.5, 0.0), (4.4, 0.0)],
             [True, False, True],
         ),
     ],
@@ -245,10 +245,19 @@ def test_the_sloping_mask_covers_ramps_and_steep_terrain_only():
     ramp = next(box for box in incline.boxes if box.name == "ramp")
     assert math.degrees(surface_tilt(ramp)) == pytest.approx(5.0)
     assert not cost_map.sloping_mask(incline, 6.0).any(), "a 5 degree ramp is not above 6"
+    # With a margin the mask stops that far from the ramp's ends (x = 0.5 and 4.5 m).
+    inner = cost_map.sloping_mask(incline, HILL_ROLL_GRADE, margin=0.16)
+    assert inner[cost_map.cell_of(2.5, 0.0)] and inner[cost_map.cell_of(4.3, 0.0)]
+    assert mask[cost_map.cell_of(4.44, 0.0)] and not inner[cost_map.cell_of(4.44, 0.0)]
+    assert mask[cost_map.cell_of(0.6, 0.0)] and not inner[cost_map.cell_of(0.6, 0.0)]
     flat = load_course("flat_obstacles")
     assert not CostMap.from_settings(flat, MPPISettings()).sloping_mask(flat, 3.0).any()
     hill = load_course("rough_hill")
-    assert CostMap.from_settings(hill, MPPISettings()).sloping_mask(hill, 3.0).mean() > 0.9
+    hill_map = CostMap.from_settings(hill, MPPISettings())
+    steep = hill_map.sloping_mask(hill, 3.0)
+    assert steep.mean() > 0.9
+    eroded = hill_map.sloping_mask(hill, 3.0, margin=0.16)
+    assert (eroded <= steep).all() and eroded.sum() < steep.sum(), "the margin only removes"
 
 
 def test_the_descent_field_runs_along_the_passage_and_around_the_corner():

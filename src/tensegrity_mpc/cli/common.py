@@ -216,7 +216,8 @@ HeadingOffUnderCeilingsOption = _switch(
 )
 HeadingOffOnSlopesOption = _switch(
     "heading_off_on_slopes",
-    "The heading terms are 0 where the ground under the CoM slopes more than 3 degrees "
+    "The heading terms are 0 where the ground under the CoM slopes more than 3 degrees, "
+    "more than the footprint radius from the slope's edge "
     "(a roll up a slope gains less than they charge for its wobble). ",
 )
 MppiNearCeilingsOption = _switch(

@@ -14,7 +14,8 @@ degrees: ``heading_measure``), and ``heading_terminal_weight`` x the same misali
 the last step (a heading-aware cost-to-go: what the turn still to come would cost); with
 ``heading_off_under_ceilings`` both are 0 at steps whose CoM is within the footprint
 radius of a ceiling's footprint, and with ``heading_off_on_slopes`` where the ground
-under the CoM slopes more than ``costmap.HILL_ROLL_GRADE``.
+under the CoM slopes more than ``costmap.HILL_ROLL_GRADE``, more than the footprint
+radius from the slope's edge.
 """
 
 from __future__ import annotations
@@ -57,7 +58,10 @@ class NavigationCost:
         if settings.heading_off_under_ceilings and ceilings:
             off |= cost_map.footprint_mask(ceilings, settings.footprint_radius)
         if settings.heading_off_on_slopes:
-            off |= cost_map.sloping_mask(course, HILL_ROLL_GRADE)
+            # Not within the footprint radius of the slope's end: a robot that arrives at
+            # the top across the descent must still be told to turn (without this margin
+            # two of two incline episodes stood at the ramp's top edge, 0.5-0.8 m short).
+            off |= cost_map.sloping_mask(course, HILL_ROLL_GRADE, settings.footprint_radius)
         if off.any():
             self.heading_off = torch.as_tensor(off)
 

@@ -328,27 +328,44 @@ class CostMap:
     def footprint_mask(self, boxes: Sequence[Box], radius: float) -> np.ndarray:
         """``[ny, nx]`` bool: the cells whose centres lie within ``radius`` (m) of any of
         ``boxes``' footprints."""
+        return within_footprints(self._cell_centres(), boxes, radius).reshape(self.shape)
+
+    def _cell_centres(self) -> np.ndarray:
+        """The plane positions (m) of every cell's centre, row by row ``[ny * nx, 2]``."""
         ny, nx = self.values.shape
         grid_x, grid_y = np.meshgrid(
             self.origin[0] + self.resolution * np.arange(nx),
             self.origin[1] + self.resolution * np.arange(ny),
         )
-        points = np.stack([grid_x.ravel(), grid_y.ravel()], axis=1)
-        return within_footprints(points, boxes, radius).reshape(ny, nx)
+        return np.stack([grid_x.ravel(), grid_y.ravel()], axis=1)
 
-    def sloping_mask(self, course: Course, grade: float) -> np.ndarray:
-        """``[ny, nx]`` bool: the cells whose ground slopes more than ``grade`` (degrees):
-        within the footprint of a ramp or floor whose top face tilts more than that, or
-        where the terrain's gradient (smoothed over the footprint, as the wavefront's
-        climb weight reads it) is steeper."""
+    def sloping_mask(self, course: Course, grade: float, margin: float = 0.0) -> np.ndarray:
+        """``[ny, nx]`` bool: the cells whose ground slopes more than ``grade`` (degrees)
+        and stays that steep for ``margin`` (m) around: at least ``margin`` inside the
+        footprint of a ramp or floor whose top face tilts more than that, or where the
+        terrain's gradient (smoothed over the footprint, as the wavefront's climb weight
+        reads it) is steeper, less ``margin`` from the edge of such ground."""
         ground = [
             box
             for box in course.boxes
             if box.kind in ("ramp", "floor") and surface_tilt(box) > math.radians(grade)
         ]
-        sloping = self.footprint_mask(ground, 0.0)
+        ny, nx = self.values.shape
+        points = self._cell_centres()
+        sloping = np.zeros(ny * nx, dtype=bool)
+        for box in ground:
+            inside, distance = footprint_distance(points, box)
+            sloping |= inside & (distance >= margin)
+        sloping = sloping.reshape(ny, nx)
         if self.ground_gradient is not None:
-            sloping |= gradient_slope(self.ground_gradient) > grade
+            from scipy.ndimage import binary_erosion
+
+            steep = gradient_slope(self.ground_gradient) > grade
+            cells = round(margin / self.resolution)
+            if cells > 0:
+                disk = np.hypot(*np.mgrid[-cells : cells + 1, -cells : cells + 1]) <= cells
+                steep = binary_erosion(steep, disk, border_value=1)
+            sloping |= steep
         return sloping
 
     def nearest_cell(self, table: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:
@@ -492,6 +509,14 @@ def within_footprints(points: np.ndarray, boxes: Sequence[Box], radius: float) -
 
 def inside_inflated_footprint(points: np.ndarray, box, radius: float) -> np.ndarray:
     """Whether each ground point ``[N, 2]`` lies within ``radius`` of the box's footprint."""
+    inside, distance = footprint_distance(points, box)
+    return inside | (distance <= radius)
+
+
+def footprint_distance(points: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]:
+    """For ground points ``[N, 2]``: whether each lies inside the box's footprint (the
+    convex hull of its corners projected to the ground) ``[N]``, and its distance to the
+    footprint's outline ``[N]`` (m)."""
     from scipy.spatial import ConvexHull
 
     corners = box.footprint_corners()
@@ -506,7 +531,7 @@ def inside_inflated_footprint(points: np.ndarray, box, radius: float) -> np.ndar
         inside &= cross >= 0
         t = np.clip(((points - a) @ edge) / (edge @ edge), 0.0, 1.0)
         distance = np.minimum(distance, np.linalg.norm(points - (a + t[:, None] * edge), axis=1))
-    return inside | (distance <= radius)
+    return inside, distance
 
 
 def wavefront(

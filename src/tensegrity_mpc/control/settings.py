@@ -106,8 +106,9 @@ class MPPISettings:
     # swing without the robot turning (control.cost.NavigationCost.heading_terms).
     heading_off_under_ceilings: bool = False
     # Both heading terms are 0 at the steps whose CoM lies where the ground slopes more than
-    # costmap.HILL_ROLL_GRADE: a roll up a slope gains a few centimetres per plan, less than
-    # the heading terms charge for its wobble (CostMap.sloping_mask).
+    # costmap.HILL_ROLL_GRADE, more than footprint_radius from the slope's edge: a roll up
+    # a slope gains a few centimetres per plan, less than the heading terms charge for its
+    # wobble (CostMap.sloping_mask).
     heading_off_on_slopes: bool = False
     footprint_radius: float = FOOTPRINT_RADIUS  # m, walls' inflation on the cost map
     noise_correlation: float = 0.0  # correlation of successive knots' exploration noise
@@ -344,7 +345,8 @@ class MPPIOptions(BaseModel):
     heading_off_on_slopes: bool = Field(
         False,
         description="the heading terms are 0 where the ground under the CoM slopes more "
-        "than 3 degrees (false: everywhere)",
+        "than 3 degrees, more than the footprint radius from the slope's edge (false: "
+        "everywhere)",
     )
     footprint_radius: float = Field(
         FOOTPRINT_RADIUS,
