@@ -183,51 +183,62 @@ def test_the_terminal_heading_term_reads_the_last_step_only(resting_end_caps):
     assert float(terms["heading_terminal"][1]) == pytest.approx(0.5, abs=0.01)
 
 
+# 45 degrees off the descent: 0.5 by the angle measure, 1 - cos 45 by the cosine.
+COSINE_45 = 1.0 - math.cos(math.radians(45))
+
+
 @pytest.mark.parametrize(
-    ("course_name", "option", "positions", "charged"),
+    ("course_name", "option", "positions", "measures"),
     [
         # low_clearance: its ceiling's footprint spans x = 1.0-1.5 m; off under it and
         # within the footprint radius (0.16 m) of it.
         (
             "low_clearance",
-            "heading_off_under_ceilings",
+            {"heading_off_under_ceilings": True},
             [(0.3, 0.0), (1.25, 0.0), (0.9, 0.0)],
-            [True, False, False],
+            [0.5, 0.0, 0.0],
         ),
-        # incline: a 5 degree ramp from x = 0.5 to 4.5 m, a level platform beyond; off on
-        # the ramp only, and not within the footprint radius of its top edge.
+        # incline: a 5 degree ramp from x = 0.5 to 4.5 m, a level platform beyond; off (or
+        # measured by the cosine) on the ramp only, not within the footprint radius of its
+        # top edge.
         (
             "incline",
-            "heading_off_on_slopes",
+            {"heading_on_slopes": "off"},
             [(0.2, 0.0), (2.5, 0.0), (4.4, 0.0)],
-            [True, False, True],
+            [0.5, 0.0, 0.5],
+        ),
+        (
+            "incline",
+            {"heading_on_slopes": "cosine"},
+            [(0.2, 0.0), (2.5, 0.0), (4.4, 0.0)],
+            [0.5, COSINE_45, 0.5],
         ),
     ],
 )
-def test_the_heading_terms_are_off_only_where_asked(
-    resting_end_caps, course_name, option, positions, charged
+def test_the_heading_terms_change_only_where_asked(
+    resting_end_caps, course_name, option, positions, measures
 ):
-    """``heading_off_under_ceilings`` and ``heading_off_on_slopes``: a robot 45 degrees
-    off the descent pays both heading terms everywhere without the option, and with it
-    only outside the masked places; the running term does not change."""
+    """``heading_off_under_ceilings`` and ``heading_on_slopes``: a robot 45 degrees off
+    the descent pays both heading terms by the angle measure everywhere without the
+    option, and with it elsewhere than the masked places; the running term does not
+    change."""
     course = load_course(course_name)
     frames = torch.cat(
         [rollout([placed(resting_end_caps, x, y, math.radians(45))] * STEPS) for x, y in positions]
     )
     terms = {}
-    for off in (False, True):
+    for on in (False, True):
         settings = MPPISettings(
             heading_weight=1.0,
             heading_terminal_weight=0.5,
             heading_measure="angle",
-            **{option: off},
+            **(option if on else {}),
         )
         cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
-        terms[off] = cost.terms(Prediction(frames, None))
+        terms[on] = cost.terms(Prediction(frames, None))
     for name, weight in (("heading", 1.0), ("heading_terminal", 0.5)):
-        # 45 degrees off the descent along +x: half the weight, wherever the option is off.
         assert terms[False][name].tolist() == pytest.approx([weight / 2] * 3, abs=0.02)
-        expected = [weight / 2 if paid else 0.0 for paid in charged]
+        expected = [weight * measure for measure in measures]
         assert terms[True][name].tolist() == pytest.approx(expected, abs=0.02)
     assert torch.equal(terms[True]["running"], terms[False]["running"])
 
@@ -324,6 +335,10 @@ def test_correlated_noise_has_the_asked_correlation_and_unit_variance():
         (("--preset", "fancy"), "--preset: Input should be 'paper', 'tuned', 'turning' or 'hill'"),
         (("--heading-measure", "sine"), "--heading-measure: Input should be 'cosine' or 'angle'"),
         (("--heading-terminal-weight", "-1"), "--heading-terminal-weight: Input should be greater"),
+        (
+            ("--heading-on-slopes", "steep"),
+            "--heading-on-slopes: Input should be 'same', 'cosine' or 'off'",
+        ),
     ],
 )
 def test_each_new_option_is_refused_in_one_line(arguments, message, tmp_path: Path):
@@ -382,7 +397,8 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
         "--heading-terminal-weight",
         "0.25",
         "--heading-off-under-ceilings",
-        "--heading-off-on-slopes",
+        "--heading-on-slopes",
+        "cosine",
     )
     assert result.returncode == 0, result.stderr
     record = json.loads((tmp_path / "run" / "result.json").read_text())
@@ -398,7 +414,7 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
     assert (settings["heading_measure"], settings["heading_terminal_weight"]) == ("angle", 0.25)
     assert "heading_terminal" in record["decisions"][0]["costs"]
     assert settings["heading_off_under_ceilings"] is True
-    assert settings["heading_off_on_slopes"] is True
+    assert settings["heading_on_slopes"] == "cosine"
 
 
 def test_the_hybrid_takes_its_orientation_tolerance_from_the_settings():
@@ -443,7 +459,14 @@ def test_the_report_names_the_angle_measure_only_where_a_trial_ran_with_it():
         {"controller": "mppi", "mppi_settings": ceilings}
     )
     assert "on slopes" not in settings_label({"controller": "mppi", "mppi_settings": ceilings})
-    slopes = {**terminal, "heading_off_on_slopes": True}
+    slopes = {**terminal, "heading_on_slopes": "off"}
     assert "no heading terms on slopes" in settings_label(
         {"controller": "mppi", "mppi_settings": slopes}
     )
+    cosine = {**terminal, "heading_on_slopes": "cosine"}
+    assert "heading measured by the cosine on slopes" in settings_label(
+        {"controller": "mppi", "mppi_settings": cosine}
+    )
+    assert "slopes" not in settings_label(
+        {"controller": "mppi", "mppi_settings": {**turning, "heading_on_slopes": "cosine"}}
+    ), "the cosine on slopes is no change where the measure is the cosine everywhere"

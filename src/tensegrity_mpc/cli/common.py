@@ -124,6 +124,14 @@ HeadingMeasureOption = _valued(
     "How the heading term measures the misalignment with the descent: cosine (1 - |cos|, "
     "flat near 0) or angle (the angle over 90 degrees). ",
 )
+HeadingOnSlopesOption = _valued(
+    "heading_on_slopes",
+    str,
+    "Where the ground under the CoM slopes more than 3 degrees (more than the footprint "
+    "radius from the slope's edge) the heading terms are the same as elsewhere, measure "
+    "the misalignment by the cosine (1 - |cos|, flat near 0), or are off: "
+    "same | cosine | off. ",
+)
 HeadingTerminalWeightOption = _valued(
     "heading_terminal_weight",
     float,
@@ -213,12 +221,6 @@ HeadingOffUnderCeilingsOption = _switch(
     "heading_off_under_ceilings",
     "The heading terms are 0 where the CoM is within the footprint radius of a ceiling's "
     "footprint (a body squeezed flat swings its rod axes without turning). ",
-)
-HeadingOffOnSlopesOption = _switch(
-    "heading_off_on_slopes",
-    "The heading terms are 0 where the ground under the CoM slopes more than 3 degrees, "
-    "more than the footprint radius from the slope's edge "
-    "(a roll up a slope gains less than they charge for its wobble). ",
 )
 MppiNearCeilingsOption = _switch(
     "mppi_near_ceilings",

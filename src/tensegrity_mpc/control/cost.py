@@ -13,9 +13,10 @@ paper's cost): ``body_weight * mean_t (end-cap depth into walls and ceilings)`` 
 degrees: ``heading_measure``), and ``heading_terminal_weight`` x the same misalignment at
 the last step (a heading-aware cost-to-go: what the turn still to come would cost); with
 ``heading_off_under_ceilings`` both are 0 at steps whose CoM is within the footprint
-radius of a ceiling's footprint, and with ``heading_off_on_slopes`` where the ground
-under the CoM slopes more than ``costmap.HILL_ROLL_GRADE``, more than the footprint
-radius from the slope's edge.
+radius of a ceiling's footprint; with ``heading_on_slopes`` they measure the
+misalignment by ``1 - |cos|`` (``"cosine"``) or are 0 (``"off"``) where the ground under the
+CoM slopes more than ``costmap.HILL_ROLL_GRADE``, more than the footprint radius from the
+slope's edge.
 """
 
 from __future__ import annotations
@@ -51,17 +52,23 @@ class NavigationCost:
     ) -> None:
         self.course, self.cost_map, self.settings = course, cost_map, settings
         self.body = BodyClearance(course, end_cap_radius)
-        # [ny, nx] bool on the cost map's grid: where the heading terms are off (None: nowhere).
+        # [ny, nx] bool on the cost map's grid: where the heading terms are off, and where
+        # they measure the misalignment by the cosine (None: nowhere).
         self.heading_off: torch.Tensor | None = None
+        self.heading_cosine: torch.Tensor | None = None
         off = np.zeros(cost_map.shape, dtype=bool)
         ceilings = [box for box in course.boxes if box.kind == "ceiling"]
         if settings.heading_off_under_ceilings and ceilings:
             off |= cost_map.footprint_mask(ceilings, settings.footprint_radius)
-        if settings.heading_off_on_slopes:
+        if settings.heading_on_slopes != "same":
             # Not within the footprint radius of the slope's end: a robot that arrives at
             # the top across the descent must still be told to turn (without this margin
             # two of two incline episodes stood at the ramp's top edge, 0.5-0.8 m short).
-            off |= cost_map.sloping_mask(course, HILL_ROLL_GRADE, settings.footprint_radius)
+            sloping = cost_map.sloping_mask(course, HILL_ROLL_GRADE, settings.footprint_radius)
+            if settings.heading_on_slopes == "off":
+                off |= sloping
+            elif settings.heading_measure != "cosine" and sloping.any():
+                self.heading_cosine = torch.as_tensor(sloping)
         if off.any():
             self.heading_off = torch.as_tensor(off)
 
@@ -111,8 +118,10 @@ class NavigationCost:
         where only the terminal term is on. Both are 0 at steps whose CoM lies where
         ``heading_off`` is set (near ceilings, with ``heading_off_under_ceilings``: a body
         squeezed flat under a ceiling swings its rod axes, whose mean is the heading,
-        without turning; on slopes, with ``heading_off_on_slopes``: a roll up a slope
-        gains a few centimetres per plan, less than the terms charge for its wobble)."""
+        without turning; on slopes, with ``heading_on_slopes = "off"``: a roll up a slope
+        gains a few centimetres per plan, less than the terms charge for its wobble).
+        With ``heading_on_slopes = "cosine"`` the misalignment on slopes is ``1 - |cos|``
+        (flat near 0: the wobble costs little, a robot across the slope still pays)."""
         weight, terminal_weight = (
             self.settings.heading_weight,
             self.settings.heading_terminal_weight,
@@ -122,9 +131,13 @@ class NavigationCost:
         steps = slice(None) if weight > 0 else slice(-1, None)
         descent = self.cost_map.descent_lookup(com[:, steps])
         measure = misalignment(end_caps[:, steps], descent, self.settings.heading_measure)
+        if self.heading_cosine is not None:
+            self.heading_cosine = self.heading_cosine.to(com.device)  # a no-op once moved
+            cosine = misalignment(end_caps[:, steps], descent, "cosine")
+            on_slope = self.cost_map.nearest_cell(self.heading_cosine, com[:, steps])
+            measure = torch.where(on_slope, cosine, measure)
         if self.heading_off is not None:
-            if self.heading_off.device != com.device:  # moved once, not per solve
-                self.heading_off = self.heading_off.to(com.device)
+            self.heading_off = self.heading_off.to(com.device)  # a no-op once moved
             off = self.cost_map.nearest_cell(self.heading_off, com[:, steps])
             measure = measure.masked_fill(off, 0.0)
         terms = {}

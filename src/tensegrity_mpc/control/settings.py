@@ -58,6 +58,8 @@ PRIMITIVE_PROPOSAL_COUNT = 8
 #: error costs 0.09) or ``angle`` (the angle itself over 90 degrees, as a turn's time
 #: grows with it: 24 degrees cost 0.27).
 HeadingMeasure = Literal["cosine", "angle"]
+#: What the heading terms do where the ground slopes (``MPPISettings.heading_on_slopes``).
+HeadingOnSlopes = Literal["same", "cosine", "off"]
 
 
 def whole_knots(horizon: float, knot: float = KNOT) -> float:
@@ -105,11 +107,12 @@ class MPPISettings:
     # ceiling's footprint: squeezing under one flattens the body, whose rod axes then
     # swing without the robot turning (control.cost.NavigationCost.heading_terms).
     heading_off_under_ceilings: bool = False
-    # Both heading terms are 0 at the steps whose CoM lies where the ground slopes more than
-    # costmap.HILL_ROLL_GRADE, more than footprint_radius from the slope's edge: a roll up
-    # a slope gains a few centimetres per plan, less than the heading terms charge for its
-    # wobble (CostMap.sloping_mask).
-    heading_off_on_slopes: bool = False
+    # At the steps whose CoM lies where the ground slopes more than costmap.HILL_ROLL_GRADE,
+    # more than footprint_radius from the slope's edge (CostMap.sloping_mask): "same" as
+    # elsewhere, "cosine" (the misalignment is 1 - |cos| there, flat near 0, whatever
+    # heading_measure) or "off" (both terms 0 there). A roll up a slope gains a few
+    # centimetres per plan, less than the angle measure charges for its wobble.
+    heading_on_slopes: HeadingOnSlopes = "same"
     footprint_radius: float = FOOTPRINT_RADIUS  # m, walls' inflation on the cost map
     noise_correlation: float = 0.0  # correlation of successive knots' exploration noise
     # Annealed refinement (control.mppi; not in the paper): rounds of sample-roll-out-update
@@ -173,7 +176,7 @@ PRESETS: dict[str, dict[str, float | bool | str]] = {
         "heading_measure": "cosine",
         "heading_terminal_weight": 0.0,
         "heading_off_under_ceilings": False,
-        "heading_off_on_slopes": False,
+        "heading_on_slopes": "same",
         "footprint_radius": FOOTPRINT_RADIUS,
         "noise_correlation": 0.0,
         "temperature": TEMPERATURE,
@@ -342,11 +345,11 @@ class MPPIOptions(BaseModel):
         description="the heading terms are 0 where the CoM is within the footprint radius "
         "of a ceiling's footprint (false: everywhere)",
     )
-    heading_off_on_slopes: bool = Field(
-        False,
-        description="the heading terms are 0 where the ground under the CoM slopes more "
-        "than 3 degrees, more than the footprint radius from the slope's edge (false: "
-        "everywhere)",
+    heading_on_slopes: HeadingOnSlopes = Field(
+        "same",
+        description="where the ground under the CoM slopes more than 3 degrees (more than "
+        "the footprint radius from the slope's edge) the heading terms are the same as "
+        "elsewhere, measure the misalignment by the cosine (1 - |cos|), or are off",
     )
     footprint_radius: float = Field(
         FOOTPRINT_RADIUS,
@@ -482,7 +485,7 @@ class MPPIOptions(BaseModel):
             heading_measure=self.heading_measure,
             heading_terminal_weight=self.heading_terminal_weight,
             heading_off_under_ceilings=self.heading_off_under_ceilings,
-            heading_off_on_slopes=self.heading_off_on_slopes,
+            heading_on_slopes=self.heading_on_slopes,
             footprint_radius=self.footprint_radius,
             noise_correlation=self.noise_correlation,
             temperature=self.temperature,

@@ -186,8 +186,11 @@ def settings_label(result: dict) -> str:
         extras.append(f"heading measured by the {settings['heading_measure']}")
     if heading_on > 0 and settings.get("heading_off_under_ceilings", False):
         extras.append("no heading terms under ceilings")
-    if heading_on > 0 and settings.get("heading_off_on_slopes", False):
+    on_slopes = settings.get("heading_on_slopes", "same")
+    if heading_on > 0 and on_slopes == "off":
         extras.append("no heading terms on slopes")
+    if heading_on > 0 and on_slopes == "cosine" and settings.get("heading_measure") != "cosine":
+        extras.append("heading measured by the cosine on slopes")
     if settings.get("solve_iterations", 1) != 1:
         extras.append(
             f"{settings['solve_iterations']} iterations (noise anneal {settings['noise_anneal']:g})"
