@@ -198,9 +198,9 @@ COSINE_45 = 1.0 - math.cos(math.radians(45))
             [(0.3, 0.0), (1.25, 0.0), (0.9, 0.0)],
             [0.5, 0.0, 0.0],
         ),
-        # incline: a 5 degree ramp from x = 0.5 to 4.5 m, a level platform beyond; off (or
-        # measured by the cosine) on the ramp only, not within the footprint radius of its
-        # top edge.
+        # incline: a 5 degree ramp from x = 0.5 to 4.5 m, a level platform beyond; off on
+        # the ramp only, not within the footprint radius of its top edge; measured by the
+        # cosine on the whole ramp.
         (
             "incline",
             {"heading_on_slopes": "off"},
@@ -211,7 +211,7 @@ COSINE_45 = 1.0 - math.cos(math.radians(45))
             "incline",
             {"heading_on_slopes": "cosine"},
             [(0.2, 0.0), (2.5, 0.0), (4.4, 0.0)],
-            [0.5, COSINE_45, 0.5],
+            [0.5, COSINE_45, COSINE_45],
         ),
     ],
 )

@@ -127,9 +127,9 @@ HeadingMeasureOption = _valued(
 HeadingOnSlopesOption = _valued(
     "heading_on_slopes",
     str,
-    "Where the ground under the CoM slopes more than 3 degrees (more than the footprint "
-    "radius from the slope's edge) the heading terms are the same as elsewhere, measure "
-    "the misalignment by the cosine (1 - |cos|, flat near 0), or are off: "
+    "Where the ground under the CoM slopes more than 3 degrees the heading terms are the "
+    "same as elsewhere, measure the misalignment by the cosine (1 - |cos|, flat near 0), "
+    "or are off (more than the footprint radius from the slope's edge): "
     "same | cosine | off. ",
 )
 HeadingTerminalWeightOption = _valued(

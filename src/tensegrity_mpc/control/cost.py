@@ -14,9 +14,9 @@ degrees: ``heading_measure``), and ``heading_terminal_weight`` x the same misali
 the last step (a heading-aware cost-to-go: what the turn still to come would cost); with
 ``heading_off_under_ceilings`` both are 0 at steps whose CoM is within the footprint
 radius of a ceiling's footprint; with ``heading_on_slopes`` they measure the
-misalignment by ``1 - |cos|`` (``"cosine"``) or are 0 (``"off"``) where the ground under the
-CoM slopes more than ``costmap.HILL_ROLL_GRADE``, more than the footprint radius from the
-slope's edge.
+misalignment by ``1 - |cos|`` (``"cosine"``) where the ground under the CoM slopes more
+than ``costmap.HILL_ROLL_GRADE``, or are 0 there (``"off"``) more than the footprint radius
+from the slope's edge.
 """
 
 from __future__ import annotations
@@ -60,14 +60,16 @@ class NavigationCost:
         ceilings = [box for box in course.boxes if box.kind == "ceiling"]
         if settings.heading_off_under_ceilings and ceilings:
             off |= cost_map.footprint_mask(ceilings, settings.footprint_radius)
-        if settings.heading_on_slopes != "same":
+        if settings.heading_on_slopes == "off":
             # Not within the footprint radius of the slope's end: a robot that arrives at
             # the top across the descent must still be told to turn (without this margin
             # two of two incline episodes stood at the ramp's top edge, 0.5-0.8 m short).
-            sloping = cost_map.sloping_mask(course, HILL_ROLL_GRADE, settings.footprint_radius)
-            if settings.heading_on_slopes == "off":
-                off |= sloping
-            elif settings.heading_measure != "cosine" and sloping.any():
+            off |= cost_map.sloping_mask(course, HILL_ROLL_GRADE, settings.footprint_radius)
+        elif settings.heading_on_slopes == "cosine" and settings.heading_measure != "cosine":
+            # No margin: the cosine still charges a robot across the descent (at the
+            # ramp's foot, inside a margin, one of two incline episodes sat for 240 s).
+            sloping = cost_map.sloping_mask(course, HILL_ROLL_GRADE)
+            if sloping.any():
                 self.heading_cosine = torch.as_tensor(sloping)
         if off.any():
             self.heading_off = torch.as_tensor(off)

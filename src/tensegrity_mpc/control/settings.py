@@ -107,11 +107,11 @@ class MPPISettings:
     # ceiling's footprint: squeezing under one flattens the body, whose rod axes then
     # swing without the robot turning (control.cost.NavigationCost.heading_terms).
     heading_off_under_ceilings: bool = False
-    # At the steps whose CoM lies where the ground slopes more than costmap.HILL_ROLL_GRADE,
-    # more than footprint_radius from the slope's edge (CostMap.sloping_mask): "same" as
-    # elsewhere, "cosine" (the misalignment is 1 - |cos| there, flat near 0, whatever
-    # heading_measure) or "off" (both terms 0 there). A roll up a slope gains a few
-    # centimetres per plan, less than the angle measure charges for its wobble.
+    # At the steps whose CoM lies where the ground slopes more than costmap.HILL_ROLL_GRADE
+    # (CostMap.sloping_mask): "same" as elsewhere, "cosine" (the misalignment is 1 - |cos|
+    # there, flat near 0, whatever heading_measure) or "off" (both terms 0 there, more than
+    # footprint_radius from the slope's edge). A roll up a slope gains a few centimetres
+    # per plan, less than the angle measure charges for its wobble.
     heading_on_slopes: HeadingOnSlopes = "same"
     footprint_radius: float = FOOTPRINT_RADIUS  # m, walls' inflation on the cost map
     noise_correlation: float = 0.0  # correlation of successive knots' exploration noise
@@ -347,9 +347,9 @@ class MPPIOptions(BaseModel):
     )
     heading_on_slopes: HeadingOnSlopes = Field(
         "same",
-        description="where the ground under the CoM slopes more than 3 degrees (more than "
-        "the footprint radius from the slope's edge) the heading terms are the same as "
-        "elsewhere, measure the misalignment by the cosine (1 - |cos|), or are off",
+        description="where the ground under the CoM slopes more than 3 degrees the heading "
+        "terms are the same as elsewhere, measure the misalignment by the cosine "
+        "(1 - |cos|), or are off (more than the footprint radius from the slope's edge)",
     )
     footprint_radius: float = Field(
         FOOTPRINT_RADIUS,
