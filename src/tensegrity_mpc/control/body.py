@@ -101,9 +101,23 @@ def misalignment(
     ``[..., 6, 3]`` and unit descent directions ``[..., 2]`` (0 where the descent is
     undefined: a zero vector). The robot rolls either way along its heading, so both
     measure the angle to the nearer of the two directions (at most 90 degrees)."""
+    return measured_misalignment(descent_cosine(end_caps, descent), descent, measure)
+
+
+def descent_cosine(end_caps: torch.Tensor, descent: torch.Tensor) -> torch.Tensor:
+    """``|heading . descent|`` ``[...]`` for end caps ``[..., 6, 3]`` and descent directions
+    ``[..., 2]``: what both measures of ``misalignment`` are made from (computed once
+    where a caller needs both)."""
+    return (heading_vectors(end_caps) * descent).sum(dim=-1).abs()
+
+
+def measured_misalignment(
+    cosine: torch.Tensor, descent: torch.Tensor, measure: HeadingMeasure = "cosine"
+) -> torch.Tensor:
+    """``misalignment`` from ``descent_cosine``'s ``|cos|`` ``[...]`` and the descent
+    directions ``[..., 2]`` it was taken against."""
     if measure not in HEADING_MEASURES:
         raise ValueError(f"heading measure must be one of {HEADING_MEASURES}, got {measure!r}")
-    cosine = (heading_vectors(end_caps) * descent).sum(dim=-1).abs()
     defined = descent.norm(dim=-1) > 0.5
     if measure == "angle":
         # MPPI only ranks samples by this, it never differentiates it (arccos's slope is

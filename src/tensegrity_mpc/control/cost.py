@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from tensegrity_mpc.control.body import BodyClearance, misalignment
+from tensegrity_mpc.control.body import BodyClearance, descent_cosine, measured_misalignment
 from tensegrity_mpc.control.costmap import HILL_ROLL_GRADE, CostMap
 from tensegrity_mpc.control.settings import MPPISettings
 from tensegrity_mpc.courses import Course
@@ -132,12 +132,14 @@ class NavigationCost:
             return {}
         steps = slice(None) if weight > 0 else slice(-1, None)
         descent = self.cost_map.descent_lookup(com[:, steps])
-        measure = misalignment(end_caps[:, steps], descent, self.settings.heading_measure)
+        # The headings once for both measures (again would cost about 10 ms a solve at
+        # 128 samples x 4 s, one thread).
+        cosine = descent_cosine(end_caps[:, steps], descent)
+        measure = measured_misalignment(cosine, descent, self.settings.heading_measure)
         if self.heading_cosine is not None:
             self.heading_cosine = self.heading_cosine.to(com.device)  # a no-op once moved
-            cosine = misalignment(end_caps[:, steps], descent, "cosine")
             on_slope = self.cost_map.nearest_cell(self.heading_cosine, com[:, steps])
-            measure = torch.where(on_slope, cosine, measure)
+            measure = torch.where(on_slope, measured_misalignment(cosine, descent), measure)
         if self.heading_off is not None:
             self.heading_off = self.heading_off.to(com.device)  # a no-op once moved
             off = self.cost_map.nearest_cell(self.heading_off, com[:, steps])

@@ -327,7 +327,7 @@ class CostMap:
 
     def footprint_mask(self, boxes: Sequence[Box], radius: float) -> np.ndarray:
         """``[ny, nx]`` bool: the cells whose centres lie within ``radius`` (m) of any of
-        ``boxes``' footprints."""
+        ``boxes``' footprints (a negative ``radius``: at least ``-radius`` inside one)."""
         return within_footprints(self._cell_centres(), boxes, radius).reshape(self.shape)
 
     def _cell_centres(self) -> np.ndarray:
@@ -350,13 +350,7 @@ class CostMap:
             for box in course.boxes
             if box.kind in ("ramp", "floor") and surface_tilt(box) > math.radians(grade)
         ]
-        ny, nx = self.values.shape
-        points = self._cell_centres()
-        sloping = np.zeros(ny * nx, dtype=bool)
-        for box in ground:
-            inside, distance = footprint_distance(points, box)
-            sloping |= inside & (distance >= margin)
-        sloping = sloping.reshape(ny, nx)
+        sloping = self.footprint_mask(ground, -margin)
         if self.ground_gradient is not None:
             from scipy.ndimage import binary_erosion
 
@@ -500,7 +494,8 @@ def surface_tilt(box: Box) -> float:
 
 def within_footprints(points: np.ndarray, boxes: Sequence[Box], radius: float) -> np.ndarray:
     """Whether each ground point ``[N, 2]`` lies within ``radius`` of any of the boxes'
-    footprints ``[N]`` (all False for no boxes)."""
+    footprints ``[N]`` (a negative ``radius``: at least ``-radius`` inside one; all False
+    for no boxes)."""
     inside = np.zeros(len(points), dtype=bool)
     for box in boxes:
         inside |= inside_inflated_footprint(points, box, radius)
@@ -508,15 +503,9 @@ def within_footprints(points: np.ndarray, boxes: Sequence[Box], radius: float) -
 
 
 def inside_inflated_footprint(points: np.ndarray, box, radius: float) -> np.ndarray:
-    """Whether each ground point ``[N, 2]`` lies within ``radius`` of the box's footprint."""
-    inside, distance = footprint_distance(points, box)
-    return inside | (distance <= radius)
-
-
-def footprint_distance(points: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]:
-    """For ground points ``[N, 2]``: whether each lies inside the box's footprint (the
-    convex hull of its corners projected to the ground) ``[N]``, and its distance to the
-    footprint's outline ``[N]`` (m)."""
+    """Whether each ground point ``[N, 2]`` lies within ``radius`` of the box's footprint
+    (the convex hull of its corners projected to the ground); a negative ``radius``: at
+    least ``-radius`` inside it (the footprint shrunk, as a slope's edges are left out)."""
     from scipy.spatial import ConvexHull
 
     corners = box.footprint_corners()
@@ -531,7 +520,9 @@ def footprint_distance(points: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]
         inside &= cross >= 0
         t = np.clip(((points - a) @ edge) / (edge @ edge), 0.0, 1.0)
         distance = np.minimum(distance, np.linalg.norm(points - (a + t[:, None] * edge), axis=1))
-    return inside, distance
+    if radius < 0:
+        return inside & (distance >= -radius)
+    return inside | (distance <= radius)
 
 
 def wavefront(
