@@ -271,6 +271,67 @@ def test_the_sloping_mask_covers_ramps_and_steep_terrain_only():
     assert (eroded <= steep).all() and eroded.sum() < steep.sum(), "the margin only removes"
 
 
+def test_the_climbing_mask_covers_slopes_the_descent_leads_up_only():
+    """``CostMap.climbing_mask``: the 3D course's ramp up (its descent leads up it) and not
+    its ramp down; the incline's ramp where the descent runs up it, not at its top corners,
+    where the descent swings across the slope towards the goal; on rough_hill, some of
+    the hill, not all; the ground's gradient points uphill, of the ramp's 5 degrees."""
+    from tensegrity_mpc.control.costmap import HILL_ROLL_GRADE
+
+    course = load_course("obstacle_course_3d")
+    cost_map = CostMap.from_settings(course, MPPISettings(clearance_penalty=2.0))
+    climbing = cost_map.climbing_mask(course, HILL_ROLL_GRADE)
+    sloping = cost_map.sloping_mask(course, HILL_ROLL_GRADE)
+    assert (climbing <= sloping).all()
+    for x, y in ((2.0, 0.0), (2.5, 1.0)):  # on the ramp up
+        assert climbing[cost_map.cell_of(x, y)]
+    for x, y in ((4.3, 0.3), (4.8, 0.0), (5.3, 0.5)):  # on the ramp down
+        assert sloping[cost_map.cell_of(x, y)] and not climbing[cost_map.cell_of(x, y)]
+    gradient = cost_map.ground_slope_field(course)
+    tan5 = math.tan(math.radians(5.0))
+    assert gradient[cost_map.cell_of(2.5, 0.0)] == pytest.approx([tan5, 0.0], abs=1e-9)
+    assert gradient[cost_map.cell_of(4.8, 0.0)] == pytest.approx([-tan5, 0.0], abs=1e-9)
+    assert gradient[cost_map.cell_of(3.6, 0.0)] == pytest.approx([0.0, 0.0])  # the platform
+    incline = load_course("incline")
+    incline_map = CostMap.from_settings(incline, MPPISettings(clearance_penalty=2.0))
+    up = incline_map.climbing_mask(incline, HILL_ROLL_GRADE)
+    assert up[incline_map.cell_of(2.5, 0.0)] and up[incline_map.cell_of(4.4, 0.3)]
+    assert not up[incline_map.cell_of(4.4, 1.3)] and not up[incline_map.cell_of(5.0, 0.0)]
+    hill = load_course("rough_hill")
+    hill_map = CostMap.from_settings(hill, MPPISettings())
+    hill_up = hill_map.climbing_mask(hill, HILL_ROLL_GRADE)
+    assert 0.2 < hill_up.mean() < hill_map.sloping_mask(hill, HILL_ROLL_GRADE).mean()
+
+
+def test_the_cosine_up_slopes_is_the_cosine_uphill_and_the_same_measure_downhill(
+    resting_end_caps,
+):
+    """``heading_on_slopes = "cosine-uphill"`` on the 3D course: on its ramp up both heading
+    terms are those of ``"cosine"`` (the misalignment 1 - |cos|), on its ramp down those of
+    ``"same"`` (the angle measure), and the two measures differ there."""
+    course = load_course("obstacle_course_3d")
+    frames = torch.cat(
+        [
+            rollout([placed(resting_end_caps, x, y, math.radians(60))] * STEPS)
+            for x, y in ((2.5, 0.0), (4.8, 0.0))
+        ]
+    )
+    terms = {}
+    for on_slopes in ("same", "cosine", "cosine-uphill"):
+        settings = MPPISettings(
+            heading_weight=1.0,
+            heading_terminal_weight=0.5,
+            heading_measure="angle",
+            heading_on_slopes=on_slopes,
+        )
+        cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
+        terms[on_slopes] = cost.terms(Prediction(frames, None))
+    for name in ("heading", "heading_terminal"):
+        uphill, same, cosine = (terms[key][name] for key in ("cosine-uphill", "same", "cosine"))
+        assert float(uphill[0]) == float(cosine[0]) and float(uphill[1]) == float(same[1])
+        assert float(same[0]) > float(cosine[0]) + 0.05 and float(same[1]) > float(cosine[1]) + 0.05
+
+
 def test_the_descent_field_runs_along_the_passage_and_around_the_corner():
     course = load_course("narrow_passage")
     cost_map = CostMap.from_settings(course, MPPISettings(clearance_penalty=2.0))
@@ -337,7 +398,7 @@ def test_correlated_noise_has_the_asked_correlation_and_unit_variance():
         (("--heading-terminal-weight", "-1"), "--heading-terminal-weight: Input should be greater"),
         (
             ("--heading-on-slopes", "steep"),
-            "--heading-on-slopes: Input should be 'same', 'cosine' or 'off'",
+            "--heading-on-slopes: Input should be 'same', 'cosine', 'cosine-uphill' or 'off'",
         ),
     ],
 )
@@ -470,3 +531,10 @@ def test_the_report_names_the_angle_measure_only_where_a_trial_ran_with_it():
     assert "slopes" not in settings_label(
         {"controller": "mppi", "mppi_settings": {**turning, "heading_on_slopes": "cosine"}}
     ), "the cosine on slopes is no change where the measure is the cosine everywhere"
+    uphill = {**terminal, "heading_on_slopes": "cosine-uphill"}
+    assert "heading measured by the cosine up slopes" in settings_label(
+        {"controller": "mppi", "mppi_settings": uphill}
+    )
+    assert "slopes" not in settings_label(
+        {"controller": "mppi", "mppi_settings": {**turning, "heading_on_slopes": "cosine-uphill"}}
+    )

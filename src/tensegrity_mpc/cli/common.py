@@ -128,9 +128,10 @@ HeadingOnSlopesOption = _valued(
     "heading_on_slopes",
     str,
     "Where the ground under the CoM slopes more than 3 degrees the heading terms are the "
-    "same as elsewhere, measure the misalignment by the cosine (1 - |cos|, flat near 0), "
-    "or are off (more than the footprint radius from the slope's edge): "
-    "same | cosine | off. ",
+    "same as elsewhere, measure the misalignment by the cosine (1 - |cos|, flat near 0; "
+    "cosine-uphill: only where the cost map's descent leads up the slope), or are off "
+    "(more than the footprint radius from the slope's edge): "
+    "same | cosine | cosine-uphill | off. ",
 )
 HeadingTerminalWeightOption = _valued(
     "heading_terminal_weight",

@@ -15,8 +15,9 @@ the last step (a heading-aware cost-to-go: what the turn still to come would cos
 ``heading_off_under_ceilings`` both are 0 at steps whose CoM is within the footprint
 radius of a ceiling's footprint; with ``heading_on_slopes`` they measure the
 misalignment by ``1 - |cos|`` (``"cosine"``) where the ground under the CoM slopes more
-than ``costmap.HILL_ROLL_GRADE``, or are 0 there (``"off"``) more than the footprint radius
-from the slope's edge.
+than ``costmap.HILL_ROLL_GRADE`` (``"cosine-uphill"``: only where the cost map's descent
+climbs it), or are 0 there (``"off"``) more than the footprint radius from the slope's
+edge.
 """
 
 from __future__ import annotations
@@ -65,10 +66,15 @@ class NavigationCost:
             # the top across the descent must still be told to turn (without this margin
             # two of two incline episodes stood at the ramp's top edge, 0.5-0.8 m short).
             off |= cost_map.sloping_mask(course, HILL_ROLL_GRADE, settings.footprint_radius)
-        elif settings.heading_on_slopes == "cosine" and settings.heading_measure != "cosine":
+        elif settings.heading_on_slopes != "same" and settings.heading_measure != "cosine":
             # No margin: the cosine still charges a robot across the descent (at the
             # ramp's foot, inside a margin, one of two incline episodes sat for 240 s).
-            sloping = cost_map.sloping_mask(course, HILL_ROLL_GRADE)
+            # Uphill only: down a slope the angle measure is what turns the robot towards
+            # a wall's end (the 3D course's final wall, below its ramp down).
+            if settings.heading_on_slopes == "cosine-uphill":
+                sloping = cost_map.climbing_mask(course, HILL_ROLL_GRADE)
+            else:
+                sloping = cost_map.sloping_mask(course, HILL_ROLL_GRADE)
             if sloping.any():
                 self.heading_cosine = torch.as_tensor(sloping)
         if off.any():
@@ -123,7 +129,8 @@ class NavigationCost:
         without turning; on slopes, with ``heading_on_slopes = "off"``: a roll up a slope
         gains a few centimetres per plan, less than the terms charge for its wobble).
         With ``heading_on_slopes = "cosine"`` the misalignment on slopes is ``1 - |cos|``
-        (flat near 0: the wobble costs little, a robot across the slope still pays)."""
+        (flat near 0: the wobble costs little, a robot across the slope still pays); with
+        ``"cosine-uphill"`` only where the descent climbs the slope."""
         weight, terminal_weight = (
             self.settings.heading_weight,
             self.settings.heading_terminal_weight,

@@ -86,6 +86,9 @@ SWITCHBACK_SMOOTHING = 0.3
 #: 5 degrees at 9.6 cm per roll. 3 degrees: above the median slope of ``rough`` (1.8),
 #: where the hybrid already reaches the goal 10 of 10, below that of ``rough_hill`` (7.1).
 HILL_ROLL_GRADE = 3.0
+#: ``CostMap.climbing_mask``: the descent climbs a slope where it lies within 60 degrees
+#: of the uphill fall line (its cosine above this), as ``CostMap.leads_up_a_hill`` reads it.
+CLIMB_ALIGNMENT = 0.5
 
 
 def terrain_step_weight(slope_degrees: np.ndarray) -> np.ndarray:
@@ -361,6 +364,36 @@ class CostMap:
                 steep = binary_erosion(steep, disk, border_value=1)
             sloping |= steep
         return sloping
+
+    def ground_slope_field(self, course: Course) -> np.ndarray:
+        """The ground's gradient (dh/dx, dh/dy, pointing uphill) ``[ny, nx, 2]``: within
+        the footprint of a tilted ramp or floor, its top face's; elsewhere the terrain's
+        (smoothed, ``ground_gradient``), or 0 on level ground."""
+        if self.ground_gradient is not None:
+            gradient = np.array(self.ground_gradient, dtype=float)
+        else:
+            gradient = np.zeros((*self.shape, 2))
+        for box in course.boxes:
+            if box.kind not in ("ramp", "floor") or surface_tilt(box) <= 0.0:
+                continue
+            rotation = box.rotation()
+            column = int(np.argmax(np.abs(rotation[2])))
+            normal = rotation[:, column] * np.sign(rotation[2, column])  # the top face's
+            inside = self.footprint_mask([box], 0.0)
+            # The plane n . p = c has dh/dx = -n_x / n_z, dh/dy = -n_y / n_z.
+            gradient[inside] = -normal[:2] / normal[2]
+        return gradient
+
+    def climbing_mask(self, course: Course, grade: float) -> np.ndarray:
+        """``[ny, nx]`` bool: the cells of ``sloping_mask(course, grade)`` where the
+        descent (``descent_field``, the way the wavefront leads) climbs the slope: within
+        60 degrees of its uphill fall line (``CLIMB_ALIGNMENT``). Down a slope, or across
+        it, False."""
+        sloping = self.sloping_mask(course, grade)
+        gradient = self.ground_slope_field(course)
+        length = np.linalg.norm(gradient, axis=-1)
+        along = (self.descent_field() * gradient).sum(axis=-1)
+        return sloping & (along > CLIMB_ALIGNMENT * np.maximum(length, 1e-12))
 
     def nearest_cell(self, table: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:
         """``table`` ``[ny, nx, ...]`` (a field on this map's grid) at the nearest cell to

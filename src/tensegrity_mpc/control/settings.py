@@ -58,8 +58,10 @@ PRIMITIVE_PROPOSAL_COUNT = 8
 #: error costs 0.09) or ``angle`` (the angle itself over 90 degrees, as a turn's time
 #: grows with it: 24 degrees cost 0.27).
 HeadingMeasure = Literal["cosine", "angle"]
-#: What the heading terms do where the ground slopes (``MPPISettings.heading_on_slopes``).
-HeadingOnSlopes = Literal["same", "cosine", "off"]
+#: What the heading terms do where the ground slopes (``MPPISettings.heading_on_slopes``):
+#: the ``same`` as elsewhere, the ``cosine`` measure on every slope, the cosine only where
+#: the cost map's descent climbs the slope (``cosine-uphill``), or ``off``.
+HeadingOnSlopes = Literal["same", "cosine", "cosine-uphill", "off"]
 
 
 def whole_knots(horizon: float, knot: float = KNOT) -> float:
@@ -109,9 +111,11 @@ class MPPISettings:
     heading_off_under_ceilings: bool = False
     # At the steps whose CoM lies where the ground slopes more than costmap.HILL_ROLL_GRADE
     # (CostMap.sloping_mask): "same" as elsewhere, "cosine" (the misalignment is 1 - |cos|
-    # there, flat near 0, whatever heading_measure) or "off" (both terms 0 there, more than
-    # footprint_radius from the slope's edge). A roll up a slope gains a few centimetres
-    # per plan, less than the angle measure charges for its wobble.
+    # there, flat near 0, whatever heading_measure), "cosine-uphill" (the same, only where
+    # the cost map's descent leads up the slope: CostMap.climbing_mask) or "off" (both
+    # terms 0 there, more than footprint_radius from the slope's edge). A roll up a slope
+    # gains a few centimetres per plan, less than the angle measure charges for its wobble;
+    # down a slope a turn is what the angle measure is for (the 3D course's final wall).
     heading_on_slopes: HeadingOnSlopes = "same"
     footprint_radius: float = FOOTPRINT_RADIUS  # m, walls' inflation on the cost map
     noise_correlation: float = 0.0  # correlation of successive knots' exploration noise
@@ -349,7 +353,8 @@ class MPPIOptions(BaseModel):
         "same",
         description="where the ground under the CoM slopes more than 3 degrees the heading "
         "terms are the same as elsewhere, measure the misalignment by the cosine "
-        "(1 - |cos|), or are off (more than the footprint radius from the slope's edge)",
+        "(1 - |cos|; cosine-uphill: only where the descent leads up the slope), or are "
+        "off (more than the footprint radius from the slope's edge)",
     )
     footprint_radius: float = Field(
         FOOTPRINT_RADIUS,

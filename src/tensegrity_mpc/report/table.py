@@ -189,8 +189,11 @@ def settings_label(result: dict) -> str:
     on_slopes = settings.get("heading_on_slopes", "same")
     if heading_on > 0 and on_slopes == "off":
         extras.append("no heading terms on slopes")
-    if heading_on > 0 and on_slopes == "cosine" and settings.get("heading_measure") != "cosine":
-        extras.append("heading measured by the cosine on slopes")
+    if heading_on > 0 and settings.get("heading_measure", "cosine") != "cosine":
+        if on_slopes == "cosine":
+            extras.append("heading measured by the cosine on slopes")
+        elif on_slopes == "cosine-uphill":
+            extras.append("heading measured by the cosine up slopes")
     if settings.get("solve_iterations", 1) != 1:
         extras.append(
             f"{settings['solve_iterations']} iterations (noise anneal {settings['noise_anneal']:g})"
