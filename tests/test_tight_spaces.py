@@ -198,6 +198,12 @@ COSINE_45 = 1.0 - math.cos(math.radians(45))
             [(0.3, 0.0), (1.25, 0.0), (0.9, 0.0)],
             [0.5, 0.0, 0.0],
         ),
+        (
+            "low_clearance",
+            {"heading_cosine_under_ceilings": True},
+            [(0.3, 0.0), (1.25, 0.0), (0.9, 0.0)],
+            [0.5, COSINE_45, COSINE_45],
+        ),
         # incline: a 5 degree ramp from x = 0.5 to 4.5 m, a level platform beyond; off on
         # the ramp only, not within the footprint radius of its top edge; measured by the
         # cosine on the whole ramp.
@@ -218,7 +224,8 @@ COSINE_45 = 1.0 - math.cos(math.radians(45))
 def test_the_heading_terms_change_only_where_asked(
     resting_end_caps, course_name, option, positions, measures
 ):
-    """``heading_off_under_ceilings`` and ``heading_on_slopes``: a robot 45 degrees off
+    """``heading_off_under_ceilings``, ``heading_cosine_under_ceilings`` and
+    ``heading_on_slopes``: a robot 45 degrees off
     the descent pays both heading terms by the angle measure everywhere without the
     option, and with it elsewhere than the masked places; the running term does not
     change."""
@@ -458,6 +465,7 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
         "--heading-terminal-weight",
         "0.25",
         "--heading-off-under-ceilings",
+        "--heading-cosine-under-ceilings",
         "--heading-on-slopes",
         "cosine",
     )
@@ -475,6 +483,7 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
     assert (settings["heading_measure"], settings["heading_terminal_weight"]) == ("angle", 0.25)
     assert "heading_terminal" in record["decisions"][0]["costs"]
     assert settings["heading_off_under_ceilings"] is True
+    assert settings["heading_cosine_under_ceilings"] is True
     assert settings["heading_on_slopes"] == "cosine"
 
 
@@ -520,6 +529,13 @@ def test_the_report_names_the_angle_measure_only_where_a_trial_ran_with_it():
         {"controller": "mppi", "mppi_settings": ceilings}
     )
     assert "on slopes" not in settings_label({"controller": "mppi", "mppi_settings": ceilings})
+    squeezed = {**terminal, "heading_cosine_under_ceilings": True}
+    assert "heading measured by the cosine under ceilings" in settings_label(
+        {"controller": "mppi", "mppi_settings": squeezed}
+    )
+    assert "ceilings" not in settings_label(
+        {"controller": "mppi", "mppi_settings": {**turning, "heading_cosine_under_ceilings": True}}
+    ), "the cosine under ceilings is no change where the measure is the cosine everywhere"
     slopes = {**terminal, "heading_on_slopes": "off"}
     assert "no heading terms on slopes" in settings_label(
         {"controller": "mppi", "mppi_settings": slopes}

@@ -223,6 +223,12 @@ HeadingOffUnderCeilingsOption = _switch(
     "The heading terms are 0 where the CoM is within the footprint radius of a ceiling's "
     "footprint (a body squeezed flat swings its rod axes without turning). ",
 )
+HeadingCosineUnderCeilingsOption = _switch(
+    "heading_cosine_under_ceilings",
+    "The heading terms measure the misalignment by the cosine (1 - |cos|, flat near 0) "
+    "where the CoM is within the footprint radius of a ceiling's footprint, whatever "
+    "--heading-measure. ",
+)
 MppiNearCeilingsOption = _switch(
     "mppi_near_ceilings",
     "Hybrid: MPPI decides within 0.3 m of a ceiling's footprint; no turn primitive is "

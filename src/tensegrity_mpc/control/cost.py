@@ -13,7 +13,8 @@ paper's cost): ``body_weight * mean_t (end-cap depth into walls and ceilings)`` 
 degrees: ``heading_measure``), and ``heading_terminal_weight`` x the same misalignment at
 the last step (a heading-aware cost-to-go: what the turn still to come would cost); with
 ``heading_off_under_ceilings`` both are 0 at steps whose CoM is within the footprint
-radius of a ceiling's footprint; with ``heading_on_slopes`` they measure the
+radius of a ceiling's footprint (with ``heading_cosine_under_ceilings`` they measure the
+misalignment by ``1 - |cos|`` there); with ``heading_on_slopes`` they measure the
 misalignment by ``1 - |cos|`` (``"cosine"``) where the ground under the CoM slopes more
 than ``costmap.HILL_ROLL_GRADE`` (``"cosine-uphill"``: only where the cost map's descent
 climbs it), or are 0 there (``"off"``) more than the footprint radius from the slope's
@@ -61,6 +62,17 @@ class NavigationCost:
         ceilings = [box for box in course.boxes if box.kind == "ceiling"]
         if settings.heading_off_under_ceilings and ceilings:
             off |= cost_map.footprint_mask(ceilings, settings.footprint_radius)
+        cosine = np.zeros(cost_map.shape, dtype=bool)
+        if (
+            settings.heading_cosine_under_ceilings
+            and ceilings
+            and settings.heading_measure != "cosine"
+        ):
+            # Under a ceiling the angle measure charges a squeezed body's swings (20-40
+            # degrees) so much that no plan beats standing at the block's edge
+            # (low_clearance with the cost-to-go: 1 of 5); with no terms there the
+            # robot turned 90 degrees under the block and stood at its far edge.
+            cosine |= cost_map.footprint_mask(ceilings, settings.footprint_radius)
         if settings.heading_on_slopes == "off":
             # Not within the footprint radius of the slope's end: a robot that arrives at
             # the top across the descent must still be told to turn (without this margin
@@ -72,11 +84,11 @@ class NavigationCost:
             # Uphill only: down a slope the angle measure is what turns the robot towards
             # a wall's end (the 3D course's final wall, below its ramp down).
             if settings.heading_on_slopes == "cosine-uphill":
-                sloping = cost_map.climbing_mask(course, HILL_ROLL_GRADE)
+                cosine |= cost_map.climbing_mask(course, HILL_ROLL_GRADE)
             else:
-                sloping = cost_map.sloping_mask(course, HILL_ROLL_GRADE)
-            if sloping.any():
-                self.heading_cosine = torch.as_tensor(sloping)
+                cosine |= cost_map.sloping_mask(course, HILL_ROLL_GRADE)
+        if cosine.any():
+            self.heading_cosine = torch.as_tensor(cosine)
         if off.any():
             self.heading_off = torch.as_tensor(off)
 

@@ -109,6 +109,10 @@ class MPPISettings:
     # ceiling's footprint: squeezing under one flattens the body, whose rod axes then
     # swing without the robot turning (control.cost.NavigationCost.heading_terms).
     heading_off_under_ceilings: bool = False
+    # At those steps the misalignment is 1 - |cos| whatever heading_measure (flat near 0:
+    # the swings of a squeezed body cost little, a robot across the descent still pays);
+    # heading_off_under_ceilings wins where both are set.
+    heading_cosine_under_ceilings: bool = False
     # At the steps whose CoM lies where the ground slopes more than costmap.HILL_ROLL_GRADE
     # (CostMap.sloping_mask): "same" as elsewhere, "cosine" (the misalignment is 1 - |cos|
     # there, flat near 0, whatever heading_measure), "cosine-uphill" (the same, only where
@@ -180,6 +184,7 @@ PRESETS: dict[str, dict[str, float | bool | str]] = {
         "heading_measure": "cosine",
         "heading_terminal_weight": 0.0,
         "heading_off_under_ceilings": False,
+        "heading_cosine_under_ceilings": False,
         "heading_on_slopes": "same",
         "footprint_radius": FOOTPRINT_RADIUS,
         "noise_correlation": 0.0,
@@ -349,6 +354,12 @@ class MPPIOptions(BaseModel):
         description="the heading terms are 0 where the CoM is within the footprint radius "
         "of a ceiling's footprint (false: everywhere)",
     )
+    heading_cosine_under_ceilings: bool = Field(
+        False,
+        description="the heading terms measure the misalignment by the cosine (1 - |cos|) "
+        "where the CoM is within the footprint radius of a ceiling's footprint, whatever "
+        "heading_measure (false: as elsewhere)",
+    )
     heading_on_slopes: HeadingOnSlopes = Field(
         "same",
         description="where the ground under the CoM slopes more than 3 degrees the heading "
@@ -490,6 +501,7 @@ class MPPIOptions(BaseModel):
             heading_measure=self.heading_measure,
             heading_terminal_weight=self.heading_terminal_weight,
             heading_off_under_ceilings=self.heading_off_under_ceilings,
+            heading_cosine_under_ceilings=self.heading_cosine_under_ceilings,
             heading_on_slopes=self.heading_on_slopes,
             footprint_radius=self.footprint_radius,
             noise_correlation=self.noise_correlation,

@@ -186,6 +186,12 @@ def settings_label(result: dict) -> str:
         extras.append(f"heading measured by the {settings['heading_measure']}")
     if heading_on > 0 and settings.get("heading_off_under_ceilings", False):
         extras.append("no heading terms under ceilings")
+    elif (
+        heading_on > 0
+        and settings.get("heading_cosine_under_ceilings", False)
+        and settings.get("heading_measure", "cosine") != "cosine"
+    ):
+        extras.append("heading measured by the cosine under ceilings")
     on_slopes = settings.get("heading_on_slopes", "same")
     if heading_on > 0 and on_slopes == "off":
         extras.append("no heading terms on slopes")
