@@ -339,6 +339,33 @@ def test_the_cosine_up_slopes_is_the_cosine_uphill_and_the_same_measure_downhill
         assert float(same[0]) > float(cosine[0]) + 0.05 and float(same[1]) > float(cosine[1]) + 0.05
 
 
+@pytest.mark.parametrize("course_name", ["flat_obstacles", "narrow_passage"])
+def test_the_gentle_options_change_nothing_without_slopes_or_ceilings(
+    resting_end_caps, course_name
+):
+    """With no slope and no ceiling the cosine up slopes and under ceilings leave the
+    cost-to-go's cost exactly as it is (the same terms, bit for bit)."""
+    course = load_course(course_name)
+    frames = torch.cat(
+        [
+            rollout([placed(resting_end_caps, 0.4, 0.0, math.radians(heading))] * STEPS)
+            for heading in (10, 60)
+        ]
+    )
+    cost_to_go = {"heading_weight": 1.0, "heading_terminal_weight": 0.5, "heading_measure": "angle"}
+    terms = []
+    for extra in (
+        {},
+        {"heading_on_slopes": "cosine-uphill", "heading_cosine_under_ceilings": True},
+    ):
+        settings = MPPISettings(**cost_to_go, **extra)
+        cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
+        assert cost.heading_cosine is None and cost.heading_off is None
+        terms.append(cost.terms(Prediction(frames, None)))
+    assert terms[0].keys() == terms[1].keys()
+    assert all(torch.equal(terms[0][name], terms[1][name]) for name in terms[0])
+
+
 def test_the_descent_field_runs_along_the_passage_and_around_the_corner():
     course = load_course("narrow_passage")
     cost_map = CostMap.from_settings(course, MPPISettings(clearance_penalty=2.0))
