@@ -62,12 +62,10 @@ class NavigationCost:
         ceilings = [box for box in course.boxes if box.kind == "ceiling"]
         if settings.heading_off_under_ceilings and ceilings:
             off |= cost_map.footprint_mask(ceilings, settings.footprint_radius)
+        # Where the measure is the cosine everywhere, measuring by the cosine changes nothing.
         cosine = np.zeros(cost_map.shape, dtype=bool)
-        if (
-            settings.heading_cosine_under_ceilings
-            and ceilings
-            and settings.heading_measure != "cosine"
-        ):
+        measured_by_angle = settings.heading_measure != "cosine"
+        if settings.heading_cosine_under_ceilings and ceilings and measured_by_angle:
             # Under a ceiling the angle measure charges a squeezed body's swings (20-40
             # degrees) so much that no plan beats standing at the block's edge
             # (low_clearance with the cost-to-go: 1 of 5); with no terms there the
@@ -78,7 +76,7 @@ class NavigationCost:
             # the top across the descent must still be told to turn (without this margin
             # two of two incline episodes stood at the ramp's top edge, 0.5-0.8 m short).
             off |= cost_map.sloping_mask(course, HILL_ROLL_GRADE, settings.footprint_radius)
-        elif settings.heading_on_slopes != "same" and settings.heading_measure != "cosine":
+        elif settings.heading_on_slopes != "same" and measured_by_angle:
             # No margin: the cosine still charges a robot across the descent (at the
             # ramp's foot, inside a margin, one of two incline episodes sat for 240 s).
             # Uphill only: down a slope the angle measure is what turns the robot towards

@@ -348,12 +348,7 @@ class CostMap:
         footprint of a ramp or floor whose top face tilts more than that, or where the
         terrain's gradient (smoothed over the footprint, as the wavefront's climb weight
         reads it) is steeper, less ``margin`` from the edge of such ground."""
-        ground = [
-            box
-            for box in course.boxes
-            if box.kind in ("ramp", "floor") and surface_tilt(box) > math.radians(grade)
-        ]
-        sloping = self.footprint_mask(ground, -margin)
+        sloping = self.footprint_mask(tilted_ground(course, math.radians(grade)), -margin)
         if self.ground_gradient is not None:
             from scipy.ndimage import binary_erosion
 
@@ -373,15 +368,10 @@ class CostMap:
             gradient = np.array(self.ground_gradient, dtype=float)
         else:
             gradient = np.zeros((*self.shape, 2))
-        for box in course.boxes:
-            if box.kind not in ("ramp", "floor") or surface_tilt(box) <= 0.0:
-                continue
-            rotation = box.rotation()
-            column = int(np.argmax(np.abs(rotation[2])))
-            normal = rotation[:, column] * np.sign(rotation[2, column])  # the top face's
-            inside = self.footprint_mask([box], 0.0)
+        for box in tilted_ground(course, 0.0):
+            normal = top_face_normal(box)
             # The plane n . p = c has dh/dx = -n_x / n_z, dh/dy = -n_y / n_z.
-            gradient[inside] = -normal[:2] / normal[2]
+            gradient[self.footprint_mask([box], 0.0)] = -normal[:2] / normal[2]
         return gradient
 
     def climbing_mask(self, course: Course, grade: float) -> np.ndarray:
@@ -519,10 +509,25 @@ class CostMap:
         return inside and np.isfinite(self.values[self.cell_of(float(ahead[0]), float(ahead[1]))])
 
 
+def top_face_normal(box: Box) -> np.ndarray:
+    """The unit normal ``[3]`` of the box's most nearly horizontal face pair, pointing up
+    (the world frame): the normal of a ramp's top face."""
+    rotation = box.rotation()
+    column = int(np.argmax(np.abs(rotation[2])))
+    return rotation[:, column] * np.sign(rotation[2, column])
+
+
 def surface_tilt(box: Box) -> float:
     """The angle (rad) between vertical and the normal of the box's most nearly horizontal
     face pair: a ramp's slope, 0 for a level box."""
-    return math.acos(min(1.0, float(np.abs(box.rotation()[2]).max())))
+    return math.acos(min(1.0, float(top_face_normal(box)[2])))
+
+
+def tilted_ground(course: Course, tilt: float) -> list[Box]:
+    """The course's ramps and floors whose top face tilts more than ``tilt`` (rad)."""
+    return [
+        box for box in course.boxes if box.kind in ("ramp", "floor") and surface_tilt(box) > tilt
+    ]
 
 
 def within_footprints(points: np.ndarray, boxes: Sequence[Box], radius: float) -> np.ndarray:
