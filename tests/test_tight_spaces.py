@@ -339,6 +339,60 @@ def test_the_cosine_up_slopes_is_the_cosine_uphill_and_the_same_measure_downhill
         assert float(same[0]) > float(cosine[0]) + 0.05 and float(same[1]) > float(cosine[1]) + 0.05
 
 
+def test_the_level_ground_past_a_climb_is_past_its_top_only():
+    """``CostMap.beyond_climbs_mask``: on the incline the platform's first 0.3 m past the
+    ramp's lip (x 4.5 to 4.8), not the ground before the ramp's foot, nor the ramp, nor
+    the platform further on; on the 3D course the platform after the ramp up, not the
+    ground after the ramp down; none on a course without slopes, or at distance 0."""
+    from tensegrity_mpc.control.costmap import HILL_ROLL_GRADE
+
+    incline = load_course("incline")
+    cost_map = CostMap.from_settings(incline, MPPISettings(clearance_penalty=2.0))
+    beyond = cost_map.beyond_climbs_mask(incline, HILL_ROLL_GRADE, 0.3)
+    for x, y in ((4.55, 0.0), (4.7, 0.4), (4.78, -0.3)):
+        assert beyond[cost_map.cell_of(x, y)], (x, y)
+    for x, y in ((0.4, 0.0), (0.0, 0.0), (2.5, 0.0), (4.45, 0.0), (4.9, 0.0), (5.5, 0.0)):
+        assert not beyond[cost_map.cell_of(x, y)], (x, y)
+    assert not (beyond & cost_map.sloping_mask(incline, HILL_ROLL_GRADE)).any()
+    assert not cost_map.beyond_climbs_mask(incline, HILL_ROLL_GRADE, 0.0).any()
+    course = load_course("obstacle_course_3d")
+    course_map = CostMap.from_settings(course, MPPISettings(clearance_penalty=2.0))
+    past = course_map.beyond_climbs_mask(course, HILL_ROLL_GRADE, 0.3)
+    assert past[course_map.cell_of(3.2, 0.0)] and not past[course_map.cell_of(3.6, 0.0)]
+    assert not past[course_map.cell_of(5.8, 1.0)] and not past[course_map.cell_of(1.0, 0.0)]
+    flat = load_course("flat_obstacles")
+    flat_map = CostMap.from_settings(flat, MPPISettings(clearance_penalty=2.0))
+    assert not flat_map.beyond_climbs_mask(flat, HILL_ROLL_GRADE, 0.3).any()
+
+
+def test_the_cosine_past_climbs_keeps_the_cosine_over_the_lip(resting_end_caps):
+    """``heading_cosine_past_climbs``: a robot 60 degrees off just past the incline's lip
+    pays the cosine's heading terms (those it pays just below the lip, where the heading
+    and the descent are the same), not the angle measure's; further on the platform the
+    angle measure's as before; with 0 the lip is where the measure changes."""
+    course = load_course("incline")
+    heading = math.radians(60)
+    frames = torch.cat(
+        [rollout([placed(resting_end_caps, x, 0.0, heading)] * STEPS) for x in (4.4, 4.6, 5.2)]
+    )
+    gentle = {
+        "heading_weight": 1.0,
+        "heading_terminal_weight": 0.5,
+        "heading_measure": "angle",
+        "heading_on_slopes": "cosine-uphill",
+    }
+    terms = {}
+    for past in (0.0, 0.3):
+        settings = MPPISettings(**gentle, heading_cosine_past_climbs=past)
+        cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
+        terms[past] = cost.terms(Prediction(frames, None))
+    for name in ("heading", "heading_terminal"):
+        below, over, further = terms[0.3][name].tolist()
+        assert over == pytest.approx(below, abs=0.01), name  # the cosine on both sides
+        assert terms[0.0][name][1] > over + 0.05, name  # without: the angle measure
+        assert further == float(terms[0.0][name][2]) > over + 0.05, name
+
+
 @pytest.mark.parametrize("course_name", ["flat_obstacles", "narrow_passage"])
 def test_the_gentle_options_change_nothing_without_slopes_or_ceilings(
     resting_end_caps, course_name
@@ -434,6 +488,14 @@ def test_correlated_noise_has_the_asked_correlation_and_unit_variance():
             ("--heading-on-slopes", "steep"),
             "--heading-on-slopes: Input should be 'same', 'cosine', 'cosine-uphill' or 'off'",
         ),
+        (
+            ("--heading-cosine-past-climbs", "-0.1"),
+            "--heading-cosine-past-climbs: Input should be greater than or equal to 0",
+        ),
+        (
+            ("--heading-cosine-past-climbs", "11"),
+            "--heading-cosine-past-climbs: Input should be less than or equal to 10",
+        ),
     ],
 )
 def test_each_new_option_is_refused_in_one_line(arguments, message, tmp_path: Path):
@@ -495,6 +557,8 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
         "--heading-cosine-under-ceilings",
         "--heading-on-slopes",
         "cosine",
+        "--heading-cosine-past-climbs",
+        "0.3",
     )
     assert result.returncode == 0, result.stderr
     record = json.loads((tmp_path / "run" / "result.json").read_text())
@@ -512,6 +576,7 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
     assert settings["heading_off_under_ceilings"] is True
     assert settings["heading_cosine_under_ceilings"] is True
     assert settings["heading_on_slopes"] == "cosine"
+    assert settings["heading_cosine_past_climbs"] == 0.3
 
 
 def test_the_hybrid_takes_its_orientation_tolerance_from_the_settings():
@@ -580,4 +645,9 @@ def test_the_report_names_the_angle_measure_only_where_a_trial_ran_with_it():
     )
     assert "slopes" not in settings_label(
         {"controller": "mppi", "mppi_settings": {**turning, "heading_on_slopes": "cosine-uphill"}}
+    )
+    assert "past their tops" not in settings_label({"controller": "mppi", "mppi_settings": uphill})
+    over = {**uphill, "heading_cosine_past_climbs": 0.3}
+    assert "cosine up slopes, and 0.3 m past their tops" in settings_label(
+        {"controller": "mppi", "mppi_settings": over}
     )

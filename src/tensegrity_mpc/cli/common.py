@@ -133,6 +133,14 @@ HeadingOnSlopesOption = _valued(
     "(more than the footprint radius from the slope's edge): "
     "same | cosine | cosine-uphill | off. ",
 )
+HeadingCosinePastClimbsOption = _valued(
+    "heading_cosine_past_climbs",
+    float,
+    "With --heading-on-slopes cosine or cosine-uphill, the cosine also measures the "
+    "misalignment on the level ground within this distance (m) past the top of a climb, "
+    "so the measure does not change at a ramp's lip (0: off). ",
+    " m",
+)
 HeadingTerminalWeightOption = _valued(
     "heading_terminal_weight",
     float,

@@ -85,6 +85,15 @@ class NavigationCost:
                 cosine |= cost_map.climbing_mask(course, HILL_ROLL_GRADE)
             else:
                 cosine |= cost_map.sloping_mask(course, HILL_ROLL_GRADE)
+            if settings.heading_cosine_past_climbs > 0:
+                # Past the top too: where the measure changes at a ramp's lip, a plan over
+                # it with the heading 60 degrees off pays up to 0.17 m more in the running
+                # term and 0.08 m in the terminal one than a plan that stays below, more
+                # than the few centimetres it gains (two of seven incline episodes with the
+                # cosine uphill rocked at the lip until the limit).
+                cosine |= cost_map.beyond_climbs_mask(
+                    course, HILL_ROLL_GRADE, settings.heading_cosine_past_climbs
+                )
         if cosine.any():
             self.heading_cosine = torch.as_tensor(cosine)
         if off.any():

@@ -385,6 +385,35 @@ class CostMap:
         along = (self.descent_field() * gradient).sum(axis=-1)
         return sloping & (along > CLIMB_ALIGNMENT * np.maximum(length, 1e-12))
 
+    def beyond_climbs_mask(self, course: Course, grade: float, distance: float) -> np.ndarray:
+        """``[ny, nx]`` bool: the level ground past the top of a climb: the free cells
+        outside ``sloping_mask(course, grade)`` within ``distance`` (m) of a cell of
+        ``climbing_mask(course, grade)`` that the wavefront leads onto from it, i.e. lower
+        on the cost map by at least ``CLIMB_ALIGNMENT`` x their distance (the descent
+        within 60 degrees of the way there). At a slope's foot the cells are higher, beside
+        it about as high: neither is included."""
+        beyond = np.zeros(self.shape, dtype=bool)
+        cells = round(distance / self.resolution)
+        climbing = self.climbing_mask(course, grade)
+        if cells <= 0 or not climbing.any():
+            return beyond
+        ny, nx = self.shape
+        finite = np.isfinite(self.values)
+        values = np.where(finite, self.values, np.inf)
+        climb_values = np.where(climbing & finite, self.values, -np.inf)
+        # Every offset of the disk once: O(cells^2) whole-grid comparisons, once per course.
+        for dy in range(-cells, cells + 1):
+            for dx in range(-cells, cells + 1):
+                offset = math.hypot(dx, dy)
+                if offset > cells or offset == 0:
+                    continue
+                drop = CLIMB_ALIGNMENT * offset * self.resolution
+                # target[y, x] against source[y - dy, x - dx], on the overlap of the two.
+                target = (slice(max(dy, 0), ny + min(dy, 0)), slice(max(dx, 0), nx + min(dx, 0)))
+                source = (slice(max(-dy, 0), ny - max(dy, 0)), slice(max(-dx, 0), nx - max(dx, 0)))
+                beyond[target] |= values[target] <= climb_values[source] - drop
+        return beyond & finite & ~self.sloping_mask(course, grade)
+
     def nearest_cell(self, table: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:
         """``table`` ``[ny, nx, ...]`` (a field on this map's grid) at the nearest cell to
         points ``[..., 2]`` (m) -> ``[..., ...]``."""

@@ -121,6 +121,10 @@ class MPPISettings:
     # gains a few centimetres per plan, less than the angle measure charges for its wobble;
     # down a slope a turn is what the angle measure is for (the 3D course's final wall).
     heading_on_slopes: HeadingOnSlopes = "same"
+    # m: with heading_on_slopes "cosine" or "cosine-uphill", the cosine also measures the
+    # misalignment on the level ground within this distance past the top of a climb
+    # (CostMap.beyond_climbs_mask), so the measure does not change at a ramp's lip (0 = off).
+    heading_cosine_past_climbs: float = 0.0
     footprint_radius: float = FOOTPRINT_RADIUS  # m, walls' inflation on the cost map
     noise_correlation: float = 0.0  # correlation of successive knots' exploration noise
     # Annealed refinement (control.mppi; not in the paper): rounds of sample-roll-out-update
@@ -186,6 +190,7 @@ PRESETS: dict[str, dict[str, float | bool | str]] = {
         "heading_off_under_ceilings": False,
         "heading_cosine_under_ceilings": False,
         "heading_on_slopes": "same",
+        "heading_cosine_past_climbs": 0.0,
         "footprint_radius": FOOTPRINT_RADIUS,
         "noise_correlation": 0.0,
         "temperature": TEMPERATURE,
@@ -367,6 +372,14 @@ class MPPIOptions(BaseModel):
         "(1 - |cos|; cosine-uphill: only where the descent leads up the slope), or are "
         "off (more than the footprint radius from the slope's edge)",
     )
+    heading_cosine_past_climbs: float = Field(
+        0.0,
+        ge=0.0,
+        le=10.0,
+        description="m: with heading_on_slopes cosine or cosine-uphill, the cosine also "
+        "measures the misalignment on the level ground within this distance past the top "
+        "of a climb, so the measure does not change at a ramp's lip (0: off)",
+    )
     footprint_radius: float = Field(
         FOOTPRINT_RADIUS,
         ge=0.0,
@@ -503,6 +516,7 @@ class MPPIOptions(BaseModel):
             heading_off_under_ceilings=self.heading_off_under_ceilings,
             heading_cosine_under_ceilings=self.heading_cosine_under_ceilings,
             heading_on_slopes=self.heading_on_slopes,
+            heading_cosine_past_climbs=self.heading_cosine_past_climbs,
             footprint_radius=self.footprint_radius,
             noise_correlation=self.noise_correlation,
             temperature=self.temperature,

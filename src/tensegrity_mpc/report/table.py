@@ -200,6 +200,9 @@ def settings_label(result: dict) -> str:
             extras.append("heading measured by the cosine on slopes")
         elif on_slopes == "cosine-uphill":
             extras.append("heading measured by the cosine up slopes")
+        past = settings.get("heading_cosine_past_climbs", 0.0)
+        if on_slopes in ("cosine", "cosine-uphill") and past > 0:
+            extras.append(f"and {past:g} m past their tops")
     if settings.get("solve_iterations", 1) != 1:
         extras.append(
             f"{settings['solve_iterations']} iterations (noise anneal {settings['noise_anneal']:g})"
