@@ -481,7 +481,10 @@ def test_correlated_noise_has_the_asked_correlation_and_unit_variance():
         (("--orientation-tolerance", "0"), "--orientation-tolerance: Input should be greater"),
         (("--orientation-tolerance", "120"), "--orientation-tolerance: Input should be less"),
         (("--noise-anneal", "1.5"), "--noise-anneal: Input should be less than or equal to 1"),
-        (("--preset", "fancy"), "--preset: Input should be 'paper', 'tuned', 'turning' or 'hill'"),
+        (
+            ("--preset", "fancy"),
+            "--preset: Input should be 'paper', 'tuned', 'turning', 'gentle' or 'hill'",
+        ),
         (("--heading-measure", "sine"), "--heading-measure: Input should be 'cosine' or 'angle'"),
         (("--heading-terminal-weight", "-1"), "--heading-terminal-weight: Input should be greater"),
         (

@@ -264,6 +264,25 @@ def test_the_proposal_count_the_options_check_is_the_bundled_gaits_count():
     assert proposals.count == PRIMITIVE_PROPOSAL_COUNT
 
 
+def test_the_gentle_preset_is_turning_with_the_gentle_cost_to_go():
+    """``gentle``: turning, plus the angle measure, a terminal heading weight of 0.5 and
+    the cosine up slopes and under ceilings; nothing else differs."""
+    from tensegrity_mpc.control.settings import PRESETS, MPPIOptions
+
+    gentle, turning = PRESETS["gentle"], PRESETS["turning"]
+    differ = {name for name in turning if gentle[name] != turning[name]}
+    assert differ == {
+        "heading_measure",
+        "heading_terminal_weight",
+        "heading_on_slopes",
+        "heading_cosine_under_ceilings",
+    }
+    settings = MPPIOptions(preset="gentle").settings()
+    assert (settings.heading_measure, settings.heading_terminal_weight) == ("angle", 0.5)
+    assert settings.heading_on_slopes == "cosine-uphill"
+    assert settings.heading_cosine_under_ceilings and settings.preset == "gentle"
+
+
 def test_each_controller_takes_its_own_default_preset_in_an_experiment(tmp_path: Path):
     from tensegrity_mpc.experiments.grid import ExperimentConfig
 
@@ -290,8 +309,8 @@ def test_the_help_names_every_presets_value():
     result = run_cli("navigate", "--help")
     text = " ".join(re.sub(r"[│╭╮╰╯─]", " ", result.stdout).split())
     swallowed = "brackets were swallowed as markup"
-    assert "(paper off; tuned off; turning on; hill off)" in text, swallowed
-    assert "(paper 2 s; tuned 2 s; turning 4 s; hill 2 s)" in text
+    assert "(paper off; tuned off; turning on; gentle on; hill off)" in text, swallowed
+    assert "(paper 2 s; tuned 2 s; turning 4 s; gentle 4 s; hill 2 s)" in text
 
 
 def test_the_course_sections_benchmark_times_each_section_by_the_com_s_x():

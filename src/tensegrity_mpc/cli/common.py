@@ -62,9 +62,11 @@ PresetOption = Annotated[
     typer.Option(
         help="Where the MPPI options not given come from [default: turning for mppi and "
         "oracle-mppi, tuned for the others]: tuned (the best measured), "
-        "paper (the paper's settings, as in Table I's paper rows) or turning (tuned, plus "
+        "paper (the paper's settings, as in Table I's paper rows), turning (tuned, plus "
         "primitive proposals, heading weight 1 and a 4 s horizon, without stall recovery: "
-        "MPPI that turns by itself) or hill (tuned, plus hill rolling within 70 degrees with "
+        "MPPI that turns by itself), gentle (turning, plus a heading-aware cost-to-go: the "
+        "angle measure, terminal heading weight 0.5, the cosine up slopes and under "
+        "ceilings) or hill (tuned, plus hill rolling within 70 degrees with "
         "the steep-hill gaits, the bounds as walls and an orientation tolerance of 70: the "
         "hybrid that climbs rough hills).",
         show_default=False,

@@ -236,6 +236,17 @@ PRESETS["turning"] = {
     "horizon": 4.0,
     "stall_recovery": 0.0,
 }
+#: ``gentle``: turning, plus a heading-aware cost-to-go (the misalignment measured by the
+#: angle, 0.5 of it at the plan's last step), measured by the gentler cosine where the body
+#: climbs or squeezes (up slopes, under ceilings): MPPI alone on the held-out 3D course 8 of
+#: 8 against turning's 2 of 6 on the same machine (docs/results/turning/README.md).
+PRESETS["gentle"] = {
+    **PRESETS["turning"],
+    "heading_measure": "angle",
+    "heading_terminal_weight": 0.5,
+    "heading_on_slopes": "cosine-uphill",
+    "heading_cosine_under_ceilings": True,
+}
 #: ``hill``: tuned, plus what climbs rough hills (docs/results/rough_terrain/README.md):
 #: up ground steeper than 3 degrees the roll primitive climbs, with gaits searched on a
 #: bumpy 9 degree hill whose rolls keep their heading, at up to 70 degrees off the cost
@@ -296,7 +307,7 @@ def fill_from_preset(data: object, prefix: str = "", default_preset: str = DEFAU
     return filled
 
 
-PresetName = Literal["paper", "tuned", "turning", "hill"]
+PresetName = Literal["paper", "tuned", "turning", "gentle", "hill"]
 
 
 class MPPIOptions(BaseModel):
