@@ -327,3 +327,30 @@ def test_the_course_sections_benchmark_times_each_section_by_the_com_s_x():
     result = {"decisions": decisions, "time": 55.0}
     assert benchmark.section_times(result, (1.3, 3.1, 4.1, 5.6)) == [20.0, 20.0, 10.0, None, None]
     assert benchmark.section_times(result, (1.3, 3.1)) == [20.0, 20.0, 15.0]
+
+
+def test_the_readme_option_table_shows_every_presets_values():
+    """The README's option table has a row for every MPPI option and a column for every
+    preset, and each cell is that preset's value (as ``--help`` shows it), so the table
+    cannot drift from ``PRESETS``."""
+    from tensegrity_mpc.control.settings import MPPI_OPTION_NAMES, PRESETS
+
+    def shown(value: float | bool | str) -> str:
+        if isinstance(value, bool):
+            return "on" if value else "off"
+        return value if isinstance(value, str) else f"{value:g}"
+
+    lines = (Path(__file__).parents[1] / "README.md").read_text().splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("| option | tuned |"))
+    presets = [cell.strip() for cell in lines[start].strip("|").split("|")][1:-1]
+    assert sorted(presets) == sorted(PRESETS)
+    rows = {}
+    for line in lines[start + 2 :]:
+        if not line.startswith("|"):
+            break
+        cells = [cell.strip() for cell in line.strip("|").split(" | ")]
+        rows[cells[0].strip("`").removeprefix("--").replace("-", "_")] = cells[1 : 1 + len(presets)]
+    assert set(rows) == set(MPPI_OPTION_NAMES) - {"preset"}
+    for name, values in rows.items():
+        for preset, value in zip(presets, values, strict=True):
+            assert value == shown(PRESETS[preset][name]), (name, preset)
