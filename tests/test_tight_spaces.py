@@ -343,7 +343,8 @@ def test_the_level_ground_past_a_climb_is_past_its_top_only():
     """``CostMap.beyond_climbs_mask``: on the incline the platform's first 0.3 m past the
     ramp's lip (x 4.5 to 4.8), not the ground before the ramp's foot, nor the ramp, nor
     the platform further on; on the 3D course the platform after the ramp up, not the
-    ground after the ramp down; none on a course without slopes, or at distance 0."""
+    ground after the ramp down (where the climbing mask has a few cells by the final
+    wall); none on a course without slopes, or at distance 0."""
     from tensegrity_mpc.control.costmap import HILL_ROLL_GRADE
 
     incline = load_course("incline")
@@ -360,6 +361,11 @@ def test_the_level_ground_past_a_climb_is_past_its_top_only():
     past = course_map.beyond_climbs_mask(course, HILL_ROLL_GRADE, 0.3)
     assert past[course_map.cell_of(3.2, 0.0)] and not past[course_map.cell_of(3.6, 0.0)]
     assert not past[course_map.cell_of(5.8, 1.0)] and not past[course_map.cell_of(1.0, 0.0)]
+    # Below the ramp down's foot by the final wall the descent leads back up the ramp (a
+    # climb to the climbing mask), but that ground is on the ramp's downhill side.
+    for x, y in ((5.62, -0.16), (5.66, -0.7), (5.7, -0.04)):
+        assert not past[course_map.cell_of(x, y)], (x, y)
+    assert not (past & (course_map._cell_centres()[:, 0] > 5.0).reshape(past.shape)).any()
     flat = load_course("flat_obstacles")
     flat_map = CostMap.from_settings(flat, MPPISettings(clearance_penalty=2.0))
     assert not flat_map.beyond_climbs_mask(flat, HILL_ROLL_GRADE, 0.3).any()
@@ -566,7 +572,7 @@ def test_navigate_records_the_preset_and_every_option(tmp_path: Path):
     assert result.returncode == 0, result.stderr
     record = json.loads((tmp_path / "run" / "result.json").read_text())
     settings = record["mppi_settings"]
-    assert settings["preset"] == "turning", "MPPI alone defaults to the turning preset"
+    assert settings["preset"] == "gentle", "MPPI alone defaults to the gentle preset"
     assert (settings["heading_weight"], settings["body_weight"], settings["samples"]) == (
         0.5,
         20.0,

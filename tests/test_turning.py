@@ -266,8 +266,9 @@ def test_the_proposal_count_the_options_check_is_the_bundled_gaits_count():
 
 def test_the_gentle_preset_is_turning_with_the_gentle_cost_to_go():
     """``gentle``: turning, plus the angle measure, a terminal heading weight of 0.5 and
-    the cosine up slopes and under ceilings; nothing else differs."""
-    from tensegrity_mpc.control.settings import PRESETS, MPPIOptions
+    the cosine up slopes, 0.3 m past their tops and under ceilings; nothing else differs;
+    MPPI alone's default (and the oracle's, the same controller)."""
+    from tensegrity_mpc.control.settings import PRESETS, MPPIOptions, default_preset
 
     gentle, turning = PRESETS["gentle"], PRESETS["turning"]
     differ = {name for name in turning if gentle[name] != turning[name]}
@@ -276,11 +277,15 @@ def test_the_gentle_preset_is_turning_with_the_gentle_cost_to_go():
         "heading_terminal_weight",
         "heading_on_slopes",
         "heading_cosine_under_ceilings",
+        "heading_cosine_past_climbs",
     }
     settings = MPPIOptions(preset="gentle").settings()
     assert (settings.heading_measure, settings.heading_terminal_weight) == ("angle", 0.5)
     assert settings.heading_on_slopes == "cosine-uphill"
     assert settings.heading_cosine_under_ceilings and settings.preset == "gentle"
+    assert settings.heading_cosine_past_climbs == 0.3
+    assert default_preset("mppi") == default_preset("oracle-mppi") == "gentle"
+    assert default_preset("hybrid") == "tuned"
 
 
 def test_each_controller_takes_its_own_default_preset_in_an_experiment(tmp_path: Path):
@@ -288,8 +293,8 @@ def test_each_controller_takes_its_own_default_preset_in_an_experiment(tmp_path:
 
     config = ExperimentConfig(courses=["flat"], controllers=["hybrid", "mppi", "oracle-mppi"])
     assert config.mppi_settings("hybrid").preset == "tuned"
-    assert config.mppi_settings("mppi").preset == "turning"
-    assert config.mppi_settings("oracle-mppi").preset == "turning"
+    assert config.mppi_settings("mppi").preset == "gentle"
+    assert config.mppi_settings("oracle-mppi").preset == "gentle"
     named = ExperimentConfig(courses=["flat"], controllers=["mppi"], preset="tuned", samples=8)
     assert (named.mppi_settings("mppi").preset, named.mppi_settings("mppi").samples) == (
         "tuned",

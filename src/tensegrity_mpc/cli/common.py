@@ -41,7 +41,7 @@ SEED_MAX = 2**32 - 1  # seeds are 32-bit (validation.SEED_LIMIT)
 CourseArgument = Annotated[str, typer.Argument(help="A bundled course name or a course TOML path.")]
 
 # The MPPI options of navigate and collect: control.settings.MPPIOptions. Each defaults to
-# None, "take it from the preset" (--preset; by default turning for mppi and oracle-mppi,
+# None, "take it from the preset" (--preset; by default gentle for mppi and oracle-mppi,
 # tuned for the others); the help names every preset's value, so that a user sees what
 # the plain command runs with.
 
@@ -60,13 +60,13 @@ def _both(name: str, unit: str = "") -> str:
 PresetOption = Annotated[
     str | None,
     typer.Option(
-        help="Where the MPPI options not given come from [default: turning for mppi and "
+        help="Where the MPPI options not given come from [default: gentle for mppi and "
         "oracle-mppi, tuned for the others]: tuned (the best measured), "
         "paper (the paper's settings, as in Table I's paper rows), turning (tuned, plus "
         "primitive proposals, heading weight 1 and a 4 s horizon, without stall recovery: "
         "MPPI that turns by itself), gentle (turning, plus a heading-aware cost-to-go: the "
-        "angle measure, terminal heading weight 0.5, the cosine up slopes and under "
-        "ceilings) or hill (tuned, plus hill rolling within 70 degrees with "
+        "angle measure, terminal heading weight 0.5, the cosine up slopes, 0.3 m past their "
+        "tops and under ceilings) or hill (tuned, plus hill rolling within 70 degrees with "
         "the steep-hill gaits, the bounds as walls and an orientation tolerance of 70: the "
         "hybrid that climbs rough hills).",
         show_default=False,

@@ -388,10 +388,12 @@ class CostMap:
     def beyond_climbs_mask(self, course: Course, grade: float, distance: float) -> np.ndarray:
         """``[ny, nx]`` bool: the level ground past the top of a climb: the free cells
         outside ``sloping_mask(course, grade)`` within ``distance`` (m) of a cell of
-        ``climbing_mask(course, grade)`` that the wavefront leads onto from it, i.e. lower
-        on the cost map by at least ``CLIMB_ALIGNMENT`` x their distance (the descent
-        within 60 degrees of the way there). At a slope's foot the cells are higher, beside
-        it about as high: neither is included."""
+        ``climbing_mask(course, grade)`` that the climb leads up onto and the wavefront
+        leads onto from it: on that cell's uphill side (within 90 degrees of its uphill
+        direction), and lower on the cost map by at least ``CLIMB_ALIGNMENT`` x their
+        distance (the descent within 60 degrees of the way there). At a slope's foot the
+        cells are higher, beside it about as high, and below a slope's foot (where a
+        descent leads back up the slope) on its downhill side: none is included."""
         beyond = np.zeros(self.shape, dtype=bool)
         cells = round(distance / self.resolution)
         climbing = self.climbing_mask(course, grade)
@@ -401,6 +403,8 @@ class CostMap:
         finite = np.isfinite(self.values)
         values = np.where(finite, self.values, np.inf)
         climb_values = np.where(climbing & finite, self.values, -np.inf)
+        uphill = self.ground_slope_field(course)
+        uphill = uphill / np.maximum(np.linalg.norm(uphill, axis=-1, keepdims=True), 1e-12)
         # Every offset of the disk once: O(cells^2) whole-grid comparisons, once per course.
         for dy in range(-cells, cells + 1):
             for dx in range(-cells, cells + 1):
@@ -411,7 +415,8 @@ class CostMap:
                 # target[y, x] against source[y - dy, x - dx], on the overlap of the two.
                 target = (slice(max(dy, 0), ny + min(dy, 0)), slice(max(dx, 0), nx + min(dx, 0)))
                 source = (slice(max(-dy, 0), ny - max(dy, 0)), slice(max(-dx, 0), nx - max(dx, 0)))
-                beyond[target] |= values[target] <= climb_values[source] - drop
+                up_onto = (uphill[source] @ np.array([dx, dy])) > 0.0
+                beyond[target] |= up_onto & (values[target] <= climb_values[source] - drop)
         return beyond & finite & ~self.sloping_mask(course, grade)
 
     def nearest_cell(self, table: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:

@@ -9,9 +9,11 @@ names), loop files and dataset manifests (the same fields with an ``mppi_`` pref
 ``prefixed_mppi_options``) all validate them through it. Options left out take their
 value from a **preset** (``PRESETS``): ``tuned``, the best settings measured (the
 default), ``paper``, the paper's (and this project's settings before the tight-spaces
-work), so that ``preset = "paper"`` reproduces Table I's paper rows, or ``turning``,
-tuned with what makes MPPI alone turn. A leaf module: it imports nothing of the project,
-so that a dataset manifest can use it without loading a controller.
+work), so that ``preset = "paper"`` reproduces Table I's paper rows, ``turning``, tuned
+with what makes MPPI alone turn, ``gentle``, turning with a heading-aware cost-to-go (MPPI
+alone's default), or ``hill``, tuned with what climbs rough hills. A leaf module: it
+imports nothing of the project, so that a dataset manifest can use it without loading a
+controller.
 """
 
 from __future__ import annotations
@@ -238,14 +240,17 @@ PRESETS["turning"] = {
 }
 #: ``gentle``: turning, plus a heading-aware cost-to-go (the misalignment measured by the
 #: angle, 0.5 of it at the plan's last step), measured by the gentler cosine where the body
-#: climbs or squeezes (up slopes, under ceilings): MPPI alone on the held-out 3D course 8 of
-#: 8 against turning's 2 of 6 on the same machine (docs/results/turning/README.md).
+#: climbs or squeezes (up slopes and 0.3 m past their tops, under ceilings). MPPI alone on
+#: the same machine: the incline 10 of 10 (turning 9 of 10, without the cosine past the top
+#: 7 of 10); the held-out 3D course 8 of 8 without it (turning 2 of 6), 4 of 5 with a first
+#: version of it (docs/results/turning/README.md). The default of MPPI alone.
 PRESETS["gentle"] = {
     **PRESETS["turning"],
     "heading_measure": "angle",
     "heading_terminal_weight": 0.5,
     "heading_on_slopes": "cosine-uphill",
     "heading_cosine_under_ceilings": True,
+    "heading_cosine_past_climbs": 0.3,
 }
 #: ``hill``: tuned, plus what climbs rough hills (docs/results/rough_terrain/README.md):
 #: up ground steeper than 3 degrees the roll primitive climbs, with gaits searched on a
@@ -264,9 +269,10 @@ PRESETS["hill"] = {
 }
 DEFAULT_PRESET = "tuned"
 #: The preset a controller runs with where none is named (``DEFAULT_PRESET`` for any
-#: other): MPPI alone with ``turning``, measured better than ``tuned`` for it
-#: (docs/results/turning/README.md); the oracle runs the same controller.
-CONTROLLER_PRESETS: dict[str, str] = {"mppi": "turning", "oracle-mppi": "turning"}
+#: other): MPPI alone with ``gentle``, measured better than ``turning`` (and that better
+#: than ``tuned``) for it (docs/results/turning/README.md); the oracle runs the same
+#: controller.
+CONTROLLER_PRESETS: dict[str, str] = {"mppi": "gentle", "oracle-mppi": "gentle"}
 #: The controllers that plan with MuJoCo itself as the model (``sim.oracle``), not a GNN:
 #: their trials have no model (the report's ``oracle`` column). ``oracle-hybrid`` (not in
 #: the paper) is hybrid MPPI with the oracle: the hybrid's upper bound.
@@ -320,7 +326,8 @@ class MPPIOptions(BaseModel):
     preset: PresetName = Field(
         DEFAULT_PRESET,
         description="tuned (the best measured), paper (the paper's settings), turning "
-        "(tuned with what makes MPPI alone turn) or hill (tuned with what climbs rough hills)",
+        "(tuned with what makes MPPI alone turn), gentle (turning with a heading-aware "
+        "cost-to-go) or hill (tuned with what climbs rough hills)",
     )
     samples: int = Field(128, ge=1, le=SAMPLES_MAX, description="MPPI samples")
     horizon: Annotated[float, AfterValidator(whole_knots)] = Field(

@@ -53,7 +53,7 @@ class ExperimentConfig(MPPIOptions):
     """A grid of navigation trials; its ``MPPIOptions`` (``preset``, ``samples``,
     ``horizon``, ...) are what every MPPI-based trial runs with. Options the file leaves
     out come from its ``preset``, or, where it names none, from each controller's own
-    default preset (``control.settings.default_preset``: ``turning`` for ``mppi`` and
+    default preset (``control.settings.default_preset``: ``gentle`` for ``mppi`` and
     ``oracle-mppi``, ``tuned`` for ``hybrid``)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
