@@ -16,7 +16,7 @@ from tensegrity_mpc.control.body import BodyClearance, heading_vectors, misalign
 from tensegrity_mpc.control.cost import NavigationCost
 from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.control.mppi import MPPI
-from tensegrity_mpc.control.settings import MPPISettings
+from tensegrity_mpc.control.settings import MPPIOptions, MPPISettings
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.interfaces import Prediction
 from tensegrity_mpc.robot import RobotParameters
@@ -403,8 +403,8 @@ def test_the_cosine_past_climbs_keeps_the_cosine_over_the_lip(resting_end_caps):
 def test_the_gentle_options_change_nothing_without_slopes_or_ceilings(
     resting_end_caps, course_name
 ):
-    """With no slope and no ceiling the cosine up slopes and under ceilings leave the
-    cost-to-go's cost exactly as it is (the same terms, bit for bit)."""
+    """With no slope and no ceiling the cosine up slopes, past their tops and under
+    ceilings leave the cost-to-go's cost exactly as it is (the same terms, bit for bit)."""
     course = load_course(course_name)
     frames = torch.cat(
         [
@@ -416,7 +416,11 @@ def test_the_gentle_options_change_nothing_without_slopes_or_ceilings(
     terms = []
     for extra in (
         {},
-        {"heading_on_slopes": "cosine-uphill", "heading_cosine_under_ceilings": True},
+        {
+            "heading_on_slopes": "cosine-uphill",
+            "heading_cosine_under_ceilings": True,
+            "heading_cosine_past_climbs": 0.3,
+        },
     ):
         settings = MPPISettings(**cost_to_go, **extra)
         cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
@@ -424,6 +428,18 @@ def test_the_gentle_options_change_nothing_without_slopes_or_ceilings(
         terms.append(cost.terms(Prediction(frames, None)))
     assert terms[0].keys() == terms[1].keys()
     assert all(torch.equal(terms[0][name], terms[1][name]) for name in terms[0])
+
+
+def test_the_cosine_past_climbs_changes_nothing_without_a_climb():
+    """Under the low clearance (a ceiling, no slope) the gentle preset's cosine past climbs
+    leaves the masks as they are without it: the same cost as the gentle cost-to-go."""
+    course = load_course("low_clearance")
+    masks = []
+    for past in (0.0, 0.3):
+        settings = MPPIOptions(preset="gentle", heading_cosine_past_climbs=past).settings()
+        cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
+        masks.append(cost.heading_cosine)
+    assert masks[0] is not None and torch.equal(masks[0], masks[1])
 
 
 def test_the_descent_field_runs_along_the_passage_and_around_the_corner():
