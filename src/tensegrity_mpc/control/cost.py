@@ -81,8 +81,10 @@ class NavigationCost:
             # ramp's foot, inside a margin, one of two incline episodes sat for 240 s).
             # Uphill only: down a slope the angle measure is what turns the robot towards
             # a wall's end (the 3D course's final wall, below its ramp down).
+            climbing = None
             if settings.heading_on_slopes == "cosine-uphill":
-                cosine |= cost_map.climbing_mask(course, HILL_ROLL_GRADE)
+                climbing = cost_map.climbing_mask(course, HILL_ROLL_GRADE)
+                cosine |= climbing
             else:
                 cosine |= cost_map.sloping_mask(course, HILL_ROLL_GRADE)
             if settings.heading_cosine_past_climbs > 0:
@@ -92,7 +94,7 @@ class NavigationCost:
                 # than the few centimetres it gains (two of seven incline episodes with the
                 # cosine uphill rocked at the lip until the limit).
                 cosine |= cost_map.beyond_climbs_mask(
-                    course, HILL_ROLL_GRADE, settings.heading_cosine_past_climbs
+                    course, HILL_ROLL_GRADE, settings.heading_cosine_past_climbs, climbing
                 )
         if cosine.any():
             self.heading_cosine = torch.as_tensor(cosine)

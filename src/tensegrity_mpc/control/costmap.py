@@ -385,7 +385,9 @@ class CostMap:
         along = (self.descent_field() * gradient).sum(axis=-1)
         return sloping & (along > CLIMB_ALIGNMENT * np.maximum(length, 1e-12))
 
-    def beyond_climbs_mask(self, course: Course, grade: float, distance: float) -> np.ndarray:
+    def beyond_climbs_mask(
+        self, course: Course, grade: float, distance: float, climbing: np.ndarray | None = None
+    ) -> np.ndarray:
         """``[ny, nx]`` bool: the level ground past the top of a climb: the free cells
         outside ``sloping_mask(course, grade)`` within ``distance`` (m) of a cell of
         ``climbing_mask(course, grade)`` that the climb leads up onto and the wavefront
@@ -393,10 +395,13 @@ class CostMap:
         direction), and lower on the cost map by at least ``CLIMB_ALIGNMENT`` x their
         distance (the descent within 60 degrees of the way there). At a slope's foot the
         cells are higher, beside it about as high, and below a slope's foot (where a
-        descent leads back up the slope) on its downhill side: none is included."""
+        descent leads back up the slope) on its downhill side: none is included.
+        ``climbing``: ``climbing_mask(course, grade)`` where the caller has it already (it
+        smooths the whole map for the descent field)."""
         beyond = np.zeros(self.shape, dtype=bool)
         cells = round(distance / self.resolution)
-        climbing = self.climbing_mask(course, grade)
+        if climbing is None:
+            climbing = self.climbing_mask(course, grade)
         if cells <= 0 or not climbing.any():
             return beyond
         ny, nx = self.shape
