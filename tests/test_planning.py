@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import ClassVar
 
 import pytest
 import torch
@@ -104,9 +105,62 @@ def test_states_recorded_from_the_course_start(tmp_path: Path):
     assert "Traceback" not in refused.stderr and not (tmp_path / "bad").exists()
 
 
+class Recorder(StandStill):
+    """StandStill that keeps the candidates it was given."""
+
+    seen: ClassVar[list[torch.Tensor]] = []
+
+    def rollout(self, belief, controls):
+        Recorder.seen.append(controls.clone())
+        return super().rollout(belief, controls)
+
+
+def test_mppi_alone_s_candidates_with_its_preset(evaluated: Path):
+    """``--preset gentle``: MPPI alone's 4 s horizon and cost, and the primitives' patterns
+    from the robot's present face among the candidates (the last ones), as navigate's
+    MPPI has them; MuJoCo still ranks them perfectly."""
+    from tensegrity_mpc.control.proposals import PrimitiveProposals
+    from tensegrity_mpc.data.episode import load_episode
+    from tensegrity_mpc.experiments.planning import evaluate_planning, history_at, oracle_factory
+
+    Recorder.seen = []
+    results = evaluate_planning(
+        {"oracle": oracle_factory(), "recorder": Recorder},
+        evaluated / "episodes",
+        states=1,
+        samples=12,
+        preset="gentle",
+    )
+    assert results["preset"] == "gentle" and results["horizon_s"] == 4.0
+    assert results["models"]["oracle"]["all"]["spearman"] == pytest.approx(1.0)
+    first = results["states"][0]
+    episode = load_episode(evaluated / "episodes" / first["episode"])
+    observation = history_at(episode, first["index"], 1).observations[-1]
+    proposals = PrimitiveProposals(8, 50, 0.5)(observation)
+    controls = Recorder.seen[0]
+    assert controls.shape == (12, 400, 6)
+    torch.testing.assert_close(controls[-len(proposals) :], proposals.clamp(-1.0, 1.0))
+    # The tuned preset (the default) has none: 2 s and Gaussian samples only.
+    Recorder.seen = []
+    tuned = evaluate_planning({"recorder": Recorder}, evaluated / "episodes", states=1, samples=12)
+    assert tuned["preset"] == "tuned" and Recorder.seen[0].shape == (12, 200, 6)
+
+
+def test_the_preset_on_the_command_line(evaluated: Path, tmp_path: Path):
+    out = tmp_path / "run"
+    arguments = ["--model", "oracle=oracle", "--episodes", str(evaluated / "episodes")]
+    options = ["--states", "1", "--samples", "12", "--preset", "gentle", "--out", str(out)]
+    result = run_cli("evaluate-planning", *arguments, *options)
+    assert result.returncode == 0, result.stderr
+    results = json.loads((out / "planning.json").read_text())
+    assert results["preset"] == "gentle" and results["horizon_s"] == 4.0
+    assert "gentle preset" in (out / "planning.md").read_text()
+
+
 @pytest.mark.parametrize(
     ("arguments", "message"),
     [
+        (("--model", "a=oracle", "--courses", "flat", "--preset", "fast"), "--preset"),
         (("--model", "bundled", "--courses", "flat"), "give NAME=CHECKPOINT or NAME=oracle"),
         (("--model", "a=oracle", "--model", "a=oracle", "--courses", "flat"), "given twice"),
         (("--model", "a=oracle"), "give --courses"),

@@ -13,9 +13,11 @@ from tensegrity_mpc.cli.common import (
     SEED_MAX,
     check_output_folder,
     check_writable_file,
+    mppi_options,
     user_errors_as_one_line,
 )
 from tensegrity_mpc.cli.progress import progress_bar
+from tensegrity_mpc.control.settings import DEFAULT_PRESET
 from tensegrity_mpc.errors import UserError
 
 
@@ -175,6 +177,14 @@ def evaluate_planning(
     seed: Annotated[
         int, typer.Option(help="Seed of the states and candidates.", min=0, max=SEED_MAX)
     ] = 0,
+    preset: Annotated[
+        str,
+        typer.Option(
+            help="The MPPI preset whose horizon, noise and navigation cost make and judge "
+            "the candidates: tuned (the hybrid's), gentle (MPPI alone's), turning, paper "
+            "or hill."
+        ),
+    ] = DEFAULT_PRESET,
 ) -> None:
     """Planning-relevant accuracy: Spearman, top-1 regret and top-10 % share of each model's
     ranking of MPPI's candidates against MuJoCo's."""
@@ -197,6 +207,7 @@ def evaluate_planning(
         factories[name] = (
             oracle_factory() if path == ORACLE else checkpoint_factory(Path(path), samples)
         )
+    mppi_options(preset)  # an unknown preset is refused before any work
     if (episodes is None) == (not courses):
         raise UserError("give --courses (states are recorded here) or --episodes, not both")
     from tensegrity_mpc.data.manifest import STARTS
@@ -214,6 +225,7 @@ def evaluate_planning(
             states=states,
             samples=samples,
             seed=seed,
+            preset=preset,
             progress=lambda done, total: bar.update(completed=done, total=total),
         )
     paths = write_planning(results, out)

@@ -5,9 +5,11 @@ At ``states`` states per course, taken from recorded controller episodes (a data
 default one recorded here with the hybrid controller), the MPPI sampler of ``navigate``
 draws ``samples`` candidate sequences around what the controller then did (its executed
 commands over the horizon, at 0.5 s knots: the nominal, kept as candidate 0), with the
-tuned preset's noise. Every candidate is rolled out by each model from the observations
-(the model's own belief) and by MuJoCo from the recorded full physics state, and costed
-with the navigation cost (``control.cost.NavigationCost``, tuned preset). Per state:
+noise and horizon of ``preset`` (tuned, the hybrid's, by default; with ``turning`` or
+``gentle``, MPPI alone's, the primitives' patterns from the robot's present face are among
+the candidates, as in ``navigate``). Every candidate is rolled out by each model from the
+observations (the model's own belief) and by MuJoCo from the recorded full physics state,
+and costed with that preset's navigation cost (``control.cost.NavigationCost``). Per state:
 
 - ``spearman``: the rank correlation of the model's costs with MuJoCo's (0 when the model
   gives every candidate one cost);
@@ -44,12 +46,14 @@ import torch
 from tensegrity_mpc.control.cost import NavigationCost
 from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.control.mppi import MPPI
+from tensegrity_mpc.control.proposals import PrimitiveProposals
 from tensegrity_mpc.control.settings import MPPIOptions
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.data.manifest import read_manifest
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.interfaces import BatchedDynamics, Observation, ObservationHistory
 from tensegrity_mpc.io import write_json_atomic, write_text_atomic
+from tensegrity_mpc.primitives.gaits import load_gait_library
 from tensegrity_mpc.report.table import PLANNING_HEADER, PLANNING_METRICS, planning_cells
 from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 from tensegrity_mpc.sim.oracle import MujocoOracle
@@ -211,13 +215,25 @@ def evaluate_planning(
             seed=seed,
         )
         sampler.generator = generator  # one stream over the whole evaluation
+        # A preset with primitive proposals (turning, gentle) has the primitives' patterns
+        # from the robot's present face among its candidates, as navigate's MPPI has.
+        proposals = (
+            PrimitiveProposals(
+                steps // knot, knot, settings.knot, library=load_gait_library(settings.gaits)
+            )
+            if settings.primitive_proposals
+            else None
+        )
         indices = state_indices(episode.steps, history_length + 1, steps, per_episode)
         for index in indices:
             if sum(1 for s in per_state if s["course"] == course_name) >= states:
                 break
             executed = torch.as_tensor(episode["commands"][index : index + steps])
             sampler.reset(executed.float())
-            controls = sampler.candidates()
+            history = history_at(episode, index, history_length)
+            controls = sampler.candidates(
+                None if proposals is None else proposals(history.observations[-1])
+            )
             true = cost(oracle.rollout(episode["physics_state"][index], controls), controls)
             true = true.double().numpy()
             threshold = np.quantile(true, TOP_SHARE)
@@ -228,7 +244,6 @@ def evaluate_planning(
                 "index": index,
                 "spread": float(upper - lower),
             }
-            history = history_at(episode, index, history_length)
             history.physics_state = episode["physics_state"][index]  # for the oracle only
             for name, model in dynamics.items():
                 belief = model.belief(history)
