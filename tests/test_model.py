@@ -329,7 +329,9 @@ def test_train_and_evaluate_on_the_cli(tiny_dataset: Path, trained: Path, tmp_pa
         str(run),
     )
     assert result.returncode == 0, result.stderr
-    assert (run / "best.pt").exists() and "best validation 2 s rollout" in result.stdout
+    assert (
+        run / "best.pt"
+    ).exists() and "best validation 0.2 s rollout" in result.stdout  # selection_horizon
     again = run_cli("train", str(tiny_dataset), "--config", str(config), "--out", str(run))
     assert again.returncode == 2 and "holds a training run" in again.stderr
     tuned = tmp_path / "tuned"

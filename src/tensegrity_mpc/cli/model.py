@@ -94,7 +94,8 @@ def train(
             f"{windows['weight']:g} x, they make {100 * windows['share_drawn']:.1f} % of draws"
         )
     typer.echo(
-        f"best validation 2 s rollout: e_pos {best['e_pos']:.5f} m, "
+        f"best validation {train_config.selection_horizon:g} s rollout: "
+        f"e_pos {best['e_pos']:.5f} m, "
         f"e_rot {np.degrees(best['e_rot']):.2f} deg at step {best['step']}; "
         f"model {out / 'best.pt'}"
     )
