@@ -230,3 +230,35 @@ def test_the_agreement_benchmark_prints_each_primitive_s_turn_and_cost():
     # Per model (bundled, MuJoCo): progress (m), turn (degrees), cost (m).
     assert all(len(row.split("phase")[1].split()) == 1 + 2 * 3 for row in rows), rows
     assert any(line.startswith("MuJoCo: the random plans' least cost") for line in lines)
+
+
+def test_the_ensemble_benchmark_averages_its_members_predictions():
+    """``benchmarks/ensemble_planning.py``'s ensemble: the mean of its members' end caps and
+    rest lengths, the longest command history among them."""
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "benchmarks" / "ensemble_planning.py"
+    spec = importlib.util.spec_from_file_location("ensemble_planning", path)
+    benchmark = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(benchmark)
+
+    class Constant:
+        control_period = 0.01
+
+        def __init__(self, value: float, command_history: int) -> None:
+            self.value, self.command_history = value, command_history
+
+        def belief(self, history):
+            return self.value
+
+        def rollout(self, belief, controls):
+            samples, steps, _ = controls.shape
+            return Prediction(
+                torch.full((samples, steps, 6, 3), belief), torch.full((samples, steps, 6), belief)
+            )
+
+    ensemble = benchmark.Ensemble([Constant(1.0, 3), Constant(2.0, 10)])
+    assert ensemble.command_history == 10 and ensemble.control_period == 0.01
+    prediction = ensemble.rollout(ensemble.belief(None), torch.zeros(4, 5, 6))
+    assert prediction.end_caps.shape == (4, 5, 6, 3)
+    assert torch.all(prediction.end_caps == 1.5) and torch.all(prediction.rest_lengths == 1.5)
