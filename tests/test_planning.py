@@ -166,6 +166,8 @@ def test_the_preset_on_the_command_line(evaluated: Path, tmp_path: Path):
         (("--model", "a=oracle"), "give --courses"),
         (("--model", "a=missing.pt", "--courses", "flat"), "missing.pt"),
         (("--model", "a=oracle", "--courses", "atlantis"), "unknown course 'atlantis'"),
+        # --courses a b as collect takes them: the second is a course too
+        (("--model", "a=oracle", "--courses", "flat", "atlantis"), "unknown course 'atlantis'"),
     ],
 )
 def test_bad_arguments_are_refused_in_one_line(arguments, message, tmp_path: Path):

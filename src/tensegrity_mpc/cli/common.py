@@ -339,3 +339,14 @@ def check_writable_file(path: Path) -> None:
     if path.exists() and path.is_dir():
         raise UserError(f"{path} is a folder, not a file")
     check_output_folder(path.parent if str(path.parent) else Path("."))
+
+
+def with_extra_values(values: list[str] | None, context: typer.Context) -> list[str]:
+    """``values`` of a list option and the command's extra arguments after them, so that
+    ``--courses a b c`` gives ``[a, b, c]`` as ``--courses a --courses b --courses c`` does
+    (for a command with ``context_settings={"allow_extra_args": True}``); an extra
+    argument that looks like an option is refused."""
+    unknown = [argument for argument in context.args if argument.startswith("-")]
+    if unknown:
+        raise UserError(f"unknown option {unknown[0]}")
+    return list(values or []) + list(context.args)

@@ -45,6 +45,7 @@ from tensegrity_mpc.cli.common import (
     mppi_options_of,
     parallel_settings,
     user_errors_as_one_line,
+    with_extra_values,
 )
 from tensegrity_mpc.cli.progress import progress_bar
 from tensegrity_mpc.errors import UserError
@@ -138,10 +139,7 @@ def collect(
     from tensegrity_mpc.data.manifest import CollectionSettings
     from tensegrity_mpc.validation import validate
 
-    courses = list(courses) + [arg for arg in context.args if not arg.startswith("-")]
-    unknown = [arg for arg in context.args if arg.startswith("-")]
-    if unknown:
-        raise UserError(f"unknown option {unknown[0]}")
+    courses = with_extra_values(courses, context)
     if episodes <= 0:
         raise UserError(f"--episodes must be > 0, got {episodes}")
     if duration <= 0:

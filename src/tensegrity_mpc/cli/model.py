@@ -15,6 +15,7 @@ from tensegrity_mpc.cli.common import (
     check_writable_file,
     mppi_options,
     user_errors_as_one_line,
+    with_extra_values,
 )
 from tensegrity_mpc.cli.progress import progress_bar
 from tensegrity_mpc.control.settings import DEFAULT_PRESET
@@ -144,9 +145,10 @@ def evaluate_model(
         typer.echo(f"{label}: {path}")
 
 
-@app.command("evaluate-planning")
+@app.command("evaluate-planning", context_settings={"allow_extra_args": True})
 @user_errors_as_one_line
 def evaluate_planning(
+    context: typer.Context,
     model: Annotated[
         list[str],
         typer.Option(
@@ -156,7 +158,7 @@ def evaluate_planning(
     out: Annotated[Path, typer.Option(help="Folder for JSON, CSV, Markdown and plot.")],
     courses: Annotated[
         list[str] | None,
-        typer.Option(help="Courses to record states on (names or TOML paths; repeatable)."),
+        typer.Option(help="Courses to record states on: names or TOML paths (--courses a b c)."),
     ] = None,
     episodes: Annotated[
         Path | None,
@@ -209,6 +211,7 @@ def evaluate_planning(
             oracle_factory() if path == ORACLE else checkpoint_factory(Path(path), samples)
         )
     mppi_options(preset)  # an unknown preset is refused before any work
+    courses = with_extra_values(courses, context)
     if (episodes is None) == (not courses):
         raise UserError("give --courses (states are recorded here) or --episodes, not both")
     from tensegrity_mpc.data.manifest import STARTS
