@@ -17,7 +17,7 @@ from tensegrity_mpc.control.base import BaseController
 from tensegrity_mpc.control.cost import NavigationCost
 from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.control.mppi import MPPI
-from tensegrity_mpc.control.proposals import PrimitiveProposals
+from tensegrity_mpc.control.proposals import proposals_of
 from tensegrity_mpc.control.settings import MPPISettings
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.interfaces import (
@@ -27,7 +27,6 @@ from tensegrity_mpc.interfaces import (
     ObservationHistory,
     Prediction,
 )
-from tensegrity_mpc.primitives import load_gait_library
 from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 
 TRACE_PLANS = 32  # candidates whose predicted paths a decision carries (videos, Rerun)
@@ -77,16 +76,7 @@ class MPPIController(BaseController):
             # from the CPU's: the same seed gives another episode there).
             device=getattr(dynamics, "device", "cpu"),
         )
-        self.proposals = (
-            PrimitiveProposals(
-                steps // knot,
-                knot,
-                knot * control_period,
-                library=load_gait_library(settings.gaits),
-            )
-            if settings.primitive_proposals
-            else None
-        )
+        self.proposals = proposals_of(settings, control_period)
 
     def reset(self, observation: Observation) -> None:
         self.history.reset(observation)

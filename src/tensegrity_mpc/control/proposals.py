@@ -12,6 +12,8 @@ update mixes them in; nothing switches modes, so every command is MPPI's.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import torch
 
@@ -21,6 +23,9 @@ from tensegrity_mpc.primitives.gaits import ON_REVERSED_FACE
 from tensegrity_mpc.primitives.plans import open_loop_plan
 from tensegrity_mpc.primitives.runner import gait_phases
 from tensegrity_mpc.robot import RobotParameters
+
+if TYPE_CHECKING:
+    from tensegrity_mpc.control.settings import MPPISettings
 
 
 class PrimitiveProposals:
@@ -79,3 +84,18 @@ class PrimitiveProposals:
     def __call__(self, observation: Observation) -> torch.Tensor:
         knots = torch.as_tensor(self.plans(observation), dtype=torch.float32)
         return knots.repeat_interleave(self.knot_steps, dim=1)
+
+
+def proposals_of(settings: MPPISettings, control_period: float) -> PrimitiveProposals | None:
+    """The primitive proposals of an MPPI with ``settings`` stepping at ``control_period``
+    (s): over its horizon at its knots, with its gaits; ``None`` where
+    ``settings.primitive_proposals`` is off."""
+    if not settings.primitive_proposals:
+        return None
+    knot = round(settings.knot / control_period)
+    return PrimitiveProposals(
+        round(settings.horizon / control_period) // knot,
+        knot,
+        knot * control_period,
+        library=load_gait_library(settings.gaits),
+    )

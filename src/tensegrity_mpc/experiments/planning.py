@@ -46,14 +46,13 @@ import torch
 from tensegrity_mpc.control.cost import NavigationCost
 from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.control.mppi import MPPI
-from tensegrity_mpc.control.proposals import PrimitiveProposals
+from tensegrity_mpc.control.proposals import proposals_of
 from tensegrity_mpc.control.settings import MPPIOptions
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.data.manifest import read_manifest
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.interfaces import BatchedDynamics, Observation, ObservationHistory
 from tensegrity_mpc.io import write_json_atomic, write_text_atomic
-from tensegrity_mpc.primitives.gaits import load_gait_library
 from tensegrity_mpc.report.table import PLANNING_HEADER, PLANNING_METRICS, planning_cells
 from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 from tensegrity_mpc.sim.oracle import MujocoOracle
@@ -217,13 +216,7 @@ def evaluate_planning(
         sampler.generator = generator  # one stream over the whole evaluation
         # A preset with primitive proposals (turning, gentle) has the primitives' patterns
         # from the robot's present face among its candidates, as navigate's MPPI has.
-        proposals = (
-            PrimitiveProposals(
-                steps // knot, knot, settings.knot, library=load_gait_library(settings.gaits)
-            )
-            if settings.primitive_proposals
-            else None
-        )
+        proposals = proposals_of(settings, period)
         indices = state_indices(episode.steps, history_length + 1, steps, per_episode)
         for index in indices:
             if sum(1 for s in per_state if s["course"] == course_name) >= states:
