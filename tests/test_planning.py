@@ -157,6 +157,42 @@ def test_the_preset_on_the_command_line(evaluated: Path, tmp_path: Path):
     assert "gentle preset" in (out / "planning.md").read_text()
 
 
+def test_a_course_file_is_labelled_with_its_name(tmp_path: Path):
+    """States recorded on a course given as a TOML file: the tables name the course, not
+    the file's path (which the dataset's manifest keeps)."""
+    course_file = tmp_path / "courses" / "entry.toml"
+    course_file.parent.mkdir()
+    course_file.write_text(
+        (Path(__file__).resolve().parents[1] / "configs/courses/low_clearance_entry.toml")
+        .read_text(encoding="utf-8")
+        .replace('name = "low_clearance_entry"', 'name = "my_entry"'),
+        encoding="utf-8",
+    )
+    out = tmp_path / "run"
+    arguments = ["evaluate-planning", "--model", "oracle=oracle", "--courses", str(course_file)]
+    options = ["--states", "1", "--samples", "4", "--record-seconds", "5", "--out", str(out)]
+    result = run_cli(*arguments, *options)
+    assert result.returncode == 0, result.stderr
+    results = json.loads((out / "planning.json").read_text())
+    assert set(results["models"]["oracle"]) == {"my_entry", "all"}
+    assert [state["course"] for state in results["states"]] == ["my_entry"]
+    table = (out / "planning.md").read_text()
+    assert "| oracle | my_entry | 1 |" in table and str(course_file) not in table
+    assert "oracle,my_entry,1," in (out / "planning.csv").read_text()
+
+
+def test_courses_that_share_a_name_keep_their_paths():
+    from tensegrity_mpc.experiments.planning import course_labels
+
+    names = {"flat": "flat", "a/entry.toml": "entry", "b/entry.toml": "entry", "c.toml": "x"}
+    assert course_labels(names) == {
+        "flat": "flat",
+        "a/entry.toml": "a/entry.toml",
+        "b/entry.toml": "b/entry.toml",
+        "c.toml": "x",
+    }
+
+
 @pytest.mark.parametrize(
     ("arguments", "message"),
     [

@@ -27,7 +27,9 @@ and costed with that preset's navigation cost (``control.cost.NavigationCost``).
   for errors of that size.
 
 Per course and model: the medians of ``spearman``, ``regret``, ``cost_bias``,
-``cost_error`` and ``spread`` over states, the share of ``top10``.
+``cost_error`` and ``spread`` over states, the share of ``top10``. A course is labelled
+with its own name, also where the dataset was recorded from a course file (whose path the
+manifest keeps), unless two of the dataset's courses share a name: those keep their paths.
 A model is a ``Dynamics`` factory: ``course -> BatchedDynamics``; checkpoints become GNNs,
 and the name ``oracle`` (as a path) is MuJoCo itself (Spearman 1, regret 0: a check).
 """
@@ -37,6 +39,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 
@@ -161,6 +164,13 @@ def history_at(episode, index: int, command_history: int) -> ObservationHistory:
     return history
 
 
+def course_labels(names: dict[str, str]) -> dict[str, str]:
+    """``{manifest course: label}`` from ``{manifest course: the course's own name}``: the
+    name, or the manifest's entry (a course file's path) where two entries share a name."""
+    counts = Counter(names.values())
+    return {entry: name if counts[name] == 1 else entry for entry, name in names.items()}
+
+
 def evaluate_planning(
     models: dict[str, DynamicsFactory],
     dataset: Path,
@@ -182,6 +192,7 @@ def evaluate_planning(
     for entry in manifest.episodes:
         by_course.setdefault(entry.course, []).append(entry)
     per_state: list[dict] = []
+    names: dict[str, str] = {}  # manifest course -> the course's own name
     generator = torch.Generator().manual_seed(seed)
     tasks = []
     for course_name, entries in by_course.items():
@@ -192,6 +203,7 @@ def evaluate_planning(
     for course_name, entry, per_episode in tasks:
         episode = load_episode(dataset / entry.file)
         course = Course.model_validate(episode.metadata["course"])
+        names.setdefault(course_name, course.name)
         oracle = MujocoOracle(course, threads=torch.get_num_threads())
         period = oracle.params.control_period
         steps = round(settings.horizon / period)
@@ -261,10 +273,13 @@ def evaluate_planning(
         raise UserError(
             f"dataset {dataset}: no episode is long enough for a {settings.horizon:g} s horizon"
         )
+    labels = course_labels(names)
+    for record in per_state:
+        record["course"] = labels[record["course"]]
     summary: dict[str, dict] = {}
     for name in models:
         summary[name] = {}
-        for course_name in [*by_course, "all"]:
+        for course_name in [*labels.values(), "all"]:
             chosen = [s for s in per_state if course_name in ("all", s["course"])]
             rows = [s[name] for s in chosen]
             if not rows:
