@@ -7,7 +7,7 @@ trial: the time in the first leg (CoM x < 1.6 m), at the corner (until y > 0.5 m
 the passage, with the share of each spent in turn primitives; then, over the MPPI
 decisions taken in the passage (0.6 m < y < 1.8 m), the CoM's speed up the passage (cm/s,
 to the next decision) by the heading's angle to the passage's axis (either rolling
-direction counts as aligned).
+direction counts as aligned). Each RUN gets its own tables, headed by its folder.
 """
 
 from __future__ import annotations
@@ -66,29 +66,39 @@ def passage_speeds(result: dict) -> tuple[np.ndarray, np.ndarray]:
     return off[:-1][inside], speed[inside]
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("runs", nargs="+", type=Path)
-    arguments = parser.parse_args()
-    found = results(arguments.runs)
-    if not found:
-        raise SystemExit("error: no narrow_passage result.json under the runs given")
-    print("seed  outcome  time s | " + " | ".join(f"{r} s (turning)" for r in REGIONS))
+def report(found: list[dict]) -> list[str]:
+    """The two tables of one run's narrow_passage ``found`` results, as lines."""
+    lines = ["seed  outcome  time s | " + " | ".join(f"{r} s (turning)" for r in REGIONS)]
     offs, speeds = [], []
     for result in sorted(found, key=lambda r: (r["controller"], r["seed"])):
         times = region_times(result)
         outcome = "goal" if result["success"] else "failed"
         cells = " | ".join(f"{total:5.0f} ({turning:4.0f})" for total, turning in times)
-        print(f"{result['seed']:4d}  {outcome:7s} {result['time']:6.0f} | {cells}")
+        lines.append(f"{result['seed']:4d}  {outcome:7s} {result['time']:6.0f} | {cells}")
         off, speed = passage_speeds(result)
         offs.append(off)
         speeds.append(speed)
     off, speed = np.concatenate(offs), np.concatenate(speeds)
-    print("\nheading off the passage's axis, degrees | MPPI decisions | speed up it, cm/s")
+    lines.append("\nheading off the passage's axis, degrees | MPPI decisions | speed up it, cm/s")
     for low, high in itertools.pairwise(BINS):
         chosen = (off >= low) & (off < high)
         mean = f"{100 * speed[chosen].mean():.2f}" if chosen.any() else "-"
-        print(f"{low:3d}-{high:<3d} | {int(chosen.sum()):5d} | {mean}")
+        lines.append(f"{low:3d}-{high:<3d} | {int(chosen.sum()):5d} | {mean}")
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", type=Path)
+    arguments = parser.parse_args()
+    # One run's tables at a time: pooled, two runs' trials of one seed read as one run's.
+    for index, run in enumerate(arguments.runs):
+        found = results([run])
+        if not found:
+            raise SystemExit(f"error: no narrow_passage result.json under {run}")
+        if len(arguments.runs) > 1:
+            print(("\n" if index else "") + f"== {run}")
+        print("\n".join(report(found)))
 
 
 if __name__ == "__main__":

@@ -334,6 +334,54 @@ def test_the_course_sections_benchmark_times_each_section_by_the_com_s_x():
     assert benchmark.section_times(result, (1.3, 3.1)) == [20.0, 20.0, 15.0]
 
 
+def test_the_passage_progress_benchmark_keeps_each_run_s_trials_apart(tmp_path: Path):
+    """``benchmarks/passage_progress.py`` given two run folders prints each folder's trials
+    under its own name (pooled, two runs' trials of one seed read as one run's)."""
+    import subprocess
+    import sys
+
+    def write_trial(run: Path, success: bool, time: float) -> None:
+        # 2 decisions a second, straight up the passage's axis (x = 2 m) from y = 0.6 m.
+        times, heading = np.arange(0.0, time, 0.5), math.pi / 2
+        decisions = [
+            {
+                "mode": "mppi",
+                "time": float(t),
+                "com": [2.0, 0.6 + 0.01 * t, 0.08],
+                "heading": heading,
+            }
+            for t in times
+        ]
+        result = {
+            "course": "narrow_passage",
+            "controller": "mppi",
+            "seed": 0,
+            "success": success,
+            "time": time,
+            "modes": ["mppi"] * 10,
+            "path": [[2.0, 0.6 + 0.01 * t] for t in times],
+            "decisions": decisions,
+        }
+        folder = run / "trials/narrow_passage/mppi/bundled/trial-000"
+        folder.mkdir(parents=True)
+        (folder / "result.json").write_text(json.dumps(result))
+
+    write_trial(tmp_path / "run_a", True, 40.0)
+    write_trial(tmp_path / "run_b", False, 60.0)
+    script = Path(__file__).parents[1] / "benchmarks" / "passage_progress.py"
+    runs = [str(tmp_path / "run_a"), str(tmp_path / "run_b")]
+    printed = subprocess.run(
+        [sys.executable, str(script), *runs], capture_output=True, text=True, check=True
+    ).stdout
+    first, second = printed.split(f"== {runs[1]}")
+    assert f"== {runs[0]}" in first
+    assert "goal" in first and "failed" not in first
+    assert "failed" in second and "goal" not in second
+    # Each run's speed table counts its own decisions only, at 1 cm/s up the axis: the
+    # 80 or 120 decisions' steps to the next one, less the first (y = 0.6 m, not inside).
+    assert "0-5   |    78 | 1.00" in first and "0-5   |   118 | 1.00" in second
+
+
 def test_the_readme_option_table_shows_every_presets_values():
     """The README's option table has a row for every MPPI option and a column for every
     preset, and each cell is that preset's value (as ``--help`` shows it), so the table
