@@ -113,6 +113,34 @@ def test_seeds_out_of_range_are_refused_before_anything_is_written(seed: str, tm
     assert not any(tmp_path.iterdir()), "nothing written"
 
 
+CEILING = (
+    '[[boxes]]\nname = "low_block"\nkind = "ceiling"\ncenter = [0.0, 0.0, 0.175]\n'
+    "half_size = [0.25, 1.0, 0.025]\neuler = [0.0, 0.0, 0.0]\n"
+)  # underside 0.15 m up, over the default start: lower than the resting robot (0.21 m)
+
+
+def test_a_start_under_a_ceiling_lower_than_the_robot_is_refused(tmp_path: Path):
+    """The robot is placed at rest at the start; under a lower ceiling its rods would pass
+    through the block (MuJoCo then pushes them out through it): refused, nothing written."""
+    from tensegrity_mpc.sim import TensegritySim
+
+    course = parse_course(course_text(boxes=CEILING), "under.toml")
+    with pytest.raises(UserError, match="into ceiling 'low_block'"):
+        TensegritySim(course).reset()
+    path = tmp_path / "under.toml"
+    path.write_text(course_text(boxes=CEILING))
+    result = run_cli(
+        "collect", "--courses", str(path), "--starts", "course", "--episodes", "1",
+        "--duration", "0.5", "--out", str(tmp_path / "data"),
+    )  # fmt: skip
+    refused(result, "the robot at rest at its start (0, 0) m reaches 0.208 m up, into ceiling")
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert not list((tmp_path / "data").glob("episode-*")), "no episode written"
+    # The same block raised to 0.25 m clears the robot: placed as before.
+    higher = CEILING.replace("0.175]", "0.275]")
+    TensegritySim(parse_course(course_text(boxes=higher), "over.toml")).reset()
+
+
 def test_an_output_folder_that_cannot_be_made_fails_before_the_episode(tmp_path: Path):
     blocker = tmp_path / "a-file"
     blocker.write_text("")

@@ -15,6 +15,7 @@ import numpy as np
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.courses.schema import Course
+from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.interfaces import Observation
 from tensegrity_mpc.robot import (
     ACTUATED_CABLE_END_CAPS,
@@ -39,6 +40,9 @@ PHYSICS_STATE = (
     | mujoco.mjtState.mjSTATE_WARMSTART
 )
 PLACEMENT_CLEARANCE = 0.002  # m, gap left under the lowest end cap when placing the robot
+#: Points along each rod, ends included, at which the placed start pose is checked against
+#: the course's ceilings: 12 over a 0.33 m rod are 3 cm apart, less than a ceiling is thick.
+ROD_CHECK_POINTS = 12
 #: MuJoCo's warnings of a diverged state; on each it resets the data to the model's
 #: default pose (so an episode would go on from a teleported robot, with its clock at 0).
 UNSTABLE_WARNINGS = (
@@ -182,6 +186,7 @@ class TensegritySim:
         ground = np.array([self.terrain_height(x, y) for x, y in world[:, :2]])
         lift = np.max(ground + self.params.end_cap_radius + PLACEMENT_CLEARANCE - world[:, 2])
         world[:, 2] += lift
+        self._check_clear_of_ceilings(world)
         mujoco.mj_resetData(self.model, self.data)
         set_rod_poses(self.data, world)
         self.data.act[:] = self.params.initial_rest_lengths()
@@ -193,6 +198,30 @@ class TensegritySim:
         mujoco.mj_forward(self.model, self.data)
         self.unstable = self._diverged()
         return self._observe()
+
+    def _check_clear_of_ceilings(self, end_caps: np.ndarray) -> None:
+        """Raise ``UserError`` when the robot placed at rest, end caps ``[6, 3]`` (m), would
+        pass through a ceiling: a start under a ceiling lower than the resting robot
+        (MuJoCo would push the rods out through the block, not squeeze the body under it)."""
+        ceilings = [box for box in self.course.boxes if box.kind == "ceiling"]
+        if not ceilings:
+            return
+        along = np.linspace(0.0, 1.0, ROD_CHECK_POINTS)[:, None]
+        radius = self.params.end_cap_radius
+        for rod in range(NUM_RODS):
+            first, second = end_caps[2 * rod], end_caps[2 * rod + 1]
+            for x, y, z in first + along * (second - first):
+                for box in ceilings:
+                    extent = box.vertical_extent(x, y, margin=radius)
+                    if extent is not None and extent[0] < z < extent[1]:
+                        start = self.course.start
+                        raise UserError(
+                            f"course {self.course.name!r}: the robot at rest at its start"
+                            f" ({start.x:g}, {start.y:g}) m reaches"
+                            f" {end_caps[:, 2].max() + radius:.3f} m up, into ceiling"
+                            f" {box.name!r} (its underside {extent[0] + radius:.3f} m up"
+                            " there); move the start out from under it"
+                        )
 
     def _diverged(self) -> bool:
         return any(self.data.warning[int(w)].number > 0 for w in UNSTABLE_WARNINGS)
