@@ -25,16 +25,12 @@ PRIMITIVE_MODES = ("cw", "ccw", "release", "roll_forward", "roll_backward")
 BINS = (0, 5, 10, 15, 20, 30, 45, 90)  # degrees off the passage's axis
 
 
-def results(runs: list[Path]) -> list[dict]:
-    found = []
-    for run in runs:
-        paths = [run / "result.json"] if (run / "result.json").exists() else []
-        paths += sorted(run.glob("trials/narrow_passage/*/*/*/result.json"))
-        for path in paths:
-            result = json.loads(path.read_text())
-            if result["course"] == "narrow_passage":
-                found.append(result)
-    return found
+def results(run: Path) -> list[dict]:
+    """The narrow_passage results of one run folder (an experiment's or a navigate's)."""
+    paths = [run / "result.json"] if (run / "result.json").exists() else []
+    paths += sorted(run.glob("trials/narrow_passage/*/*/*/result.json"))
+    found = [json.loads(path.read_text()) for path in paths]
+    return [result for result in found if result["course"] == "narrow_passage"]
 
 
 def region_times(result: dict) -> list[tuple[float, float]]:
@@ -93,7 +89,7 @@ def main() -> None:
     arguments = parser.parse_args()
     # One run's tables at a time: pooled, two runs' trials of one seed read as one run's.
     for index, run in enumerate(arguments.runs):
-        found = results([run])
+        found = results(run)
         if not found:
             raise SystemExit(f"error: no narrow_passage result.json under {run}")
         if len(arguments.runs) > 1:
