@@ -407,3 +407,34 @@ def test_the_readme_option_table_shows_every_presets_values():
     for name, values in rows.items():
         for preset, value in zip(presets, values, strict=True):
             assert value == shown(PRESETS[preset][name]), (name, preset)
+
+
+def test_the_progress_bias_benchmark_takes_windows_by_the_start_com_s_x():
+    """``benchmarks/progress_bias.py``: windows every ``every`` steps whose CoM starts in
+    the x range, and none that would run past an episode's end."""
+    import importlib.util
+
+    from tensegrity_mpc.data.windows import LoadedEpisode, TrajectoryDataset
+
+    path = Path(__file__).parents[1] / "benchmarks" / "progress_bias.py"
+    spec = importlib.util.spec_from_file_location("progress_bias", path)
+    benchmark = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(benchmark)
+    steps = 200  # the CoM moves 1 cm a step along x, from x = 0
+    end_caps = np.zeros((steps + 1, 6, 3))
+    end_caps[..., 0] = 0.01 * np.arange(steps + 1)[:, None]
+    episode = LoadedEpisode(
+        name="a/episode-000000.npz",
+        course={},
+        course_name="flat",
+        end_caps=end_caps,
+        rest_lengths=np.zeros((steps + 1, 6)),
+        commands=np.zeros((steps, 6)),
+    )
+    dataset = TrajectoryDataset.__new__(TrajectoryDataset)
+    dataset.episodes = [episode]
+    rows = benchmark.window_rows(dataset, history=2, steps=50, every=10, x_range=(0.5, 1.0))
+    # Windows start at t = 1, 11, 21, ...; those at x in [0.5, 1.0] m: t = 51, 61, ..., 91.
+    assert rows[:, 1].tolist() == [51, 61, 71, 81, 91]
+    late = benchmark.window_rows(dataset, history=2, steps=50, every=10, x_range=(1.4, 2.0))
+    assert late[:, 1].tolist() == [141]  # t = 151 would need steps past the episode's end
