@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from tensegrity_mpc.data.windows import TrajectoryDataset
+from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.model.checkpoint import load_model
 from tensegrity_mpc.model.config import TrainConfig
 from tensegrity_mpc.model.train import WindowSampler
@@ -62,10 +63,15 @@ def main() -> None:
     torch.set_num_threads(1)
     params = RobotParameters()
     models = {}
-    for item in arguments.model:
-        name, _, path = item.partition("=")
-        models[name] = load_model(Path(path), params)
-    dataset = TrajectoryDataset(arguments.dataset)
+    try:
+        for item in arguments.model:
+            name, separator, path = item.partition("=")
+            if not separator or not name or not path:
+                raise UserError(f"--model {item!r}: give NAME=CHECKPOINT")
+            models[name] = load_model(Path(path), params)
+        dataset = TrajectoryDataset(arguments.dataset)
+    except UserError as error:
+        raise SystemExit(f"error: {error}") from None
     steps = round(arguments.horizon / params.control_period)
     history = max(2, max(model.config.command_history for model, _ in models.values()))
     every = max(1, round(arguments.every / params.control_period))

@@ -438,3 +438,21 @@ def test_the_progress_bias_benchmark_takes_windows_by_the_start_com_s_x():
     assert rows[:, 1].tolist() == [51, 61, 71, 81, 91]
     late = benchmark.window_rows(dataset, history=2, steps=50, every=10, x_range=(1.4, 2.0))
     assert late[:, 1].tolist() == [141]  # t = 151 would need steps past the episode's end
+
+
+def test_the_progress_bias_benchmark_names_a_folder_that_is_no_dataset(tmp_path: Path):
+    """A bad ``--dataset`` or ``--model`` gets one line and a non-zero exit, no traceback."""
+    import subprocess
+    import sys
+
+    script = Path(__file__).parents[1] / "benchmarks" / "progress_bias.py"
+    for arguments in (
+        ["--dataset", str(tmp_path), "--model", f"a={tmp_path / 'none.pt'}"],
+        ["--dataset", str(tmp_path), "--model", "bundled"],
+    ):
+        result = subprocess.run(
+            [sys.executable, str(script), *arguments], capture_output=True, text=True
+        )
+        assert result.returncode != 0
+        assert "Traceback" not in result.stderr
+        assert result.stderr.strip().count("\n") == 0 and result.stderr.startswith("error:")
