@@ -456,3 +456,27 @@ def test_the_progress_bias_benchmark_names_a_folder_that_is_no_dataset(tmp_path:
         assert result.returncode != 0
         assert "Traceback" not in result.stderr
         assert result.stderr.strip().count("\n") == 0 and result.stderr.startswith("error:")
+
+
+def test_the_chosen_plan_benchmark_sets_promised_beside_made_progress():
+    """``benchmarks/chosen_plan_progress.py``: the progress each decision's plan predicted
+    for the next decision against the progress made, over the decisions in the x range."""
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "benchmarks" / "chosen_plan_progress.py"
+    spec = importlib.util.spec_from_file_location("chosen_plan_progress", path)
+    benchmark = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(benchmark)
+    # The CoM moves 1 cm a decision while every plan promises 3 cm (and 1 cm more height).
+    xs = 0.8 + 0.01 * np.arange(40)
+    decisions = [
+        {"com": [x, 0.0, 0.05], "predicted_com": [x + 0.03 + 0.001 * (k % 2), 0.0, 0.06]}
+        for k, x in enumerate(xs)
+    ]
+    measured = benchmark.chosen_progress({"decisions": decisions}, (0.905, 0.995))
+    assert measured["decisions"] == 9  # x = 0.91 ... 0.99
+    assert measured["made"] == pytest.approx(1.0)
+    assert measured["predicted"] == pytest.approx(3.0, abs=0.1)
+    assert measured["height"] == pytest.approx(5.0)
+    assert measured["predicted_height"] == pytest.approx(6.0)
+    assert benchmark.chosen_progress({"decisions": decisions}, (2.0, 3.0)) is None
