@@ -48,7 +48,7 @@ def window_rows(
         rows.append(index[(com_x >= x_range[0]) & (com_x <= x_range[1])])
     rows = [r for r in rows if len(r)]
     if not rows:
-        raise SystemExit("no window starts in the x range given")
+        raise SystemExit("error: no window starts in the x range given")
     return np.concatenate(rows)
 
 
@@ -89,7 +89,10 @@ def main() -> None:
     for name, (model, payload) in models.items():
         config = TrainConfig.model_validate(payload["train_config"])
         ids = list(range(len(dataset.episodes)))
-        sampler = WindowSampler(dataset, ids, config, params, surfaces)
+        # A flat-ground model sees the ground only, as in evaluate-model.
+        sampler = WindowSampler(
+            dataset, ids, config, params, 1 if config.model.flat_ground_only else surfaces
+        )
         sampler.history = history
         true, predicted, error = [], [], []
         for chunk in range(0, len(rows), CHUNK):
