@@ -480,3 +480,32 @@ def test_the_chosen_plan_benchmark_sets_promised_beside_made_progress():
     assert measured["height"] == pytest.approx(5.0)
     assert measured["predicted_height"] == pytest.approx(6.0)
     assert benchmark.chosen_progress({"decisions": decisions}, (2.0, 3.0)) is None
+
+
+def test_the_dataset_progress_benchmark_reads_each_episode_s_first_and_last_com():
+    """``benchmarks/dataset_progress.py``: per episode its simulated time and the CoM's x at
+    its first and last observation."""
+    import importlib.util
+
+    from tensegrity_mpc.data.windows import LoadedEpisode, TrajectoryDataset
+
+    path = Path(__file__).parents[1] / "benchmarks" / "dataset_progress.py"
+    spec = importlib.util.spec_from_file_location("dataset_progress", path)
+    benchmark = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(benchmark)
+    end_caps = np.zeros((101, 6, 3))
+    end_caps[..., 0] = np.linspace(0.75, 1.25, 101)[:, None]
+    episode = LoadedEpisode(
+        name="a/episode-000000.npz",
+        course={},
+        course_name="configs/courses/low_clearance_entry.toml",
+        end_caps=end_caps,
+        rest_lengths=np.zeros((101, 6)),
+        commands=np.zeros((100, 6)),
+    )
+    dataset = TrajectoryDataset.__new__(TrajectoryDataset)
+    dataset.episodes = [episode]
+    [(name, course, seconds, first, last)] = benchmark.episode_rows(dataset, 0.01)
+    assert name == "a/episode-000000.npz" and course.endswith("low_clearance_entry.toml")
+    assert seconds == pytest.approx(1.0)
+    assert (first, last) == (pytest.approx(0.75), pytest.approx(1.25))
