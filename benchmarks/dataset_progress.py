@@ -11,6 +11,7 @@ from pathlib import Path
 
 from tensegrity_mpc.data.windows import TrajectoryDataset
 from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.robot import RobotParameters
 
 
 def episode_rows(dataset: TrajectoryDataset, control_period: float) -> list[tuple]:
@@ -24,8 +25,6 @@ def episode_rows(dataset: TrajectoryDataset, control_period: float) -> list[tupl
 
 
 def main() -> None:
-    from tensegrity_mpc.robot import RobotParameters
-
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("datasets", nargs="+", type=Path)
     arguments = parser.parse_args()

@@ -25,7 +25,7 @@ import torch
 
 from tensegrity_mpc.data.windows import TrajectoryDataset
 from tensegrity_mpc.errors import UserError
-from tensegrity_mpc.model.checkpoint import load_model
+from tensegrity_mpc.model.checkpoint import load_model, named_checkpoints
 from tensegrity_mpc.model.config import TrainConfig
 from tensegrity_mpc.model.train import WindowSampler
 from tensegrity_mpc.robot import RobotParameters
@@ -40,10 +40,9 @@ def window_rows(
     in ``x_range`` (m)."""
     rows = []
     for episode_id, episode in enumerate(dataset.episodes):
-        index = dataset.window_index([episode_id], history, steps)
+        index = dataset.window_index([episode_id], history, steps, stride=every)
         if len(index) == 0:
             continue
-        index = index[(index[:, 1] - index[0, 1]) % every == 0]
         com_x = episode.end_caps[index[:, 1], :, 0].mean(axis=1)
         rows.append(index[(com_x >= x_range[0]) & (com_x <= x_range[1])])
     rows = [r for r in rows if len(r)]
@@ -55,20 +54,18 @@ def window_rows(
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", nargs="+", type=Path, required=True)
-    parser.add_argument("--model", nargs="+", required=True, help="NAME=CHECKPOINT")
+    parser.add_argument("--model", nargs="+", required=True, help="NAME=CHECKPOINT or CHECKPOINT")
     parser.add_argument("--horizon", type=float, default=4.0, help="s")
     parser.add_argument("--every", type=float, default=1.0, help="s between window starts")
     parser.add_argument("--x-range", type=float, nargs=2, default=(0.85, 1.65), help="m")
     arguments = parser.parse_args()
     torch.set_num_threads(1)
     params = RobotParameters()
-    models = {}
     try:
-        for item in arguments.model:
-            name, separator, path = item.partition("=")
-            if not separator or not name or not path:
-                raise UserError(f"--model {item!r}: give NAME=CHECKPOINT")
-            models[name] = load_model(Path(path), params)
+        models = {
+            name: load_model(path, params)
+            for name, path in named_checkpoints(arguments.model).items()
+        }
         dataset = TrajectoryDataset(arguments.dataset)
     except UserError as error:
         raise SystemExit(f"error: {error}") from None

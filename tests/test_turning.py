@@ -16,6 +16,7 @@ from tensegrity_mpc import geometry
 from tensegrity_mpc.control.mppi import MPPI
 from tensegrity_mpc.control.proposals import PrimitiveProposals
 from tensegrity_mpc.courses import load_course
+from tensegrity_mpc.data.windows import LoadedEpisode, TrajectoryDataset
 from tensegrity_mpc.primitives import load_gait_library
 from tensegrity_mpc.primitives.plans import open_loop_plan
 from tensegrity_mpc.primitives.runner import gait_phases
@@ -27,6 +28,34 @@ from tensegrity_mpc.sim import TensegritySim
 # >= 0.9 at the next (a Gaussian sample makes it with probability ~1e-6 per step pair).
 ROLL, TURN, CHANNELS, HORIZON = 0.1, math.pi / 6, 4, 6
 GOAL = torch.tensor([0.0, 1.0])
+
+
+def load_benchmark(name: str):
+    """The module of ``benchmarks/NAME.py`` (the benchmarks are scripts, not a package)."""
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def dataset_of(end_caps: np.ndarray, course_name: str = "flat") -> TrajectoryDataset:
+    """A one-episode dataset in memory with these end caps ``[T + 1, 6, 3]`` (m), zero
+    commands and rest lengths: for the benchmarks that read episodes."""
+    steps = end_caps.shape[0] - 1
+    episode = LoadedEpisode(
+        name="a/episode-000000.npz",
+        course={},
+        course_name=course_name,
+        end_caps=end_caps,
+        rest_lengths=np.zeros((steps + 1, 6)),
+        commands=np.zeros((steps, 6)),
+    )
+    dataset = TrajectoryDataset.__new__(TrajectoryDataset)
+    dataset.episodes = [episode]
+    return dataset
 
 
 def ratchet_dynamics(state: torch.Tensor, controls: torch.Tensor) -> torch.Tensor:
@@ -321,12 +350,7 @@ def test_the_help_names_every_presets_value():
 def test_the_course_sections_benchmark_times_each_section_by_the_com_s_x():
     """``benchmarks/course_sections.py``: the time from entering each section to entering
     the next; blank from the first section a trial never left."""
-    import importlib.util
-
-    path = Path(__file__).parents[1] / "benchmarks" / "course_sections.py"
-    spec = importlib.util.spec_from_file_location("course_sections", path)
-    benchmark = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(benchmark)
+    benchmark = load_benchmark("course_sections")
     xs = [0.0, 0.5, 1.4, 2.0, 3.2, 4.5]
     decisions = [{"time": 10.0 * k, "com": [x, 0.0, 0.09]} for k, x in enumerate(xs)]
     result = {"decisions": decisions, "time": 55.0}
@@ -412,27 +436,11 @@ def test_the_readme_option_table_shows_every_presets_values():
 def test_the_progress_bias_benchmark_takes_windows_by_the_start_com_s_x():
     """``benchmarks/progress_bias.py``: windows every ``every`` steps whose CoM starts in
     the x range, and none that would run past an episode's end."""
-    import importlib.util
-
-    from tensegrity_mpc.data.windows import LoadedEpisode, TrajectoryDataset
-
-    path = Path(__file__).parents[1] / "benchmarks" / "progress_bias.py"
-    spec = importlib.util.spec_from_file_location("progress_bias", path)
-    benchmark = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(benchmark)
+    benchmark = load_benchmark("progress_bias")
     steps = 200  # the CoM moves 1 cm a step along x, from x = 0
     end_caps = np.zeros((steps + 1, 6, 3))
     end_caps[..., 0] = 0.01 * np.arange(steps + 1)[:, None]
-    episode = LoadedEpisode(
-        name="a/episode-000000.npz",
-        course={},
-        course_name="flat",
-        end_caps=end_caps,
-        rest_lengths=np.zeros((steps + 1, 6)),
-        commands=np.zeros((steps, 6)),
-    )
-    dataset = TrajectoryDataset.__new__(TrajectoryDataset)
-    dataset.episodes = [episode]
+    dataset = dataset_of(end_caps)
     rows = benchmark.window_rows(dataset, history=2, steps=50, every=10, x_range=(0.5, 1.0))
     # Windows start at t = 1, 11, 21, ...; those at x in [0.5, 1.0] m: t = 51, 61, ..., 91.
     assert rows[:, 1].tolist() == [51, 61, 71, 81, 91]
@@ -461,12 +469,7 @@ def test_the_progress_bias_benchmark_names_a_folder_that_is_no_dataset(tmp_path:
 def test_the_chosen_plan_benchmark_sets_promised_beside_made_progress():
     """``benchmarks/chosen_plan_progress.py``: the progress each decision's plan predicted
     for the next decision against the progress made, over the decisions in the x range."""
-    import importlib.util
-
-    path = Path(__file__).parents[1] / "benchmarks" / "chosen_plan_progress.py"
-    spec = importlib.util.spec_from_file_location("chosen_plan_progress", path)
-    benchmark = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(benchmark)
+    benchmark = load_benchmark("chosen_plan_progress")
     # The CoM moves 1 cm a decision while every plan promises 3 cm (and 1 cm more height).
     xs = 0.8 + 0.01 * np.arange(40)
     decisions = [
@@ -485,27 +488,27 @@ def test_the_chosen_plan_benchmark_sets_promised_beside_made_progress():
 def test_the_dataset_progress_benchmark_reads_each_episode_s_first_and_last_com():
     """``benchmarks/dataset_progress.py``: per episode its simulated time and the CoM's x at
     its first and last observation."""
-    import importlib.util
-
-    from tensegrity_mpc.data.windows import LoadedEpisode, TrajectoryDataset
-
-    path = Path(__file__).parents[1] / "benchmarks" / "dataset_progress.py"
-    spec = importlib.util.spec_from_file_location("dataset_progress", path)
-    benchmark = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(benchmark)
+    benchmark = load_benchmark("dataset_progress")
     end_caps = np.zeros((101, 6, 3))
     end_caps[..., 0] = np.linspace(0.75, 1.25, 101)[:, None]
-    episode = LoadedEpisode(
-        name="a/episode-000000.npz",
-        course={},
-        course_name="configs/courses/low_clearance_entry.toml",
-        end_caps=end_caps,
-        rest_lengths=np.zeros((101, 6)),
-        commands=np.zeros((100, 6)),
-    )
-    dataset = TrajectoryDataset.__new__(TrajectoryDataset)
-    dataset.episodes = [episode]
+    dataset = dataset_of(end_caps, "configs/courses/low_clearance_entry.toml")
     [(name, course, seconds, first, last)] = benchmark.episode_rows(dataset, 0.01)
     assert name == "a/episode-000000.npz" and course.endswith("low_clearance_entry.toml")
     assert seconds == pytest.approx(1.0)
     assert (first, last) == (pytest.approx(0.75), pytest.approx(1.25))
+
+
+def test_named_checkpoints_name_bare_paths_after_their_folder_and_refuse_a_name_twice():
+    """``model.checkpoint.named_checkpoints``, shared by ``evaluate-model`` and
+    ``benchmarks/progress_bias.py``."""
+    from tensegrity_mpc.errors import UserError
+    from tensegrity_mpc.model.checkpoint import named_checkpoints
+
+    named = named_checkpoints(["a=runs/x/best.pt", "runs/model_block/best.pt", "plain.pt"])
+    assert named == {
+        "a": Path("runs/x/best.pt"),
+        "model_block": Path("runs/model_block/best.pt"),
+        "plain": Path("plain.pt"),
+    }
+    with pytest.raises(UserError, match="given twice"):
+        named_checkpoints(["a=one.pt", "a=two.pt"])

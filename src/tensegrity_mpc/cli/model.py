@@ -120,16 +120,10 @@ def evaluate_model(
     skip_corrupt: Annotated[bool, typer.Option(help="Skip corrupt episodes.")] = False,
 ) -> None:
     """The paper's e_pos / e_rot of one or more models on held-out trajectories."""
+    from tensegrity_mpc.model.checkpoint import named_checkpoints
     from tensegrity_mpc.model.evaluate import evaluate_models, write_evaluation
 
-    checkpoints: dict[str, Path] = {}
-    for item in model:
-        name, _, path = item.rpartition("=")
-        path_obj = Path(path)
-        name = name or (path_obj.parent.name if path_obj.parent.name else path_obj.stem)
-        if name in checkpoints:
-            raise UserError(f"model name {name!r} given twice; use NAME=CHECKPOINT")
-        checkpoints[name] = path_obj
+    checkpoints = named_checkpoints(model)
     check_output_folder(out)
     results = evaluate_models(
         checkpoints, data, starts=starts, horizon=horizon, seed=seed, skip_corrupt=skip_corrupt

@@ -99,3 +99,17 @@ def load_model(
         ) from None
     model.eval()
     return model, payload
+
+
+def named_checkpoints(items: list[str]) -> dict[str, Path]:
+    """``NAME=CHECKPOINT`` or ``CHECKPOINT`` items -> {name: path}; a bare checkpoint is named
+    after its folder (or its file, where it has none). ``UserError`` for a name given twice."""
+    checkpoints: dict[str, Path] = {}
+    for item in items:
+        name, _, path = item.rpartition("=")
+        path_obj = Path(path)
+        name = name or (path_obj.parent.name if path_obj.parent.name else path_obj.stem)
+        if name in checkpoints:
+            raise UserError(f"model name {name!r} given twice; use NAME=CHECKPOINT")
+        checkpoints[name] = path_obj
+    return checkpoints
