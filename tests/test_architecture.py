@@ -8,11 +8,15 @@ tests/test_architecture.py --record``. They are kept per CPU kind (``cpu_key``):
 AVX2 and AVX-512 kernels round differently, and a closed-loop MPPI episode amplifies the
 last bits (measured: the hybrid case 4 mm apart within 12 s on an AMD AVX2 CPU against
 its Intel AVX-512 recording, MuJoCo's oracle case identical). On a CPU kind with no
-recording the GNN cases are skipped, saying so.
+recording the cases are skipped, saying so. Each recording names the bundled model it was
+made with (its SHA-256): where the bundled model has changed since, the cases that run the
+GNN are skipped on that CPU kind, saying so, until it is re-recorded there; the others
+still run.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import subprocess
 import sys
@@ -66,6 +70,8 @@ REFERENCE_CASES = {
         settings=MPPISettings(samples=16, horizon=1.0),
     ),
 }
+#: The cases whose controller runs the bundled GNN (the others plan with MuJoCo or a table).
+GNN_CASES = {"hybrid", "mppi"}
 PATH_EVERY = 5  # every 5th CoM point of the path is stored (and the last)
 
 
@@ -83,10 +89,19 @@ def cpu_key() -> str:
     return f"{vendor} {torch.backends.cpu.get_cpu_capability()}"
 
 
-def recorded_episodes() -> dict:
-    """The reference episodes recorded on this CPU kind (name -> record; maybe empty)."""
+def recorded_episodes() -> tuple[dict, str | None]:
+    """The reference episodes recorded on this CPU kind (name -> record; maybe empty) and
+    the SHA-256 of the bundled model they were recorded with (None without a recording)."""
     stored = json.loads(REFERENCE.read_text())
-    return stored["recordings"].get(cpu_key(), {}).get("episodes", {})
+    recording = stored["recordings"].get(cpu_key(), {})
+    return recording.get("episodes", {}), recording.get("bundled_model_sha256")
+
+
+def bundled_model_sha256() -> str:
+    """The SHA-256 of the bundled model's file, as the recordings name it."""
+    from tensegrity_mpc.model.bundled import bundled_model_path
+
+    return hashlib.sha256(bundled_model_path().read_bytes()).hexdigest()
 
 
 SUMMARY_KEYS = ("face", "success", "end_reason", "time", "mode_counts", "stall_releases")
@@ -109,9 +124,14 @@ def stored_path(path: list) -> list:
 
 @pytest.mark.parametrize("name", list(REFERENCE_CASES))
 def test_episodes_are_the_same_as_before_the_planner_interface(name: str, tmp_path: Path):
-    recorded_here = recorded_episodes()
+    recorded_here, recorded_model = recorded_episodes()
     if name not in recorded_here:
         pytest.skip(f"no {name} reference episode recorded on a {cpu_key()} CPU")
+    if name in GNN_CASES and recorded_model != bundled_model_sha256():
+        pytest.skip(
+            f"the {name} reference episode on a {cpu_key()} CPU was recorded with another "
+            "bundled model: re-record it there (python tests/test_architecture.py --record)"
+        )
     expected = recorded_here[name]
     result = run_reference(name, tmp_path / name)
     assert {key: result[key] for key in SUMMARY_KEYS} == {
@@ -361,6 +381,7 @@ if __name__ == "__main__" and sys.argv[1:] == ["--record"]:
     stored = json.loads(REFERENCE.read_text())
     stored["recordings"][cpu_key()] = {
         "recorded_with": input("recorded with (commit, machine): "),
+        "bundled_model_sha256": bundled_model_sha256(),
         "episodes": episodes,
     }
     REFERENCE.write_text(json.dumps(stored, indent=1) + "\n")
