@@ -27,7 +27,7 @@ $(STAMP): pyproject.toml
 
 # The main job: hybrid MPPI with the bundled GNN on the paper's flat obstacle course,
 # with navigate's defaults (the tuned preset: with the bundled model seed 0 reaches the goal
-# in 241 s, seeds 0-4 5 of 5: docs/results/exploration/), and a video at 5x real time; 600 s of
+# in 282 s, seeds 0-4 5 of 5: docs/results/oracle_data/), and a video at 5x real time; 600 s of
 # simulated time (the course allows 1200) keeps it within 10 minutes.
 demo: $(STAMP)
 	MUJOCO_GL=egl $(BIN)/tensegrity-mpc navigate --course flat_obstacles --controller hybrid \
