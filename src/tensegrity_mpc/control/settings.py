@@ -240,11 +240,14 @@ PRESETS["turning"] = {
 }
 #: ``gentle``: turning, plus a heading-aware cost-to-go (the misalignment measured by the
 #: angle, 0.5 of it at the plan's last step), measured by the gentler cosine where the body
-#: climbs or squeezes (up slopes and 0.3 m past their tops, under ceilings). MPPI alone on
-#: the same machine: the incline 10 of 10 (turning 9 of 10, without the cosine past the top
-#: 7 of 10); the held-out 3D course 9 of 10 at seeds 0-9 (without it 8 of 8 at seeds 0-7,
-#: turning 2 of 6); flat_obstacles 10 of 10 at 1.06 x the hybrid's time
-#: (docs/results/turning/README.md). The default of MPPI alone.
+#: climbs or squeezes (up slopes and 0.3 m past their tops, under ceilings). MPPI alone
+#: with session 9's bundled model, on the same machine: the incline 10 of 10 (turning 9
+#: of 10, without the cosine past the top 7 of 10); the held-out 3D course 9 of 10 at
+#: seeds 0-9 (without it 8 of 8 at seeds 0-7, turning 2 of 6); flat_obstacles 10 of 10
+#: at 1.06 x the hybrid's time
+#: (docs/results/turning/README.md); with session 23's, 10 of 10 on flat_obstacles, the
+#: incline, narrow_passage and the 3D course, 18 of 20 under the low clearance
+#: (docs/results/oracle_data/README.md). The default of MPPI alone.
 PRESETS["gentle"] = {
     **PRESETS["turning"],
     "heading_measure": "angle",
