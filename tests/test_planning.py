@@ -90,6 +90,44 @@ def test_a_model_that_predicts_no_motion_scores_clearly_worse(evaluated: Path):
     assert still["cost_error"] > 0.0
     assert oracle["cost_error"] == pytest.approx(0.0, abs=1e-9)
     assert still["spread"] == oracle["spread"] > 0.0
+    # State by state, against the first model named: lower on every one of the 4 states.
+    paired = {row["course"]: row for row in results["paired"]}
+    assert set(paired) == {"flat_obstacles", "obstacle_course_3d", "all"}
+    overall = paired["all"]
+    assert (overall["model"], overall["against"], overall["states"]) == ("still", "oracle", 4)
+    assert (overall["spearman_higher"], overall["spearman_lower"]) == (0, 4)
+    assert overall["spearman_difference"] == pytest.approx(-1.0)
+    assert overall["sign_test_p"] == pytest.approx(0.125)  # 2 x 0.5 ** 4
+
+
+def test_the_paired_table_is_written(evaluated: Path, tmp_path: Path):
+    from tensegrity_mpc.experiments.planning import paired_comparison, write_planning
+
+    results = json.loads((evaluated / "planning.json").read_text())
+    assert results["paired"] == [], "one model: nothing to pair"
+    # A second "model" that is the oracle's copy with a worse Spearman on one state.
+    for index, state in enumerate(results["states"]):
+        state["copy"] = dict(state["oracle"], spearman=0.5 if index == 0 else 1.0)
+    courses = sorted({s["course"] for s in results["states"]}) + ["all"]
+    results["models"]["copy"] = results["models"]["oracle"]
+    results["paired"] = paired_comparison(results["states"], ["oracle", "copy"], courses)
+    overall = results["paired"][-1]
+    assert (overall["spearman_higher"], overall["spearman_lower"], overall["spearman_equal"]) == (
+        0,
+        1,
+        3,
+    )
+    assert overall["sign_test_p"] == pytest.approx(1.0)
+    markdown = write_planning(results, tmp_path / "paired")["md"].read_text()
+    assert "| copy | oracle | all | 4 | 0 | 1 | 3 | +0.00 | 1 |" in markdown
+
+
+def test_the_sign_test():
+    from tensegrity_mpc.experiments.planning import sign_test
+
+    assert sign_test(9, 1) == pytest.approx(22 / 1024)  # 2 x (1 + 10) / 2 ** 10
+    assert sign_test(0, 0) == 1.0
+    assert sign_test(3, 3) == pytest.approx(1.0)
 
 
 def test_states_recorded_from_the_course_start(tmp_path: Path):

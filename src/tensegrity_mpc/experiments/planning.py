@@ -32,6 +32,12 @@ with its own name, also where the dataset was recorded from a course file (whose
 manifest keeps), unless two of the dataset's courses share a name: those keep their paths.
 A model is a ``Dynamics`` factory: ``course -> BatchedDynamics``; checkpoints become GNNs,
 and the name ``oracle`` (as a path) is MuJoCo itself (Spearman 1, regret 0: a check).
+
+With two models or more, each later model is also set against the first **state by state**
+(``paired`` in the JSON, a second table in the Markdown): on how many of the same states
+its Spearman is higher, lower or equal, the median of the differences, and the two-sided
+sign test's p-value (ties left out). Medians over ten states per course cannot separate
+models a few hundredths apart; the paired count over the same states can.
 """
 
 from __future__ import annotations
@@ -295,6 +301,7 @@ def evaluate_planning(
             }
     return {
         "dataset": str(dataset),
+        "paired": paired_comparison(per_state, list(models), [*labels.values(), "all"]),
         "samples": samples,
         "horizon_s": settings.horizon,
         "preset": preset,
@@ -302,6 +309,45 @@ def evaluate_planning(
         "models": summary,
         "states": per_state,
     }
+
+
+def sign_test(wins: int, losses: int) -> float:
+    """Two-sided exact sign-test p-value of ``wins`` against ``losses`` (ties left out;
+    1.0 when there are none of either)."""
+    if wins + losses == 0:
+        return 1.0
+    from scipy.stats import binomtest
+
+    return float(binomtest(wins, wins + losses, 0.5).pvalue)
+
+
+def paired_comparison(per_state: list[dict], models: list[str], courses: list[str]) -> list[dict]:
+    """Every model after the first against the first, on the same states: per course (and
+    ``all``) the states where its Spearman is higher, lower and equal, the median of its
+    Spearman less the first's, and the sign test's p-value. Empty with one model."""
+    rows = []
+    reference = models[0] if models else None
+    for name in models[1:]:
+        for course_name in courses:
+            chosen = [s for s in per_state if course_name in ("all", s["course"])]
+            if not chosen:
+                continue
+            difference = np.array([s[name]["spearman"] - s[reference]["spearman"] for s in chosen])
+            higher, lower = int((difference > 0).sum()), int((difference < 0).sum())
+            rows.append(
+                {
+                    "model": name,
+                    "against": reference,
+                    "course": course_name,
+                    "states": len(chosen),
+                    "spearman_higher": higher,
+                    "spearman_lower": lower,
+                    "spearman_equal": len(chosen) - higher - lower,
+                    "spearman_difference": float(np.median(difference)),
+                    "sign_test_p": sign_test(higher, lower),
+                }
+            )
+    return rows
 
 
 def write_planning(results: dict, out: Path) -> dict[str, Path]:
@@ -330,6 +376,23 @@ def write_planning(results: dict, out: Path) -> dict[str, Path]:
         lines.append(
             f"| {row['model']} | {row['course']} | {row['states']} | {planning_cells(row)} |"
         )
+    paired = results.get("paired") or []
+    if paired:
+        lines += [
+            "",
+            "Paired, state by state: each model's Spearman against the first model's on the "
+            "same states (sign test, two-sided, ties left out).\n",
+            "| model | against | course | states | higher | lower | equal "
+            "| median difference | sign-test p |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for row in paired:
+            lines.append(
+                f"| {row['model']} | {row['against']} | {row['course']} | {row['states']} "
+                f"| {row['spearman_higher']} | {row['spearman_lower']} | "
+                f"{row['spearman_equal']} | {row['spearman_difference']:+.2f} | "
+                f"{row['sign_test_p']:.3g} |"
+            )
     write_text_atomic(paths["md"], "\n".join(lines) + "\n")
     _plot(results, paths["png"])
     return paths
