@@ -108,7 +108,7 @@ def test_the_paired_table_is_written(evaluated: Path, tmp_path: Path):
     # A second "model" that is the oracle's copy with a worse Spearman on one state.
     for index, state in enumerate(results["states"]):
         state["copy"] = dict(state["oracle"], spearman=0.5 if index == 0 else 1.0)
-    courses = sorted({s["course"] for s in results["states"]}) + ["all"]
+    courses = [*sorted({s["course"] for s in results["states"]}), "all"]
     results["models"]["copy"] = results["models"]["oracle"]
     results["paired"] = paired_comparison(results["states"], ["oracle", "copy"], courses)
     overall = results["paired"][-1]
