@@ -286,7 +286,7 @@ def evaluate_planning(
     for name in models:
         summary[name] = {}
         for course_name in [*labels.values(), "all"]:
-            chosen = [s for s in per_state if course_name in ("all", s["course"])]
+            chosen = states_on(per_state, course_name)
             rows = [s[name] for s in chosen]
             if not rows:
                 continue
@@ -311,6 +311,11 @@ def evaluate_planning(
     }
 
 
+def states_on(per_state: list[dict], course_name: str) -> list[dict]:
+    """The per-state records of one course label (every record for ``"all"``)."""
+    return [s for s in per_state if course_name in ("all", s["course"])]
+
+
 def sign_test(wins: int, losses: int) -> float:
     """Two-sided exact sign-test p-value of ``wins`` against ``losses`` (ties left out;
     1.0 when there are none of either)."""
@@ -325,11 +330,13 @@ def paired_comparison(per_state: list[dict], models: list[str], courses: list[st
     """Every model after the first against the first, on the same states: per course (and
     ``all``) the states where its Spearman is higher, lower and equal, the median of its
     Spearman less the first's, and the sign test's p-value. Empty with one model."""
+    if len(models) < 2:
+        return []
     rows = []
-    reference = models[0] if models else None
+    reference = models[0]
     for name in models[1:]:
         for course_name in courses:
-            chosen = [s for s in per_state if course_name in ("all", s["course"])]
+            chosen = states_on(per_state, course_name)
             if not chosen:
                 continue
             difference = np.array([s[name]["spearman"] - s[reference]["spearman"] for s in chosen])
