@@ -146,7 +146,8 @@ def evaluate_planning(
     model: Annotated[
         list[str],
         typer.Option(
-            help="NAME=CHECKPOINT (or NAME=oracle: MuJoCo itself, a check); repeat for several."
+            help="NAME=CHECKPOINT (or NAME=oracle: MuJoCo itself, a check; NAME=oracle-observed: "
+            "MuJoCo from what the observations show, a ceiling); repeat for several."
         ),
     ],
     out: Annotated[Path, typer.Option(help="Folder for JSON, CSV, Markdown and plot.")],
@@ -185,13 +186,7 @@ def evaluate_planning(
 ) -> None:
     """Planning-relevant accuracy: Spearman, top-1 regret and top-10 % share of each model's
     ranking of MPPI's candidates against MuJoCo's."""
-    from tensegrity_mpc.experiments.planning import (
-        ORACLE,
-        checkpoint_factory,
-        oracle_factory,
-        record_states,
-        write_planning,
-    )
+    from tensegrity_mpc.experiments.planning import model_factory, record_states, write_planning
     from tensegrity_mpc.experiments.planning import evaluate_planning as run
 
     factories = {}
@@ -201,9 +196,7 @@ def evaluate_planning(
             raise UserError(f"--model {item!r}: give NAME=CHECKPOINT or NAME=oracle")
         if name in factories:
             raise UserError(f"model name {name!r} given twice")
-        factories[name] = (
-            oracle_factory() if path == ORACLE else checkpoint_factory(Path(path), samples)
-        )
+        factories[name] = model_factory(path, samples)
     mppi_options(preset)  # an unknown preset is refused before any work
     courses = with_extra_values(courses, context)
     if (episodes is None) == (not courses):

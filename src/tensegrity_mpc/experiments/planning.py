@@ -31,7 +31,11 @@ Per course and model: the medians of ``spearman``, ``regret``, ``cost_bias``,
 with its own name, also where the dataset was recorded from a course file (whose path the
 manifest keeps), unless two of the dataset's courses share a name: those keep their paths.
 A model is a ``Dynamics`` factory: ``course -> BatchedDynamics``; checkpoints become GNNs,
-and the name ``oracle`` (as a path) is MuJoCo itself (Spearman 1, regret 0: a check).
+the name ``oracle`` (as a path) is MuJoCo itself (Spearman 1, regret 0: a check), and
+``oracle-observed`` is MuJoCo started from the state that the last two observations imply
+(``sim.oracle.physics_state_from_observations``: no spin about the rods' axes, velocities
+by finite differences, no warm start): perfect physics with only what a learned model
+sees, the ceiling of any model of the observations.
 
 With two models or more, each later model is also set against the first **state by state**
 (``paired`` in the JSON, a second table in the Markdown): on how many of the same states
@@ -64,9 +68,10 @@ from tensegrity_mpc.interfaces import BatchedDynamics, Observation, ObservationH
 from tensegrity_mpc.io import write_json_atomic, write_text_atomic
 from tensegrity_mpc.report.table import PLANNING_HEADER, PLANNING_METRICS, planning_cells
 from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
-from tensegrity_mpc.sim.oracle import MujocoOracle
+from tensegrity_mpc.sim.oracle import MujocoOracle, physics_state_from_observations
 
 ORACLE = "oracle"  # a model "path" meaning MuJoCo itself
+ORACLE_OBSERVED = "oracle-observed"  # ... MuJoCo from what the observations show
 TOP_SHARE = 0.1  # "among the true best 10 %"
 DynamicsFactory = Callable[[Course], BatchedDynamics]
 
@@ -97,9 +102,25 @@ class _OracleAsModel:
         return self.oracle.rollout(belief, controls)
 
 
-def oracle_factory() -> DynamicsFactory:
-    """MuJoCo itself as a model (Spearman 1, regret 0 by construction: a check)."""
-    return _OracleAsModel
+class _OracleFromObservations(_OracleAsModel):
+    """MuJoCo as a "model" whose belief is built from the last two observations only."""
+
+    def belief(self, history: ObservationHistory) -> np.ndarray:
+        previous, latest = history.observations[-2:]
+        return physics_state_from_observations(self.oracle.model, previous, latest)
+
+
+def oracle_factory(observed: bool = False) -> DynamicsFactory:
+    """MuJoCo itself as a model (Spearman 1, regret 0 by construction: a check); with
+    ``observed``, MuJoCo from the state the observations imply (a ceiling)."""
+    return _OracleFromObservations if observed else _OracleAsModel
+
+
+def model_factory(path: str, samples: int) -> DynamicsFactory:
+    """``--model NAME=PATH``'s factory: ``oracle``, ``oracle-observed`` or a checkpoint."""
+    if path in (ORACLE, ORACLE_OBSERVED):
+        return oracle_factory(observed=path == ORACLE_OBSERVED)
+    return checkpoint_factory(Path(path), samples)
 
 
 def record_states(

@@ -6,6 +6,12 @@ module. It needs the full MuJoCo state (``TensegritySim.physics_state()``), whic
 real robot never has: it is an upper bound for comparisons, not a deployable model.
 ``OracleDynamics`` wraps it as ``BatchedDynamics`` over a running simulator: its belief
 is that simulator's state.
+
+``physics_state_from_observations`` builds the MuJoCo state that two observations alone
+imply (what the GNN sees): the rods' poses from the end caps, their velocities by finite
+differences, the motors' state from the encoders. MuJoCo from that state is the best any
+model of the observations could do with perfect physics: a ceiling that separates what
+the hidden state costs from what a model's errors cost.
 """
 
 from __future__ import annotations
@@ -16,8 +22,9 @@ import torch
 from mujoco import rollout as mujoco_rollout
 
 from tensegrity_mpc.courses import Course
-from tensegrity_mpc.interfaces import ObservationHistory, Prediction
+from tensegrity_mpc.interfaces import Observation, ObservationHistory, Prediction
 from tensegrity_mpc.robot import NUM_RODS, RobotParameters
+from tensegrity_mpc.sim.mjcf import rod_poses_from_end_caps
 from tensegrity_mpc.sim.simulator import PHYSICS_STATE, TensegritySim, end_caps_from_qpos
 
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -85,6 +92,51 @@ class MujocoOracle:
         end_caps = end_caps_from_qpos(qpos, self.params.rod_length)
         rest = sampled[..., self._act].copy()  # not a view of the reused buffer
         return Prediction(end_caps=torch.from_numpy(end_caps), rest_lengths=torch.from_numpy(rest))
+
+
+def physics_state_from_observations(
+    model: mujoco.MjModel, previous: Observation, latest: Observation
+) -> np.ndarray:
+    """The physics state ``[S]`` (``PHYSICS_STATE`` layout) that two observations imply.
+
+    Rod centres and axes from ``latest``'s end caps ``[6, 3]`` (m); linear velocities
+    (m/s) and the angular velocities across each rod's axis (rad/s) by finite differences
+    over ``latest.time - previous.time`` (zero when the two coincide, as after a reset);
+    the spin about a rod's own axis, which no end cap shows, zero (every rod's geoms and
+    cable attachments lie on its axis, so its spin barely matters); the motors' rest
+    lengths (m) from the encoders; no solver warm start. Its time is ``latest.time``.
+    """
+    data = mujoco.MjData(model)
+    centres, quaternions = rod_poses_from_end_caps(np.asarray(latest.end_caps, dtype=float))
+    before, _ = rod_poses_from_end_caps(np.asarray(previous.end_caps, dtype=float))
+    interval = float(latest.time - previous.time)
+    qpos = data.qpos.reshape(NUM_RODS, 7)
+    qvel = data.qvel.reshape(NUM_RODS, 6)
+    qpos[:, :3], qpos[:, 3:] = centres, quaternions
+    if interval > 0:
+        qvel[:, :3] = (centres - before) / interval
+        caps_now = np.asarray(latest.end_caps, dtype=float)
+        caps_before = np.asarray(previous.end_caps, dtype=float)
+        axis_now = caps_now[1::2] - caps_now[0::2]
+        axis_before = caps_before[1::2] - caps_before[0::2]
+        axis_now /= np.linalg.norm(axis_now, axis=1, keepdims=True)
+        axis_before /= np.linalg.norm(axis_before, axis=1, keepdims=True)
+        # The rotation carrying one axis into the other, as a rate (world frame)...
+        cross = np.cross(axis_before, axis_now)
+        sine = np.linalg.norm(cross, axis=1, keepdims=True)
+        angle = np.arctan2(sine, np.sum(axis_before * axis_now, axis=1, keepdims=True))
+        scale = np.divide(angle, sine, out=np.ones_like(sine), where=sine > 1e-12)
+        angular_world = cross * scale / interval
+        # ... and in the rod's own frame, as MuJoCo's free joints keep it.
+        for rod in range(NUM_RODS):
+            inverse = np.empty(4)
+            mujoco.mju_negQuat(inverse, quaternions[rod])
+            mujoco.mju_rotVecQuat(qvel[rod, 3:], angular_world[rod], inverse)
+    data.act[:] = np.asarray(latest.rest_lengths, dtype=float)
+    data.time = float(latest.time)
+    state = np.empty(mujoco.mj_stateSize(model, PHYSICS_STATE))
+    mujoco.mj_getState(model, data, state, PHYSICS_STATE)
+    return state
 
 
 class OracleDynamics:
