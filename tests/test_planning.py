@@ -338,3 +338,56 @@ def test_the_ensemble_benchmark_averages_its_members_predictions():
     prediction = ensemble.rollout(ensemble.belief(None), torch.zeros(4, 5, 6))
     assert prediction.end_caps.shape == (4, 5, 6, 3)
     assert torch.all(prediction.end_caps == 1.5) and torch.all(prediction.rest_lengths == 1.5)
+
+
+def test_the_state_two_observations_imply():
+    """``physics_state_from_observations``: at rest the pose, the motors and zero velocity;
+    in motion the end caps exactly, the rods' centre velocities to finite-difference
+    accuracy, and no spin about an axis (which no end cap shows)."""
+    import numpy as np
+
+    from tensegrity_mpc.courses import load_course
+    from tensegrity_mpc.sim.oracle import physics_state_from_observations
+    from tensegrity_mpc.sim.simulator import TensegritySim, end_caps_from_qpos
+
+    sim = TensegritySim(load_course("flat"))
+    first = sim.reset(seed=0)
+    model, nq, nv = sim.model, sim.model.nq, sim.model.nv
+    at_rest = physics_state_from_observations(model, first, first)
+    assert at_rest.shape == sim.physics_state().shape
+    qpos = at_rest[1 : 1 + nq].reshape(3, 7)
+    np.testing.assert_allclose(
+        end_caps_from_qpos(qpos, sim.params.rod_length), first.end_caps, atol=1e-12
+    )
+    assert not at_rest[1 + nq : 1 + nq + nv].any()
+    np.testing.assert_array_equal(at_rest[1 + nq + nv : 1 + nq + nv + 6], first.rest_lengths)
+    previous = first
+    for step in range(120):  # a cable pattern that sets the robot rolling
+        previous, latest = sim.observation(), sim.step(np.sign(np.sin(step / 20 + np.arange(6))))
+    true = sim.physics_state()
+    implied = physics_state_from_observations(model, previous, latest)
+    qpos = implied[1 : 1 + nq].reshape(3, 7)
+    np.testing.assert_allclose(
+        end_caps_from_qpos(qpos, sim.params.rod_length), latest.end_caps, atol=1e-9
+    )
+    true_velocity = true[1 + nq : 1 + nq + nv].reshape(3, 6)
+    velocity = implied[1 + nq : 1 + nq + nv].reshape(3, 6)
+    assert np.abs(true_velocity[:, :3]).max() > 0.01, "the robot moves"
+    # A difference over one 10 ms control period: the mean velocity over it, not the last.
+    np.testing.assert_allclose(velocity[:, :3], true_velocity[:, :3], atol=0.03)
+    np.testing.assert_allclose(velocity[:, 5], 0.0, atol=1e-12)  # no spin about its axis
+
+
+def test_mujoco_from_the_observations_alone_ranks_nearly_as_well(evaluated: Path):
+    """``oracle-observed`` on the CLI: MuJoCo from the implied state, its rank correlation
+    high but not the true state's 1 (a ceiling, not a check)."""
+    out = evaluated.parent / "observed"
+    result = run_cli(
+        "evaluate-planning", "--model", "oracle=oracle", "--model", "observed=oracle-observed",
+        "--episodes", str(evaluated / "episodes"), "--states", "2", "--samples", "8",
+        "--out", str(out),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    models = json.loads((out / "planning.json").read_text())["models"]
+    assert models["oracle"]["all"]["spearman"] == pytest.approx(1.0)
+    assert 0.5 < models["observed"]["all"]["spearman"] <= 1.0
