@@ -186,8 +186,8 @@ def evaluate_planning(
 ) -> None:
     """Planning-relevant accuracy: Spearman, top-1 regret and top-10 % share of each model's
     ranking of MPPI's candidates against MuJoCo's."""
-    from tensegrity_mpc.experiments.planning import model_factory, record_states, write_planning
     from tensegrity_mpc.experiments.planning import evaluate_planning as run
+    from tensegrity_mpc.experiments.planning import model_factory, record_states, write_planning
 
     factories = {}
     for item in model:
