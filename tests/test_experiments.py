@@ -172,6 +172,17 @@ def test_experiment_writes_each_trial_and_restarts_only_missing_ones(tmp_path: P
     assert "| flat_obstacles | astar-reverse | bundled | 2 | 0 |" in table
     csv = (out / "report" / "table1.csv").read_text()
     assert csv.startswith("course,controller,model_iteration,trials")
+    # Every trial, seed by seed, each with its own outcome (the A* trials fail at the limit).
+    trials = (out / "report" / "trials.csv").read_text().splitlines()
+    assert trials[0].startswith("course,controller,model_iteration,seed,success,time,")
+    assert len(trials) == 3
+    for seed, line in enumerate(trials[1:]):
+        fields = line.split(",")
+        assert fields[:5] == ["flat_obstacles", "astar-reverse", "bundled", str(seed), "False"]
+        limit = json.loads(
+            (trial_folder(out, "flat_obstacles", "astar-reverse", seed) / "result.json").read_text()
+        )["time_limit"]
+        assert float(fields[5]) == float(fields[6]) == limit
     summary = (out / "report" / "summary.md").read_text()
     assert "run_experiment(" in summary and "mujoco 4.0.1" in summary
     for figure in ("success_per_iteration.png", "paths-flat_obstacles.png"):

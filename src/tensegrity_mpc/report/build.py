@@ -7,6 +7,8 @@ into one report under ``--out``. Everything is written under ``RUN/report/`` by 
 
 - ``table1.md`` / ``table1.csv``: success rate and mean completion time per course,
   controller and model iteration, with 95 % intervals (Wilson; percentile bootstrap);
+- ``trials.csv``: one row per trial (seed, success, time, final distance, solve and wall
+  time, mode counts), for comparisons seed by seed;
 - ``figures/paths-COURSE.png``, ``figures/success_per_iteration.png``;
 - ``figures/model_error_per_iteration.png`` (a loop run, or the experiment's ``loop``);
 - ``figures/ablation.png`` from ``--ablation EVALUATION.json`` (``evaluate-model`` output
@@ -38,6 +40,7 @@ from tensegrity_mpc.report.table import (
     result_iteration,
     settings_label,
     table_rows,
+    trial_rows,
 )
 from tensegrity_mpc.validation import parse_toml, require_file
 
@@ -192,12 +195,9 @@ def write_report(
         rows = table_rows(results)
         wide, details = markdown_table(rows), details_table(rows)
         write_text_atomic(report / "table1.md", wide + "\n" + details)
-        buffer = io.StringIO()
-        writer = csv.DictWriter(buffer, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-        write_text_atomic(report / "table1.csv", buffer.getvalue())
-        written += [report / "table1.md", report / "table1.csv"]
+        write_text_atomic(report / "table1.csv", _csv_text(rows))
+        write_text_atomic(report / "trials.csv", _csv_text(trial_rows(results)))
+        written += [report / "table1.md", report / "table1.csv", report / "trials.csv"]
         # The whole command, so that the summary says how to rebuild exactly this report.
         command = " ".join(["tensegrity-mpc report", *map(str, runs)])
         command += f" --ablation {ablation}" if ablation is not None else ""
@@ -219,6 +219,7 @@ def write_report(
             wide,
             "\n### Every cell\n",
             details,
+            "\nEvery trial, seed by seed: [trials.csv](trials.csv).\n",
         ]
         figure_lines = ["## Figures\n"]
         success = figures.success_per_iteration(
@@ -272,6 +273,15 @@ def write_report(
     write_text_atomic(summary, "\n".join(sections))
     written.append(summary)
     return written
+
+
+def _csv_text(rows: list[dict]) -> str:
+    """``rows`` (one dict per row, the same keys) as CSV text with a header."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    return buffer.getvalue()
 
 
 def _course_files(run: Path, config: dict) -> list[Path]:

@@ -163,6 +163,42 @@ def table_rows(results: list[dict]) -> list[dict]:
     return rows
 
 
+def trial_rows(results: list[dict]) -> list[dict]:
+    """One row per trial (``trials.csv``), in the order of ``table_rows`` then by seed: what
+    a paired comparison of two rows on the same seeds needs, and what Table I's means hide.
+    ``time`` is the episode's (s; the limit for a failure, as in Table I's means),
+    ``mode_counts`` the control periods per mode (``mode:count`` joined by ``;``)."""
+    ordered = sorted(
+        results,
+        key=lambda r: (
+            r["course"],
+            r["controller"],
+            iteration_key(result_iteration(r)),
+            settings_label(r),
+            r["seed"],
+        ),
+    )
+    return [
+        {
+            "course": r["course"],
+            "controller": r["controller"],
+            "model_iteration": result_iteration(r),
+            "seed": r["seed"],
+            "success": bool(r["success"]),
+            "time": r["time"] if r["success"] else r["time_limit"],
+            "time_limit": r["time_limit"],
+            "final_distance": r.get("final_distance_to_goal", math.nan),
+            "end_reason": r.get("end_reason", ""),
+            "median_solve_ms": r.get("median_solve_ms"),
+            "wall_time": r.get("wall_time", math.nan),
+            "stall_releases": r.get("stall_releases", 0),
+            "mode_counts": ";".join(f"{k}:{v}" for k, v in sorted(r["mode_counts"].items())),
+            "settings": settings_label(r),
+        }
+        for r in ordered
+    ]
+
+
 def settings_label(result: dict) -> str:
     """The MPPI settings a trial differs in from run to run (``-`` for A*, which has none)."""
     settings = result.get("mppi_settings")
