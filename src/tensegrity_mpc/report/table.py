@@ -129,10 +129,10 @@ def table_rows(results: list[dict]) -> list[dict]:
         cells.setdefault(key, []).append(result)
     rows = []
     for (course, controller, iteration, _), trials in sorted(
-        cells.items(), key=lambda kv: (kv[0][0], kv[0][1], iteration_key(kv[0][2]), kv[0][3])
+        cells.items(), key=lambda kv: cell_order(kv[1][0])
     ):
         successes = sum(bool(t["success"]) for t in trials)
-        times = [t["time"] if t["success"] else t["time_limit"] for t in trials]
+        times = [completion_time(t) for t in trials]
         low, high = wilson_interval(successes, len(trials))
         time_low, time_high = bootstrap_mean_interval(times)
         solves = [t["median_solve_ms"] for t in trials if t.get("median_solve_ms")]
@@ -163,21 +163,28 @@ def table_rows(results: list[dict]) -> list[dict]:
     return rows
 
 
+def cell_order(result: dict) -> tuple:
+    """The sort key of ``result``'s Table I cell: course, controller, model iteration (in
+    ``iteration_key`` order), MPPI settings."""
+    return (
+        result["course"],
+        result["controller"],
+        iteration_key(result_iteration(result)),
+        settings_label(result),
+    )
+
+
+def completion_time(result: dict) -> float:
+    """A trial's completion time (s) as Table I counts it: the limit for a failure."""
+    return result["time"] if result["success"] else result["time_limit"]
+
+
 def trial_rows(results: list[dict]) -> list[dict]:
     """One row per trial (``trials.csv``), in the order of ``table_rows`` then by seed: what
     a paired comparison of two rows on the same seeds needs, and what Table I's means hide.
-    ``time`` is the episode's (s; the limit for a failure, as in Table I's means),
-    ``mode_counts`` the control periods per mode (``mode:count`` joined by ``;``)."""
-    ordered = sorted(
-        results,
-        key=lambda r: (
-            r["course"],
-            r["controller"],
-            iteration_key(result_iteration(r)),
-            settings_label(r),
-            r["seed"],
-        ),
-    )
+    ``time`` is ``completion_time``, ``mode_counts`` the control periods per mode
+    (``mode:count`` joined by ``;``)."""
+    ordered = sorted(results, key=lambda r: (*cell_order(r), r["seed"]))
     return [
         {
             "course": r["course"],
@@ -185,7 +192,7 @@ def trial_rows(results: list[dict]) -> list[dict]:
             "model_iteration": result_iteration(r),
             "seed": r["seed"],
             "success": bool(r["success"]),
-            "time": r["time"] if r["success"] else r["time_limit"],
+            "time": completion_time(r),
             "time_limit": r["time_limit"],
             "final_distance": r.get("final_distance_to_goal", math.nan),
             "end_reason": r.get("end_reason", ""),

@@ -22,6 +22,7 @@ import torch
 from mujoco import rollout as mujoco_rollout
 
 from tensegrity_mpc.courses import Course
+from tensegrity_mpc.geometry import rod_positions, rod_principal_axes
 from tensegrity_mpc.interfaces import Observation, ObservationHistory, Prediction
 from tensegrity_mpc.robot import NUM_RODS, RobotParameters
 from tensegrity_mpc.sim.mjcf import rod_poses_from_end_caps
@@ -102,25 +103,22 @@ def physics_state_from_observations(
     Rod centres and axes from ``latest``'s end caps ``[6, 3]`` (m); linear velocities
     (m/s) and the angular velocities across each rod's axis (rad/s) by finite differences
     over ``latest.time - previous.time`` (zero when the two coincide, as after a reset);
-    the spin about a rod's own axis, which no end cap shows, zero (every rod's geoms and
-    cable attachments lie on its axis, so its spin barely matters); the motors' rest
-    lengths (m) from the encoders; no solver warm start. Its time is ``latest.time``.
+    the spin about a rod's own axis, which no end cap shows, zero (the rods' geoms and
+    cable attachments lie on their axes; what leaving it out costs a planner's ranking is
+    measured in docs/results/planning/README.md); the motors' rest lengths (m) from the
+    encoders; no solver warm start. Its time is ``latest.time``.
     """
     data = mujoco.MjData(model)
-    centres, quaternions = rod_poses_from_end_caps(np.asarray(latest.end_caps, dtype=float))
-    before, _ = rod_poses_from_end_caps(np.asarray(previous.end_caps, dtype=float))
+    caps_now = np.asarray(latest.end_caps, dtype=float)
+    caps_before = np.asarray(previous.end_caps, dtype=float)
+    centres, quaternions = rod_poses_from_end_caps(caps_now)
     interval = float(latest.time - previous.time)
     qpos = data.qpos.reshape(NUM_RODS, 7)
     qvel = data.qvel.reshape(NUM_RODS, 6)
     qpos[:, :3], qpos[:, 3:] = centres, quaternions
     if interval > 0:
-        qvel[:, :3] = (centres - before) / interval
-        caps_now = np.asarray(latest.end_caps, dtype=float)
-        caps_before = np.asarray(previous.end_caps, dtype=float)
-        axis_now = caps_now[1::2] - caps_now[0::2]
-        axis_before = caps_before[1::2] - caps_before[0::2]
-        axis_now /= np.linalg.norm(axis_now, axis=1, keepdims=True)
-        axis_before /= np.linalg.norm(axis_before, axis=1, keepdims=True)
+        qvel[:, :3] = (centres - rod_positions(caps_before)) / interval
+        axis_before, axis_now = rod_principal_axes(caps_before), rod_principal_axes(caps_now)
         # The rotation carrying one axis into the other, as a rate (world frame)...
         cross = np.cross(axis_before, axis_now)
         sine = np.linalg.norm(cross, axis=1, keepdims=True)
