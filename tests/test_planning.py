@@ -98,6 +98,14 @@ def test_a_model_that_predicts_no_motion_scores_clearly_worse(evaluated: Path):
     assert (overall["spearman_higher"], overall["spearman_lower"]) == (0, 4)
     assert overall["spearman_difference"] == pytest.approx(-1.0)
     assert overall["sign_test_p"] == pytest.approx(0.125)  # 2 x 0.5 ** 4
+    # Term by term: MuJoCo is right in each; the still "model" is wrong where the CoM goes.
+    oracle_terms, still_terms = oracle["terms"], still["terms"]
+    assert {"running", "terminal", "goal", "bounds"} <= set(oracle_terms) == set(still_terms)
+    for metrics in oracle_terms.values():
+        assert metrics["cost_error"] == pytest.approx(0.0, abs=1e-9)
+    assert oracle_terms["terminal"]["spearman_alone"] == pytest.approx(1.0)
+    assert still_terms["terminal"]["cost_error"] > 0.0
+    assert still_terms["terminal"]["spearman_alone"] < 1.0
 
 
 def test_the_paired_table_is_written(evaluated: Path, tmp_path: Path):
@@ -120,6 +128,30 @@ def test_the_paired_table_is_written(evaluated: Path, tmp_path: Path):
     assert overall["sign_test_p"] == pytest.approx(1.0)
     markdown = write_planning(results, tmp_path / "paired")["md"].read_text()
     assert "| copy | oracle | all | 4 | 0 | 1 | 3 | +0.00 | 1 |" in markdown
+    assert "| oracle | terminal | 0.000 | 1.00 |" in markdown
+
+
+def test_the_term_breakdown_names_the_term_that_ranks_wrong():
+    """A model right but for a shared offset in one term and reversed in the other: only
+    the reversed term costs the ranking; the terms add up as the navigation cost adds."""
+    import numpy as np
+
+    from tensegrity_mpc.control.cost import total_cost
+    from tensegrity_mpc.experiments.planning import term_breakdown
+
+    true_terms = {"terminal": np.array([0.0, 1.0, 2.0, 3.0]), "heading": np.full(4, 0.1)}
+    true = total_cost(true_terms)
+    assert np.allclose(true, [0.1, 1.1, 2.1, 3.1])
+    predicted = {
+        "terminal": true_terms["terminal"] + 5.0,
+        "heading": np.array([9.0, 6.0, 3.0, 0.0]),
+    }
+    breakdown = term_breakdown(predicted, true_terms, true)
+    assert breakdown["terminal"]["cost_error"] == pytest.approx(0.0)
+    assert breakdown["terminal"]["spearman_alone"] == pytest.approx(1.0)
+    # heading errors 8.9, 5.9, 2.9, -0.1 about their median 4.4: 4.5, 1.5, 1.5, 4.5.
+    assert breakdown["heading"]["cost_error"] == pytest.approx(3.0)
+    assert breakdown["heading"]["spearman_alone"] == pytest.approx(-1.0)
 
 
 def test_the_sign_test():

@@ -202,7 +202,13 @@ class NavigationCost:
     def __call__(self, prediction: Prediction, controls: torch.Tensor) -> torch.Tensor:
         """The cost ``[M]`` of ``prediction``; ``controls`` ``[M, T, 6]`` are not charged
         here (the MPPI adds its own control cost)."""
-        total = None
-        for value in self.terms(prediction).values():
-            total = value if total is None else total + value
-        return total
+        return total_cost(self.terms(prediction))
+
+
+def total_cost(terms: dict[str, torch.Tensor]) -> torch.Tensor:
+    """The sum of ``NavigationCost.terms`` ``[M]`` each -> ``[M]`` (m), added in the terms'
+    order: a caller holding the terms gets the cost ``NavigationCost`` gives, to the bit."""
+    total = None
+    for value in terms.values():
+        total = value if total is None else total + value
+    return total

@@ -26,8 +26,16 @@ and costed with that preset's navigation cost (``control.cost.NavigationCost``).
   why a Spearman is low: errors large in themselves, or candidates that differ too little
   for errors of that size.
 
+Per term of the navigation cost (``NavigationCost.terms``: ``running``, ``terminal``,
+``heading_terminal``, ...), per state (``terms`` in each model's record): the term's own
+``cost_error`` (as above, of that term alone) and ``spearman_alone``, the rank correlation
+with MuJoCo's costs of MuJoCo's costs with that one term replaced by the model's: how much
+of the ranking that term's error alone would cost. It says which part of a prediction
+(where the CoM ends, the heading, the body's depth into walls) the model must get right.
+
 Per course and model: the medians of ``spearman``, ``regret``, ``cost_bias``,
-``cost_error`` and ``spread`` over states, the share of ``top10``. A course is labelled
+``cost_error`` and ``spread`` over states, the share of ``top10``, and under ``terms`` the
+medians of each term's ``cost_error`` and ``spearman_alone``. A course is labelled
 with its own name, also where the dataset was recorded from a course file (whose path the
 manifest keeps), unless two of the dataset's courses share a name: those keep their paths.
 A model is a ``Dynamics`` factory: ``course -> BatchedDynamics``; checkpoints become GNNs,
@@ -56,7 +64,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from tensegrity_mpc.control.cost import NavigationCost
+from tensegrity_mpc.control.cost import NavigationCost, total_cost
 from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.control.mppi import MPPI
 from tensegrity_mpc.control.proposals import proposals_of
@@ -156,6 +164,41 @@ def record_states(
     validate_settings(settings, out, runners, training=False)
     collect(settings, out, runners=runners, training=False)
     return out
+
+
+TERM_METRICS = ("cost_error", "spearman_alone")
+
+
+def costs_of(cost: NavigationCost, prediction) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """``cost``'s terms of ``prediction`` (``Prediction`` ``[M, T, 6, 3]``) as float64
+    arrays ``[M]`` (m), and the cost ``[M]`` (m), summed as the navigation cost sums them
+    (in the model's precision) before it is widened: the cost MPPI would see."""
+    terms = cost.terms(prediction)
+    total = total_cost(terms).double().numpy()
+    return {name: value.double().numpy() for name, value in terms.items()}, total
+
+
+def bias_and_error(error: np.ndarray) -> tuple[float, float]:
+    """A cost error ``[M]`` (m) -> its median over candidates (the bias, which changes no
+    ranking) and the median distance from it (what differs between candidates)."""
+    bias = float(np.median(error))
+    return bias, float(np.median(np.abs(error - bias)))
+
+
+def term_breakdown(
+    predicted_terms: dict[str, np.ndarray], true_terms: dict[str, np.ndarray], true: np.ndarray
+) -> dict[str, dict[str, float]]:
+    """Per term (``[M]`` arrays of a model's and MuJoCo's terms, MuJoCo's cost ``[M]``):
+    the term's ``cost_error`` about its bias and ``spearman_alone``, the rank correlation
+    with ``true`` of ``true`` with only that term taken from the model."""
+    breakdown = {}
+    for name, predicted_term in predicted_terms.items():
+        true_term = true_terms[name]
+        breakdown[name] = {
+            "cost_error": bias_and_error(predicted_term - true_term)[1],
+            "spearman_alone": spearman(true - true_term + predicted_term, true),
+        }
+    return breakdown
 
 
 def spearman(predicted: np.ndarray, true: np.ndarray) -> float:
@@ -266,8 +309,9 @@ def evaluate_planning(
             controls = sampler.candidates(
                 None if proposals is None else proposals(history.observations[-1])
             )
-            true = cost(oracle.rollout(episode["physics_state"][index], controls), controls)
-            true = true.double().numpy()
+            true_terms, true = costs_of(
+                cost, oracle.rollout(episode["physics_state"][index], controls)
+            )
             threshold = np.quantile(true, TOP_SHARE)
             lower, upper = np.quantile(true, [0.25, 0.75])
             record = {
@@ -281,16 +325,16 @@ def evaluate_planning(
                 belief = model.belief(history)
                 with torch.inference_mode():
                     prediction = model.rollout(belief, controls)
-                predicted = cost(prediction, controls).double().numpy()
+                predicted_terms, predicted = costs_of(cost, prediction)
                 choice = int(np.argmin(predicted))
-                error = predicted - true
-                bias = float(np.median(error))
+                bias, error = bias_and_error(predicted - true)
                 record[name] = {
                     "spearman": spearman(predicted, true),
                     "regret": float(true[choice] - true.min()),
                     "top10": bool(true[choice] <= threshold),
                     "cost_bias": bias,
-                    "cost_error": float(np.median(np.abs(error - bias))),
+                    "cost_error": error,
+                    "terms": term_breakdown(predicted_terms, true_terms, true),
                 }
             per_state.append(record)
             done += 1
@@ -319,6 +363,13 @@ def evaluate_planning(
                 "cost_bias": float(np.median([r["cost_bias"] for r in rows])),
                 "cost_error": float(np.median([r["cost_error"] for r in rows])),
                 "spread": float(np.median([s["spread"] for s in chosen])),
+                "terms": {
+                    term: {
+                        metric: float(np.median([r["terms"][term][metric] for r in rows]))
+                        for metric in TERM_METRICS
+                    }
+                    for term in rows[0].get("terms", {})
+                },
             }
     return {
         "dataset": str(dataset),
@@ -383,8 +434,9 @@ def write_planning(results: dict, out: Path) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
     paths = {name: out / f"planning.{name}" for name in ("json", "csv", "md", "png")}
     write_json_atomic(paths["json"], results)
+    # The CSV keeps one row per model and course; the per-term medians are in the JSON.
     rows = [
-        {"model": model, "course": course, **metrics}
+        {"model": model, "course": course, **{k: v for k, v in metrics.items() if k != "terms"}}
         for model, courses in results["models"].items()
         for course, metrics in courses.items()
     ]
@@ -421,9 +473,35 @@ def write_planning(results: dict, out: Path) -> dict[str, Path]:
                 f"{row['spearman_equal']} | {row['spearman_difference']:+.2f} | "
                 f"{row['sign_test_p']:.3g} |"
             )
+    lines += term_table(results)
     write_text_atomic(paths["md"], "\n".join(lines) + "\n")
     _plot(results, paths["png"])
     return paths
+
+
+def term_table(results: dict) -> list[str]:
+    """The Markdown lines of the per-term table over all states (none for results written
+    before the breakdown existed); per course it is in the JSON."""
+    rows = [
+        (model, term, metrics)
+        for model, courses in results["models"].items()
+        for term, metrics in courses.get("all", {}).get("terms", {}).items()
+    ]
+    if not rows:
+        return []
+    lines = [
+        "",
+        "Per term of the navigation cost, all states (medians): the term's own cost error "
+        "about its bias, and the Spearman of MuJoCo's costs with only that term taken from "
+        "the model.\n",
+        "| model | term | cost error about its bias (m) | Spearman with only this term wrong |",
+        "|---|---|---|---|",
+    ]
+    for model, term, metrics in rows:
+        lines.append(
+            f"| {model} | {term} | {metrics['cost_error']:.3f} | {metrics['spearman_alone']:.2f} |"
+        )
+    return lines
 
 
 def _plot(results: dict, path: Path) -> None:
