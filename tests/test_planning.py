@@ -106,6 +106,8 @@ def test_a_model_that_predicts_no_motion_scores_clearly_worse(evaluated: Path):
     assert oracle_terms["terminal"]["spearman_alone"] == pytest.approx(1.0)
     assert still_terms["terminal"]["cost_error"] > 0.0
     assert still_terms["terminal"]["spearman_alone"] < 1.0
+    assert still["parts"]["com"]["spearman_alone"] < 1.0
+    assert oracle["parts"]["com"]["spearman_alone"] == pytest.approx(1.0)
 
 
 def test_the_paired_table_is_written(evaluated: Path, tmp_path: Path):
@@ -129,6 +131,7 @@ def test_the_paired_table_is_written(evaluated: Path, tmp_path: Path):
     markdown = write_planning(results, tmp_path / "paired")["md"].read_text()
     assert "| copy | oracle | all | 4 | 0 | 1 | 3 | +0.00 | 1 |" in markdown
     assert "| oracle | terminal | 0.000 | 1.00 |" in markdown
+    assert "| oracle | all com terms | 0.000 | 1.00 |" in markdown
 
 
 def test_the_term_breakdown_names_the_term_that_ranks_wrong():
@@ -152,6 +155,13 @@ def test_the_term_breakdown_names_the_term_that_ranks_wrong():
     # heading errors 8.9, 5.9, 2.9, -0.1 about their median 4.4: 4.5, 1.5, 1.5, 4.5.
     assert breakdown["heading"]["cost_error"] == pytest.approx(3.0)
     assert breakdown["heading"]["spearman_alone"] == pytest.approx(-1.0)
+    # Groups of terms: errors added before they are judged; absent terms left out.
+    parts = term_breakdown(
+        predicted, true_terms, true, {"both": ("terminal", "heading"), "body": ("body",)}
+    )
+    assert set(parts) == {"both"}
+    assert parts["both"]["cost_error"] == pytest.approx(3.0)  # the shared 5 is bias
+    assert parts["both"]["spearman_alone"] == pytest.approx(-1.0)
 
 
 def test_the_sign_test():

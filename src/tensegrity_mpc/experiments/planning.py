@@ -30,13 +30,16 @@ Per term of the navigation cost (``NavigationCost.terms``: ``running``, ``termin
 ``heading_terminal``, ...), per state (``terms`` in each model's record): the term's own
 ``cost_error`` (as above, of that term alone) and ``spearman_alone``, the rank correlation
 with MuJoCo's costs of MuJoCo's costs with that one term replaced by the model's: how much
-of the ranking that term's error alone would cost. It says which part of a prediction
-(where the CoM ends, the heading, the body's depth into walls) the model must get right.
+of the ranking that term's error alone would cost; the same per part of the prediction
+(``parts``: ``PREDICTION_PARTS``, the terms that read where the CoM goes, the heading,
+the body's depth into walls, taken from the model together). They say which part of a
+prediction the model must get right.
 
 Per course and model: the medians of ``spearman``, ``regret``, ``cost_bias``,
 ``cost_error`` and ``spread`` over states, the share of ``top10``, and under ``terms`` the
-medians of each term's ``cost_error`` and ``spearman_alone``. A course is labelled
-with its own name, also where the dataset was recorded from a course file (whose path the
+medians of each term's ``cost_error`` and ``spearman_alone`` (and under ``parts``).
+
+A course is labelled with its own name, also where the dataset was recorded from a course file (whose path the
 manifest keeps), unless two of the dataset's courses share a name: those keep their paths.
 A model is a ``Dynamics`` factory: ``course -> BatchedDynamics``; checkpoints become GNNs,
 the name ``oracle`` (as a path) is MuJoCo itself (Spearman 1, regret 0: a check), and
@@ -185,18 +188,38 @@ def bias_and_error(error: np.ndarray) -> tuple[float, float]:
     return bias, float(np.median(np.abs(error - bias)))
 
 
+#: The predicted quantities the cost's terms read, as groups of terms: where the CoM goes
+#: (``running``, ``terminal``, ``goal``, ``bounds``), which way the body heads (both
+#: heading terms read one heading) and how deep the end caps go into walls (``body``).
+PREDICTION_PARTS = {
+    "com": ("running", "terminal", "goal", "bounds"),
+    "heading": ("heading", "heading_terminal"),
+    "body": ("body",),
+}
+
+
 def term_breakdown(
-    predicted_terms: dict[str, np.ndarray], true_terms: dict[str, np.ndarray], true: np.ndarray
+    predicted_terms: dict[str, np.ndarray],
+    true_terms: dict[str, np.ndarray],
+    true: np.ndarray,
+    groups: dict[str, tuple[str, ...]] | None = None,
 ) -> dict[str, dict[str, float]]:
-    """Per term (``[M]`` arrays of a model's and MuJoCo's terms, MuJoCo's cost ``[M]``):
-    the term's ``cost_error`` about its bias and ``spearman_alone``, the rank correlation
-    with ``true`` of ``true`` with only that term taken from the model."""
+    """Per term (``[M]`` arrays of a model's and MuJoCo's terms, MuJoCo's cost ``[M]``),
+    or per group of terms (``groups``: ``{name: terms}``, those of a group the cost lacks
+    left out, empty groups skipped): the ``cost_error`` about its bias of the terms' sum
+    and ``spearman_alone``, the rank correlation with ``true`` of ``true`` with only those
+    terms taken from the model."""
+    if groups is None:
+        groups = {name: (name,) for name in predicted_terms}
     breakdown = {}
-    for name, predicted_term in predicted_terms.items():
-        true_term = true_terms[name]
+    for name, members in groups.items():
+        present = [term for term in members if term in predicted_terms]
+        if not present:
+            continue
+        error = sum(predicted_terms[term] - true_terms[term] for term in present)
         breakdown[name] = {
-            "cost_error": bias_and_error(predicted_term - true_term)[1],
-            "spearman_alone": spearman(true - true_term + predicted_term, true),
+            "cost_error": bias_and_error(error)[1],
+            "spearman_alone": spearman(true + error, true),
         }
     return breakdown
 
@@ -335,6 +358,7 @@ def evaluate_planning(
                     "cost_bias": bias,
                     "cost_error": error,
                     "terms": term_breakdown(predicted_terms, true_terms, true),
+                    "parts": term_breakdown(predicted_terms, true_terms, true, PREDICTION_PARTS),
                 }
             per_state.append(record)
             done += 1
@@ -363,12 +387,15 @@ def evaluate_planning(
                 "cost_bias": float(np.median([r["cost_bias"] for r in rows])),
                 "cost_error": float(np.median([r["cost_error"] for r in rows])),
                 "spread": float(np.median([s["spread"] for s in chosen])),
-                "terms": {
-                    term: {
-                        metric: float(np.median([r["terms"][term][metric] for r in rows]))
-                        for metric in TERM_METRICS
+                **{
+                    key: {
+                        term: {
+                            metric: float(np.median([r[key][term][metric] for r in rows]))
+                            for metric in TERM_METRICS
+                        }
+                        for term in rows[0].get(key, {})
                     }
-                    for term in rows[0].get("terms", {})
+                    for key in ("terms", "parts")
                 },
             }
     return {
@@ -436,7 +463,11 @@ def write_planning(results: dict, out: Path) -> dict[str, Path]:
     write_json_atomic(paths["json"], results)
     # The CSV keeps one row per model and course; the per-term medians are in the JSON.
     rows = [
-        {"model": model, "course": course, **{k: v for k, v in metrics.items() if k != "terms"}}
+        {
+            "model": model,
+            "course": course,
+            **{k: v for k, v in metrics.items() if k not in ("terms", "parts")},
+        }
         for model, courses in results["models"].items()
         for course, metrics in courses.items()
     ]
@@ -483,9 +514,10 @@ def term_table(results: dict) -> list[str]:
     """The Markdown lines of the per-term table over all states (none for results written
     before the breakdown existed); per course it is in the JSON."""
     rows = [
-        (model, term, metrics)
+        (model, term if key == "terms" else f"all {term} terms", metrics)
         for model, courses in results["models"].items()
-        for term, metrics in courses.get("all", {}).get("terms", {}).items()
+        for key in ("terms", "parts")
+        for term, metrics in courses.get("all", {}).get(key, {}).items()
     ]
     if not rows:
         return []
