@@ -39,8 +39,9 @@ Per course and model: the medians of ``spearman``, ``regret``, ``cost_bias``,
 ``cost_error`` and ``spread`` over states, the share of ``top10``, and under ``terms`` the
 medians of each term's ``cost_error`` and ``spearman_alone`` (and under ``parts``).
 
-A course is labelled with its own name, also where the dataset was recorded from a course file (whose path the
-manifest keeps), unless two of the dataset's courses share a name: those keep their paths.
+A course is labelled with its own name, also where the dataset was recorded from a course
+file (whose path the manifest keeps), unless two of the dataset's courses share a name:
+those keep their paths.
 A model is a ``Dynamics`` factory: ``course -> BatchedDynamics``; checkpoints become GNNs,
 the name ``oracle`` (as a path) is MuJoCo itself (Spearman 1, regret 0: a check), and
 ``oracle-observed`` is MuJoCo started from the state that the last two observations imply
