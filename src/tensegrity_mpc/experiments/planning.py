@@ -63,6 +63,7 @@ import io
 import math
 from collections import Counter
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -265,17 +266,45 @@ def course_labels(names: dict[str, str]) -> dict[str, str]:
     return {entry: name if counts[name] == 1 else entry for entry, name in names.items()}
 
 
-def evaluate_planning(
-    models: dict[str, DynamicsFactory],
+@dataclass
+class PlanningState:
+    """One state of ``prepare_states``: its candidates and MuJoCo's costs of them."""
+
+    course_name: str  #: the manifest's course entry
+    course: Course
+    episode: str  #: the episode's file in the dataset
+    index: int  #: the sample index in the episode
+    cost: NavigationCost
+    history: ObservationHistory  #: what the controller saw (``physics_state`` set too)
+    controls: torch.Tensor  #: the candidates ``[M, T, 6]``
+    true_terms: dict[str, np.ndarray]  #: MuJoCo's cost terms ``[M]`` each (m)
+    true: np.ndarray  #: MuJoCo's costs ``[M]`` (m)
+
+    @property
+    def threshold(self) -> float:
+        """MuJoCo's cost at the ``TOP_SHARE`` quantile (m)."""
+        return float(np.quantile(self.true, TOP_SHARE))
+
+    @property
+    def spread(self) -> float:
+        """The interquartile range of MuJoCo's costs over the candidates (m)."""
+        lower, upper = np.quantile(self.true, [0.25, 0.75])
+        return float(upper - lower)
+
+
+def prepare_states(
     dataset: Path,
     states: int = 10,
     samples: int = 128,
     seed: int = 0,
     preset: str = "tuned",
+    history_length: int = 1,
     progress: Callable[[int, int], None] | None = None,
-) -> dict:
-    """The planning-relevant accuracy of ``models`` on ``dataset``'s episodes (see the
-    module docstring): ``{"models": {name: {course: metrics}}, "states": [...]}``."""
+) -> list[PlanningState]:
+    """Up to ``states`` states per course of ``dataset``'s episodes, spread evenly over
+    them, each with ``samples`` candidates drawn by ``navigate``'s MPPI sampler with
+    ``preset``'s settings (seeded) and MuJoCo's costs of them from the recorded state;
+    ``history_length`` observations' and commands' worth of history before each."""
     from tensegrity_mpc.data.episode import load_episode
 
     settings = MPPIOptions(preset=preset, samples=samples).settings()
@@ -285,8 +314,7 @@ def evaluate_planning(
     by_course: dict[str, list] = {}
     for entry in manifest.episodes:
         by_course.setdefault(entry.course, []).append(entry)
-    per_state: list[dict] = []
-    names: dict[str, str] = {}  # manifest course -> the course's own name
+    prepared: list[PlanningState] = []
     generator = torch.Generator().manual_seed(seed)
     tasks = []
     for course_name, entries in by_course.items():
@@ -297,13 +325,10 @@ def evaluate_planning(
     for course_name, entry, per_episode in tasks:
         episode = load_episode(dataset / entry.file)
         course = Course.model_validate(episode.metadata["course"])
-        names.setdefault(course_name, course.name)
         oracle = MujocoOracle(course, threads=torch.get_num_threads())
         period = oracle.params.control_period
         steps = round(settings.horizon / period)
         knot = round(settings.knot / period)
-        dynamics = {name: factory(course) for name, factory in models.items()}
-        history_length = max([getattr(d, "command_history", 0) for d in dynamics.values()] + [1])
         cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
         sampler = MPPI(
             dynamics=lambda state, controls: controls,
@@ -325,7 +350,7 @@ def evaluate_planning(
         proposals = proposals_of(settings, period)
         indices = state_indices(episode.steps, history_length + 1, steps, per_episode)
         for index in indices:
-            if sum(1 for s in per_state if s["course"] == course_name) >= states:
+            if sum(1 for s in prepared if s.course_name == course_name) >= states:
                 break
             executed = torch.as_tensor(episode["commands"][index : index + steps])
             sampler.reset(executed.float())
@@ -336,42 +361,120 @@ def evaluate_planning(
             true_terms, true = costs_of(
                 cost, oracle.rollout(episode["physics_state"][index], controls)
             )
-            threshold = np.quantile(true, TOP_SHARE)
-            lower, upper = np.quantile(true, [0.25, 0.75])
-            record = {
-                "course": course_name,
-                "episode": entry.file,
-                "index": index,
-                "spread": float(upper - lower),
-            }
             history.physics_state = episode["physics_state"][index]  # for the oracle only
-            for name, model in dynamics.items():
-                belief = model.belief(history)
-                with torch.inference_mode():
-                    prediction = model.rollout(belief, controls)
-                predicted_terms, predicted = costs_of(cost, prediction)
-                choice = int(np.argmin(predicted))
-                bias, error = bias_and_error(predicted - true)
-                record[name] = {
-                    "spearman": spearman(predicted, true),
-                    "regret": float(true[choice] - true.min()),
-                    "top10": bool(true[choice] <= threshold),
-                    "cost_bias": bias,
-                    "cost_error": error,
-                    "terms": term_breakdown(predicted_terms, true_terms, true),
-                    "parts": term_breakdown(predicted_terms, true_terms, true, PREDICTION_PARTS),
-                }
-            per_state.append(record)
+            prepared.append(
+                PlanningState(
+                    course_name,
+                    course,
+                    entry.file,
+                    index,
+                    cost,
+                    history,
+                    controls,
+                    true_terms,
+                    true,
+                )
+            )
             done += 1
             if progress is not None:
                 progress(done, total)
-    if not per_state:
+    if not prepared:
         raise UserError(
             f"dataset {dataset}: no episode is long enough for a {settings.horizon:g} s horizon"
         )
+    return prepared
+
+
+def score_state(state: PlanningState, model: BatchedDynamics) -> dict:
+    """One model's record at one prepared state: ``spearman``, ``regret``, ``top10``,
+    ``cost_bias``, ``cost_error``, ``terms`` and ``parts`` (the module docstring)."""
+    belief = model.belief(state.history)
+    with torch.inference_mode():
+        prediction = model.rollout(belief, state.controls)
+    predicted_terms, predicted = costs_of(state.cost, prediction)
+    true = state.true
+    choice = int(np.argmin(predicted))
+    bias, error = bias_and_error(predicted - true)
+    return {
+        "spearman": spearman(predicted, true),
+        "regret": float(true[choice] - true.min()),
+        "top10": bool(true[choice] <= state.threshold),
+        "cost_bias": bias,
+        "cost_error": error,
+        "terms": term_breakdown(predicted_terms, state.true_terms, true),
+        "parts": term_breakdown(predicted_terms, state.true_terms, true, PREDICTION_PARTS),
+    }
+
+
+def score_states(
+    prepared: list[PlanningState],
+    factory: DynamicsFactory,
+    progress: Callable[[], None] | None = None,
+) -> list[dict]:
+    """``score_state`` of one model at every prepared state (``factory`` called once per
+    episode, as a controller builds its dynamics once per course); ``progress`` is called
+    after each state."""
+    records, dynamics = [], {}
+    for state in prepared:
+        if state.episode not in dynamics:
+            dynamics = {state.episode: factory(state.course)}
+        records.append(score_state(state, dynamics[state.episode]))
+        if progress is not None:
+            progress()
+    return records
+
+
+def evaluate_planning(
+    models: dict[str, DynamicsFactory],
+    dataset: Path,
+    states: int = 10,
+    samples: int = 128,
+    seed: int = 0,
+    preset: str = "tuned",
+    progress: Callable[[int, int], None] | None = None,
+) -> dict:
+    """The planning-relevant accuracy of ``models`` on ``dataset``'s episodes (see the
+    module docstring): ``{"models": {name: {course: metrics}}, "states": [...]}``."""
+    from tensegrity_mpc.data.episode import load_episode
+
+    settings = MPPIOptions(preset=preset, samples=samples).settings()
+    manifest = read_manifest(dataset)
+    if not manifest.episodes:
+        raise UserError(f"dataset {dataset}: no episodes")
+    first = Course.model_validate(
+        load_episode(dataset / manifest.episodes[0].file).metadata["course"]
+    )
+    # As many steps of history as the longest-remembering model needs (at least one).
+    history_length = max(
+        [getattr(factory(first), "command_history", 0) for factory in models.values()] + [1]
+    )
+    # One tick per state drawn and per state scored by each model.
+    total = states * len({entry.course for entry in manifest.episodes}) * (1 + len(models))
+    done = 0
+
+    def tick(*_) -> None:
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(min(done, total), total)
+
+    prepared = prepare_states(dataset, states, samples, seed, preset, history_length, tick)
+    scores = {name: score_states(prepared, factory, tick) for name, factory in models.items()}
+    names = {}
+    for state in prepared:
+        names.setdefault(state.course_name, state.course.name)
     labels = course_labels(names)
-    for record in per_state:
-        record["course"] = labels[record["course"]]
+    per_state = []
+    for k, state in enumerate(prepared):
+        record = {
+            "course": labels[state.course_name],
+            "episode": state.episode,
+            "index": state.index,
+            "spread": state.spread,
+        }
+        for name in models:
+            record[name] = scores[name][k]
+        per_state.append(record)
     summary: dict[str, dict] = {}
     for name in models:
         summary[name] = {}
