@@ -389,3 +389,132 @@ def test_normalizer_statistics_follow_updates_and_loads():
     other(values)  # fills its cache with empty statistics
     other.load_state_dict(normalizer.state_dict())
     torch.testing.assert_close(other(values), normalizer(values))
+
+
+@pytest.fixture(scope="module")
+def planning_episodes(tmp_path_factory) -> Path:
+    """One 3 s primitives episode on a training course: states for a 2 s horizon."""
+    out = tmp_path_factory.mktemp("gnn") / "planning"
+    collect(
+        collection_settings(
+            courses=["flat_obstacles"],
+            episodes=1,
+            seed=5,
+            episode_duration=3.0,
+            end_cap_noise=0.0,
+            rest_length_noise=0.0,
+        ),
+        out,
+    )
+    return out
+
+
+PLANNING = dict(planning_states=2, planning_samples=8, planning_preset="tuned")
+
+
+def test_training_can_choose_its_model_by_planning_accuracy(
+    tiny_dataset: Path, planning_episodes: Path, tmp_path: Path
+):
+    config = tiny_config(steps=6, selection_metric="spearman", **PLANNING)
+    summary = train([tiny_dataset], config, tmp_path / "run", planning_episodes=planning_episodes)
+    history = json.loads((tmp_path / "run" / "history.json").read_text())
+    measured = [record["validation_spearman"] for record in history]
+    assert len(measured) == 3 and all(-1.0 <= value <= 1.0 for value in measured)
+    # best.pt is the validation with the highest Spearman (the first of equals), whatever
+    # its e_pos.
+    first_best = int(np.argmax(measured))
+    assert summary["best"]["step"] == history[first_best]["step"]
+    assert summary["best"]["spearman"] == measured[first_best]
+    best = read_checkpoint(tmp_path / "run" / "best.pt")
+    assert best["step"] == history[first_best]["step"]
+    assert best["planning_episodes"] == str(planning_episodes)
+    # Measured, not chosen by, when the metric is e_pos.
+    plain = train(
+        [tiny_dataset],
+        tiny_config(steps=2, **PLANNING),
+        tmp_path / "plain",
+        planning_episodes=planning_episodes,
+    )
+    assert "spearman" in plain["best"]
+    plain_history = json.loads((tmp_path / "plain" / "history.json").read_text())
+    assert plain["best"]["e_pos"] == min(r["validation_e_pos"] for r in plain_history)
+
+
+def test_the_planning_selection_scores_with_evaluate_planning(
+    tiny_dataset: Path, planning_episodes: Path, trained: Path
+):
+    """The Spearman training measures is evaluate-planning's on the same states."""
+    from tensegrity_mpc.experiments.planning import checkpoint_factory, evaluate_planning
+
+    config = tiny_config(**PLANNING)
+    selection = train_module.PlanningSelection(planning_episodes, config)
+    model, _ = load_model(trained / "best.pt")
+    model.eval()
+    results = evaluate_planning(
+        {"model": checkpoint_factory(trained / "best.pt", 8)},
+        planning_episodes,
+        states=2,
+        samples=8,
+        preset="tuned",
+    )
+    assert len(selection.states) == 2
+    assert selection.median_spearman(model) == pytest.approx(
+        results["models"]["model"]["all"]["spearman"]
+    )
+
+
+def test_planning_selection_refuses_bad_input(
+    tiny_dataset: Path, planning_episodes: Path, tmp_path: Path
+):
+    with pytest.raises(UserError, match='selection_metric = "spearman" needs --planning-episodes'):
+        train([tiny_dataset], tiny_config(selection_metric="spearman"), tmp_path / "a")
+    assert not (tmp_path / "a").exists(), "nothing written"
+    held_out = tmp_path / "held_out"
+    collect(
+        collection_settings(courses=["obstacle_course_3d"], episodes=1, episode_duration=3.0),
+        held_out,
+        training=False,
+    )
+    with pytest.raises(UserError, match=r"--planning-episodes .* kept out of training"):
+        train([tiny_dataset], tiny_config(**PLANNING), tmp_path / "b", planning_episodes=held_out)
+    assert not (tmp_path / "b").exists(), "nothing written"
+    run = tmp_path / "c"
+    train(
+        [tiny_dataset], tiny_config(steps=2, **PLANNING), run, planning_episodes=planning_episodes
+    )
+    with pytest.raises(UserError, match=r"--resume: .* was trained with --planning-episodes"):
+        train([tiny_dataset], tiny_config(steps=2, **PLANNING), run, resume=True)
+    bad = tmp_path / "bad.toml"
+    bad.write_text('planning_preset = "fast"\n')
+    with pytest.raises(UserError, match="planning_preset"):
+        load_train_config(bad)
+
+
+def test_planning_selection_on_the_cli(tiny_dataset: Path, planning_episodes: Path, tmp_path: Path):
+    config = tmp_path / "tiny.toml"
+    config.write_text(
+        "steps = 2\nbatch_size = 4\nvalidate_every = 1\nnormalizer_batches = 1\n"
+        "validation_windows = 2\nselection_horizon = 0.2\nvalidation_fraction = 0.5\n"
+        'selection_metric = "spearman"\nplanning_states = 1\nplanning_samples = 8\n'
+        'planning_preset = "tuned"\n'
+        "[model]\nlatent = 8\nmessage_passing_steps = 1\nhorizon = 5\ncommand_history = 3\n"
+    )
+    common = ["train", str(tiny_dataset), "--config", str(config)]
+    result = run_cli(
+        *common, "--planning-episodes", str(planning_episodes), "--out", str(tmp_path / "run")
+    )
+    assert result.returncode == 0, result.stderr
+    assert "planning Spearman" in result.stdout and "(chosen by spearman)" in result.stdout
+    missing = run_cli(*common, "--out", str(tmp_path / "other"))
+    assert missing.returncode == 2 and len(missing.stderr.strip().splitlines()) == 1
+    assert "--planning-episodes" in missing.stderr
+
+
+def test_the_selection_metric_decides_which_validation_is_better():
+    from tensegrity_mpc.model.train import better
+
+    worse_e_pos_better_ranking = {"e_pos": 0.002, "e_rot": 0.1, "step": 4, "spearman": 0.9}
+    best = {"e_pos": 0.001, "e_rot": 0.1, "step": 2, "spearman": 0.8}
+    assert better(worse_e_pos_better_ranking, best, "spearman")
+    assert not better(worse_e_pos_better_ranking, best, "e_pos")
+    assert better(worse_e_pos_better_ranking, {"e_pos": 1.0, "step": -1}, "spearman")

@@ -54,6 +54,16 @@ def train(
         Path | None,
         typer.Option(help="Fine-tune: start from this checkpoint's weights and normalisers."),
     ] = None,
+    planning_episodes: Annotated[
+        Path | None,
+        typer.Option(
+            help="Controller episodes (a dataset with physics states, on training courses): "
+            "every validation also measures the median Spearman of the model's costs of "
+            "MPPI's candidates there against MuJoCo's (the config's planning_states, "
+            'planning_samples, planning_preset); with selection_metric = "spearman" it '
+            "picks best.pt."
+        ),
+    ] = None,
 ) -> None:
     """Train the GNN dynamics model on multi-step rollouts."""
     from tensegrity_mpc.model.config import load_train_config
@@ -85,6 +95,7 @@ def train(
             skip_corrupt=skip_corrupt,
             progress=report,
             initial_checkpoint=initial,
+            planning_episodes=planning_episodes,
         )
     best = summary["best"]
     windows = summary["contact_windows"]
@@ -94,11 +105,12 @@ def train(
             "training windows touch a wall or a ceiling; weighted "
             f"{windows['weight']:g} x, they make {100 * windows['share_drawn']:.1f} % of draws"
         )
+    spearman = f", planning Spearman {best['spearman']:.3f}" if "spearman" in best else ""
     typer.echo(
         f"best validation {train_config.selection_horizon:g} s rollout: "
         f"e_pos {best['e_pos']:.5f} m, "
-        f"e_rot {np.degrees(best['e_rot']):.2f} deg at step {best['step']}; "
-        f"model {out / 'best.pt'}"
+        f"e_rot {np.degrees(best['e_rot']):.2f} deg{spearman} at step {best['step']} "
+        f"(chosen by {train_config.selection_metric}); model {out / 'best.pt'}"
     )
 
 

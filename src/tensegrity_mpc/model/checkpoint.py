@@ -3,9 +3,11 @@
 A checkpoint (``torch.save`` of a dict, written atomically) holds ``format``,
 ``format_version``, ``train_config`` (the full training config, model config inside),
 ``robot_parameters``, ``state_dict`` (weights and normaliser buffers), ``optimizer``
-(its state), ``step``, ``best`` (validation metric and step), ``history`` (logged
-metrics), ``datasets`` (each dataset folder's manifest: provenance) and ``provenance``
-(package version, git commit).
+(its state), ``step``, ``best`` (the validation metrics that chose it and its step),
+``history`` (logged metrics), ``datasets`` (each dataset folder's manifest: provenance),
+``planning_episodes`` (the dataset whose states the planning selection drew on, or
+``None``; absent from checkpoints written before it existed) and ``provenance`` (package
+version, git commit).
 
 Trust model: a checkpoint is data, not code. It is read with ``torch.load(...,
 weights_only=True)``, which unpickles tensors and plain containers (dict, list, str,

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from tensegrity_mpc.control.settings import PresetName
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.model.environment import EnvironmentTensors, environment_tensors
 from tensegrity_mpc.model.graph import GraphSettings
@@ -133,6 +135,18 @@ class TrainConfig(_Strict):
     validate_every: int = Field(250, ge=1, description="optimiser steps between validations")
     validation_windows: int = Field(64, ge=1, description="2 s rollouts per validation")
     selection_horizon: float = Field(2.0, gt=0.0, description="s: rollout error for selection")
+    selection_metric: Literal["e_pos", "spearman"] = Field(
+        "e_pos",
+        description="what picks best.pt at each validation: the validation rollouts' e_pos "
+        "(lowest), or the median Spearman of the model's costs of MPPI's candidates against "
+        "MuJoCo's at the states of train's --planning-episodes (highest; "
+        "experiments.planning, measured at every validation whenever those are given)",
+    )
+    planning_states: int = Field(10, ge=1, description="planning states per course")
+    planning_samples: int = Field(128, ge=2, description="candidates per planning state")
+    planning_preset: PresetName = Field(
+        "gentle", description="the MPPI preset whose candidates, horizon and cost are judged"
+    )
     threads: int = Field(0, ge=0, description="torch threads; 0 keeps torch's default")
 
     @model_validator(mode="after")

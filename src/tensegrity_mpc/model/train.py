@@ -9,8 +9,10 @@ changes plus ``rest_weight`` times that of the normalised rest-length changes pl
 relative to the model's own input state, so later calls learn to undo earlier drift.
 
 Every ``validate_every`` steps a 2 s rollout error on validation episodes (split by
-episode) is measured; ``best.pt`` keeps the best, ``latest.pt`` the latest (with the
-optimiser, for ``--resume``). Batches are drawn from ``(seed, step)``, so a resumed run
+episode) is measured, and with ``--planning-episodes`` also how the model ranks MPPI's
+candidates at those episodes' states (``PlanningSelection``); ``best.pt`` keeps the best
+by the config's ``selection_metric``, ``latest.pt`` the latest (with the optimiser, for
+``--resume``). Batches are drawn from ``(seed, step)``, so a resumed run
 continues exactly as an uninterrupted one would.
 """
 
@@ -262,6 +264,54 @@ def validation_errors(
     return e_pos / count, e_rot / count
 
 
+def better(measured: dict, best: dict, metric: str) -> bool:
+    """Whether a validation's ``measured`` errors beat ``best``'s by ``metric``: the lower
+    ``e_pos``, or the higher ``spearman`` (a ``best`` without one is beaten)."""
+    if metric == "spearman":
+        return measured["spearman"] > best.get("spearman", -math.inf)
+    return measured["e_pos"] < best["e_pos"]
+
+
+class PlanningSelection:
+    """The planning-relevant accuracy of the model in training: MPPI's candidates at the
+    states of a dataset of controller episodes, with MuJoCo's costs of them computed once
+    (``experiments.planning.prepare_states``, ``config``'s states, samples and preset,
+    seeded by ``config.seed``), so that each validation only rolls the model out."""
+
+    def __init__(self, episodes: Path, config: TrainConfig) -> None:
+        from tensegrity_mpc.data.episode import load_episode
+        from tensegrity_mpc.data.manifest import read_manifest
+        from tensegrity_mpc.experiments.planning import prepare_states
+
+        # Checked before MuJoCo's costs are computed (minutes).
+        for entry in read_manifest(episodes).episodes:
+            course = load_episode(episodes / entry.file).metadata["course"]
+            if not course.get("training", True):
+                raise UserError(
+                    f"--planning-episodes {episodes}: episode {entry.file} is on course "
+                    f"{course.get('name')}, which is kept out of training; a model chosen "
+                    "there would be tuned to it"
+                )
+        self.samples = config.planning_samples
+        self.states = prepare_states(
+            episodes,
+            config.planning_states,
+            config.planning_samples,
+            config.seed,
+            config.planning_preset,
+            history_length=max(1, config.model.command_history),
+        )
+
+    def median_spearman(self, model: GNNModel) -> float:
+        """The median over the states of the rank correlation of ``model``'s costs of the
+        candidates with MuJoCo's."""
+        from tensegrity_mpc.experiments.planning import score_states
+        from tensegrity_mpc.model.dynamics import GNNDynamics
+
+        records = score_states(self.states, lambda course: GNNDynamics(model, course, self.samples))
+        return float(np.median([record["spearman"] for record in records]))
+
+
 def calls_at(config: TrainConfig, step: int) -> int:
     for stage in config.curriculum:
         if step < stage.until_step:
@@ -294,11 +344,15 @@ def train(
     skip_corrupt: bool = False,
     progress: Callable[[int, int, float, dict], None] | None = None,
     initial_checkpoint: Path | None = None,
+    planning_episodes: Path | None = None,
 ) -> dict:
     """Train (or resume) into ``out``; returns the final summary.
 
     ``initial_checkpoint`` starts from another model's weights and normalisers (fine-tuning)
-    instead of a fresh model.
+    instead of a fresh model. With ``planning_episodes`` (a dataset of controller episodes
+    with their physics states, on training courses) every validation also measures the
+    median Spearman of ``PlanningSelection`` (``validation_spearman`` in the history);
+    with ``config.selection_metric = "spearman"`` that, not e_pos, picks ``best.pt``.
     """
     out = Path(out)
     latest_path, best_path = out / "latest.pt", out / "best.pt"
@@ -308,11 +362,18 @@ def train(
         raise UserError(f"--resume: {latest_path} does not exist")
     if not resume and latest_path.exists():
         raise UserError(f"output {out} holds a training run; use --resume or a new folder")
+    if config.selection_metric == "spearman" and planning_episodes is None:
+        raise UserError(
+            'selection_metric = "spearman" needs --planning-episodes DATASET (controller '
+            "episodes whose states the candidates are drawn at)"
+        )
     if config.threads:
         torch.set_num_threads(config.threads)
     params = RobotParameters()
     dataset = TrajectoryDataset(dataset_folders, skip_corrupt=skip_corrupt)
     refuse_held_out_courses(dataset)
+    # Before anything is written: its checks refuse bad episodes; MuJoCo's costs take a while.
+    planning = None if planning_episodes is None else PlanningSelection(planning_episodes, config)
     training_ids, validation_ids = dataset.split(config.validation_fraction, config.seed)
     if not validation_ids:
         validation_ids = training_ids
@@ -336,11 +397,17 @@ def train(
         model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
     )
     step, best, history = 0, {"e_pos": math.inf, "e_rot": math.inf, "step": -1}, []
+    planning_source = str(planning_episodes) if planning_episodes is not None else None
     if resume:
         payload = read_checkpoint(latest_path)
         stored = TrainConfig.model_validate(payload["train_config"])
         if stored != config:
             raise UserError(f"--resume: {latest_path} was trained with another config")
+        if payload.get("planning_episodes") != planning_source:
+            raise UserError(
+                f"--resume: {latest_path} was trained with --planning-episodes "
+                f"{payload.get('planning_episodes')}, not {planning_source}"
+            )
         model.load_state_dict(payload["state_dict"])
         optimizer.load_state_dict(payload["optimizer"])
         step, best, history = payload["step"], payload["best"], payload["history"]
@@ -377,6 +444,7 @@ def train(
         "split": {"training": len(training_ids), "validation": len(validation_ids)},
         "initial_checkpoint": str(initial_checkpoint) if initial_checkpoint else None,
         "contact_windows": contact_windows,
+        "planning_episodes": planning_source,
     }
 
     def checkpoint(path: Path) -> None:
@@ -420,11 +488,15 @@ def train(
             e_pos, e_rot = validation_errors(
                 model, validation_sampler, validation_rows, selection_steps
             )
-            model.train()
             record.update(validation_e_pos=e_pos, validation_e_rot=e_rot)
+            measured = {"e_pos": e_pos, "e_rot": e_rot, "step": step}
+            if planning is not None:
+                measured["spearman"] = planning.median_spearman(model)
+                record.update(validation_spearman=measured["spearman"])
+            model.train()
             history.append(record)
-            if e_pos < best["e_pos"]:
-                best = {"e_pos": e_pos, "e_rot": e_rot, "step": step}
+            if better(measured, best, config.selection_metric):
+                best = measured
                 checkpoint(best_path)
             checkpoint(latest_path)
             write_text_atomic(out / "history.json", json.dumps(history, indent=1) + "\n")
