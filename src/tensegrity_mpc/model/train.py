@@ -367,6 +367,19 @@ def train(
             'selection_metric = "spearman" needs --planning-episodes DATASET (controller '
             "episodes whose states the candidates are drawn at)"
         )
+    planning_source = str(planning_episodes) if planning_episodes is not None else None
+    payload = None
+    if resume:
+        # Checked first: the data and the planning states take a while to prepare.
+        payload = read_checkpoint(latest_path)
+        stored = TrainConfig.model_validate(payload["train_config"])
+        if stored != config:
+            raise UserError(f"--resume: {latest_path} was trained with another config")
+        if payload.get("planning_episodes") != planning_source:
+            raise UserError(
+                f"--resume: {latest_path} was trained with --planning-episodes "
+                f"{payload.get('planning_episodes')}, not {planning_source}"
+            )
     if config.threads:
         torch.set_num_threads(config.threads)
     params = RobotParameters()
@@ -397,17 +410,7 @@ def train(
         model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
     )
     step, best, history = 0, {"e_pos": math.inf, "e_rot": math.inf, "step": -1}, []
-    planning_source = str(planning_episodes) if planning_episodes is not None else None
     if resume:
-        payload = read_checkpoint(latest_path)
-        stored = TrainConfig.model_validate(payload["train_config"])
-        if stored != config:
-            raise UserError(f"--resume: {latest_path} was trained with another config")
-        if payload.get("planning_episodes") != planning_source:
-            raise UserError(
-                f"--resume: {latest_path} was trained with --planning-episodes "
-                f"{payload.get('planning_episodes')}, not {planning_source}"
-            )
         model.load_state_dict(payload["state_dict"])
         optimizer.load_state_dict(payload["optimizer"])
         step, best, history = payload["step"], payload["best"], payload["history"]
