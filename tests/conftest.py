@@ -54,6 +54,22 @@ def collection_settings(**changes):
     return CollectionSettings(**values)
 
 
+def noiseless_settings(**changes):
+    """``collection_settings`` without observation noise (exact states: planning and
+    held-out data), ``changes`` replacing any field."""
+    return collection_settings(**{"end_cap_noise": 0.0, "rest_length_noise": 0.0, **changes})
+
+
+def noiseless_dataset(tmp_path_factory, name: str, **changes) -> Path:
+    """A dataset collected with ``noiseless_settings(**changes)`` into a new temporary
+    folder ``name`` (for module-scoped fixtures)."""
+    from tensegrity_mpc.data.collect import collect
+
+    out = tmp_path_factory.mktemp(name) / "data"
+    collect(noiseless_settings(**changes), out)
+    return out
+
+
 @dataclass
 class CliResult:
     """What a run of the command printed and returned (as ``subprocess.CompletedProcess``)."""

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import collection_settings, run_cli
+from conftest import collection_settings, noiseless_dataset, run_cli
 
 from tensegrity_mpc.data.collect import collect
 from tensegrity_mpc.data.episode import load_episode
@@ -33,19 +33,9 @@ command_history = 3
 
 @pytest.fixture(scope="module")
 def heldout(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("loop") / "heldout"
-    collect(
-        collection_settings(
-            courses=["flat"],
-            episodes=1,
-            seed=9,
-            episode_duration=2.5,
-            end_cap_noise=0.0,
-            rest_length_noise=0.0,
-        ),
-        out,
+    return noiseless_dataset(
+        tmp_path_factory, "heldout", courses=["flat"], episodes=1, seed=9, episode_duration=2.5
     )
-    return out
 
 
 def write_config(folder: Path, heldout: Path, **changes) -> Path:

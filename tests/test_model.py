@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import collection_settings, run_cli
+from conftest import collection_settings, noiseless_dataset, run_cli
 
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.data.collect import collect
@@ -27,6 +27,14 @@ from tensegrity_mpc.sim import TensegritySim
 from tensegrity_mpc.sim.oracle import MujocoOracle
 
 TINY_MODEL = {"latent": 8, "message_passing_steps": 2, "horizon": 5, "command_history": 3}
+
+
+#: A two-step training config as a user writes it (top-level keys, then ``[model]``).
+TINY_TOML = (
+    "steps = 2\nbatch_size = 4\nvalidate_every = 1\nnormalizer_batches = 1\n"
+    "validation_windows = 2\nselection_horizon = 0.2\nvalidation_fraction = 0.5\n"
+    "[model]\nlatent = 8\nmessage_passing_steps = 1\nhorizon = 5\ncommand_history = 3\n"
+)
 
 
 def tiny_config(**changes) -> TrainConfig:
@@ -312,11 +320,7 @@ def test_bad_training_input_is_refused(tmp_path: Path):
 
 def test_train_and_evaluate_on_the_cli(tiny_dataset: Path, trained: Path, tmp_path: Path):
     config = tmp_path / "tiny.toml"
-    config.write_text(
-        "steps = 2\nbatch_size = 4\nvalidate_every = 1\nnormalizer_batches = 1\n"
-        "validation_windows = 2\nselection_horizon = 0.2\nvalidation_fraction = 0.5\n"
-        "[model]\nlatent = 8\nmessage_passing_steps = 1\nhorizon = 5\ncommand_history = 3\n"
-    )
+    config.write_text(TINY_TOML)
     run = tmp_path / "run"
     result = run_cli(
         "train",
@@ -394,19 +398,14 @@ def test_normalizer_statistics_follow_updates_and_loads():
 @pytest.fixture(scope="module")
 def planning_episodes(tmp_path_factory) -> Path:
     """One 3 s primitives episode on a training course: states for a 2 s horizon."""
-    out = tmp_path_factory.mktemp("gnn") / "planning"
-    collect(
-        collection_settings(
-            courses=["flat_obstacles"],
-            episodes=1,
-            seed=5,
-            episode_duration=3.0,
-            end_cap_noise=0.0,
-            rest_length_noise=0.0,
-        ),
-        out,
+    return noiseless_dataset(
+        tmp_path_factory,
+        "planning",
+        courses=["flat_obstacles"],
+        episodes=1,
+        seed=5,
+        episode_duration=3.0,
     )
-    return out
 
 
 PLANNING = dict(planning_states=2, planning_samples=8, planning_preset="tuned")
@@ -493,11 +492,8 @@ def test_planning_selection_refuses_bad_input(
 def test_planning_selection_on_the_cli(tiny_dataset: Path, planning_episodes: Path, tmp_path: Path):
     config = tmp_path / "tiny.toml"
     config.write_text(
-        "steps = 2\nbatch_size = 4\nvalidate_every = 1\nnormalizer_batches = 1\n"
-        "validation_windows = 2\nselection_horizon = 0.2\nvalidation_fraction = 0.5\n"
         'selection_metric = "spearman"\nplanning_states = 1\nplanning_samples = 8\n'
-        'planning_preset = "tuned"\n'
-        "[model]\nlatent = 8\nmessage_passing_steps = 1\nhorizon = 5\ncommand_history = 3\n"
+        'planning_preset = "tuned"\n' + TINY_TOML
     )
     common = ["train", str(tiny_dataset), "--config", str(config)]
     result = run_cli(
