@@ -14,6 +14,7 @@ from conftest import collection_settings, noiseless_dataset, run_cli
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.data.collect import collect
 from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.experiments.planning import PlanningSelection
 from tensegrity_mpc.model import train as train_module
 from tensegrity_mpc.model.checkpoint import load_model, read_checkpoint, save_checkpoint
 from tensegrity_mpc.model.config import VARIANTS, ModelConfig, TrainConfig, load_train_config
@@ -415,7 +416,13 @@ def test_training_can_choose_its_model_by_planning_accuracy(
     tiny_dataset: Path, planning_episodes: Path, tmp_path: Path
 ):
     config = tiny_config(steps=6, selection_metric="spearman", **PLANNING)
-    summary = train([tiny_dataset], config, tmp_path / "run", planning_episodes=planning_episodes)
+    summary = train(
+        [tiny_dataset],
+        config,
+        tmp_path / "run",
+        planning_episodes=planning_episodes,
+        planning_score=PlanningSelection,
+    )
     history = json.loads((tmp_path / "run" / "history.json").read_text())
     measured = [record["validation_spearman"] for record in history]
     assert len(measured) == 3 and all(-1.0 <= value <= 1.0 for value in measured)
@@ -433,6 +440,7 @@ def test_training_can_choose_its_model_by_planning_accuracy(
         tiny_config(steps=2, **PLANNING),
         tmp_path / "plain",
         planning_episodes=planning_episodes,
+        planning_score=PlanningSelection,
     )
     assert "spearman" in plain["best"]
     plain_history = json.loads((tmp_path / "plain" / "history.json").read_text())
@@ -446,7 +454,7 @@ def test_the_planning_selection_scores_with_evaluate_planning(
     from tensegrity_mpc.experiments.planning import checkpoint_factory, evaluate_planning
 
     config = tiny_config(**PLANNING)
-    selection = train_module.PlanningSelection(planning_episodes, config)
+    selection = PlanningSelection(planning_episodes, config)
     model, _ = load_model(trained / "best.pt")
     model.eval()
     results = evaluate_planning(
@@ -457,9 +465,7 @@ def test_the_planning_selection_scores_with_evaluate_planning(
         preset="tuned",
     )
     assert len(selection.states) == 2
-    assert selection.median_spearman(model) == pytest.approx(
-        results["models"]["model"]["all"]["spearman"]
-    )
+    assert selection(model) == pytest.approx(results["models"]["model"]["all"]["spearman"])
 
 
 def test_planning_selection_refuses_bad_input(
@@ -475,11 +481,21 @@ def test_planning_selection_refuses_bad_input(
         training=False,
     )
     with pytest.raises(UserError, match=r"--planning-episodes .* kept out of training"):
-        train([tiny_dataset], tiny_config(**PLANNING), tmp_path / "b", planning_episodes=held_out)
+        train(
+            [tiny_dataset],
+            tiny_config(**PLANNING),
+            tmp_path / "b",
+            planning_episodes=held_out,
+            planning_score=PlanningSelection,
+        )
     assert not (tmp_path / "b").exists(), "nothing written"
     run = tmp_path / "c"
     train(
-        [tiny_dataset], tiny_config(steps=2, **PLANNING), run, planning_episodes=planning_episodes
+        [tiny_dataset],
+        tiny_config(steps=2, **PLANNING),
+        run,
+        planning_episodes=planning_episodes,
+        planning_score=PlanningSelection,
     )
     with pytest.raises(UserError, match=r"--resume: .* was trained with --planning-episodes"):
         train([tiny_dataset], tiny_config(steps=2, **PLANNING), run, resume=True)

@@ -66,6 +66,7 @@ def train(
     ] = None,
 ) -> None:
     """Train the GNN dynamics model on multi-step rollouts."""
+    from tensegrity_mpc.experiments.planning import PlanningSelection
     from tensegrity_mpc.model.config import load_train_config
     from tensegrity_mpc.model.train import train as run_training
 
@@ -96,6 +97,7 @@ def train(
             progress=report,
             initial_checkpoint=initial,
             planning_episodes=planning_episodes,
+            planning_score=PlanningSelection,
         )
     best = summary["best"]
     windows = summary["contact_windows"]

@@ -672,3 +672,42 @@ def _plot(results: dict, path: Path) -> None:
     with atomic_output_path(path) as temporary:
         figure.savefig(temporary, dpi=90)
     plt.close(figure)
+
+
+class PlanningSelection:
+    """The planning-relevant accuracy of the model in training: MPPI's candidates at the
+    states of a dataset of controller episodes, with MuJoCo's costs of them computed once
+    (``experiments.planning.prepare_states``, ``config``'s states, samples and preset,
+    seeded by ``config.seed``), so that each validation only rolls the model out
+    (``model.train.train``'s ``planning_score``; ``config`` a ``TrainConfig``)."""
+
+    def __init__(self, episodes: Path, config) -> None:
+        from tensegrity_mpc.data.episode import load_episode
+        from tensegrity_mpc.data.manifest import read_manifest
+
+        # Checked before MuJoCo's costs are computed (minutes).
+        for entry in read_manifest(episodes).episodes:
+            course = load_episode(episodes / entry.file).metadata["course"]
+            if not course.get("training", True):
+                raise UserError(
+                    f"--planning-episodes {episodes}: episode {entry.file} is on course "
+                    f"{course.get('name')}, which is kept out of training; a model chosen "
+                    "there would be tuned to it"
+                )
+        self.samples = config.planning_samples
+        self.states = prepare_states(
+            episodes,
+            config.planning_states,
+            config.planning_samples,
+            config.seed,
+            config.planning_preset,
+            history_length=max(1, config.model.command_history),
+        )
+
+    def __call__(self, model) -> float:
+        """The median over the states of the rank correlation of ``model``'s costs of the
+        candidates with MuJoCo's."""
+        from tensegrity_mpc.model.dynamics import GNNDynamics
+
+        records = score_states(self.states, lambda course: GNNDynamics(model, course, self.samples))
+        return float(np.median([record["spearman"] for record in records]))

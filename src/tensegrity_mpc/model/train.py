@@ -10,9 +10,9 @@ relative to the model's own input state, so later calls learn to undo earlier dr
 
 Every ``validate_every`` steps a 2 s rollout error on validation episodes (split by
 episode) is measured, and with ``--planning-episodes`` also how the model ranks MPPI's
-candidates at those episodes' states (``PlanningSelection``); ``best.pt`` keeps the best
-by the config's ``selection_metric``, ``latest.pt`` the latest (with the optimiser, for
-``--resume``). Batches are drawn from ``(seed, step)``, so a resumed run
+candidates at those episodes' states (``experiments.planning.PlanningSelection``);
+``best.pt`` keeps the best by the config's ``selection_metric``, ``latest.pt`` the latest
+(with the optimiser, for ``--resume``). Batches are drawn from ``(seed, step)``, so a resumed run
 continues exactly as an uninterrupted one would.
 """
 
@@ -272,44 +272,11 @@ def better(measured: dict, best: dict, metric: str) -> bool:
     return measured["e_pos"] < best["e_pos"]
 
 
-class PlanningSelection:
-    """The planning-relevant accuracy of the model in training: MPPI's candidates at the
-    states of a dataset of controller episodes, with MuJoCo's costs of them computed once
-    (``experiments.planning.prepare_states``, ``config``'s states, samples and preset,
-    seeded by ``config.seed``), so that each validation only rolls the model out."""
-
-    def __init__(self, episodes: Path, config: TrainConfig) -> None:
-        from tensegrity_mpc.data.episode import load_episode
-        from tensegrity_mpc.data.manifest import read_manifest
-        from tensegrity_mpc.experiments.planning import prepare_states
-
-        # Checked before MuJoCo's costs are computed (minutes).
-        for entry in read_manifest(episodes).episodes:
-            course = load_episode(episodes / entry.file).metadata["course"]
-            if not course.get("training", True):
-                raise UserError(
-                    f"--planning-episodes {episodes}: episode {entry.file} is on course "
-                    f"{course.get('name')}, which is kept out of training; a model chosen "
-                    "there would be tuned to it"
-                )
-        self.samples = config.planning_samples
-        self.states = prepare_states(
-            episodes,
-            config.planning_states,
-            config.planning_samples,
-            config.seed,
-            config.planning_preset,
-            history_length=max(1, config.model.command_history),
-        )
-
-    def median_spearman(self, model: GNNModel) -> float:
-        """The median over the states of the rank correlation of ``model``'s costs of the
-        candidates with MuJoCo's."""
-        from tensegrity_mpc.experiments.planning import score_states
-        from tensegrity_mpc.model.dynamics import GNNDynamics
-
-        records = score_states(self.states, lambda course: GNNDynamics(model, course, self.samples))
-        return float(np.median([record["spearman"] for record in records]))
+#: Builds the planning-accuracy score of a training run from its planning episodes and
+#: config: a callable ``GNNModel -> median Spearman`` (``experiments.planning.
+#: PlanningSelection``, passed in by the command line: the model package never imports
+#: the simulator or the experiments).
+PlanningScoreFactory = Callable[[Path, TrainConfig], Callable[[GNNModel], float]]
 
 
 def calls_at(config: TrainConfig, step: int) -> int:
@@ -345,14 +312,16 @@ def train(
     progress: Callable[[int, int, float, dict], None] | None = None,
     initial_checkpoint: Path | None = None,
     planning_episodes: Path | None = None,
+    planning_score: PlanningScoreFactory | None = None,
 ) -> dict:
     """Train (or resume) into ``out``; returns the final summary.
 
     ``initial_checkpoint`` starts from another model's weights and normalisers (fine-tuning)
     instead of a fresh model. With ``planning_episodes`` (a dataset of controller episodes
     with their physics states, on training courses) every validation also measures the
-    median Spearman of ``PlanningSelection`` (``validation_spearman`` in the history);
-    with ``config.selection_metric = "spearman"`` that, not e_pos, picks ``best.pt``.
+    median Spearman that ``planning_score(planning_episodes, config)`` measures
+    (``validation_spearman`` in the history); with ``config.selection_metric =
+    "spearman"`` that, not e_pos, picks ``best.pt``.
     """
     out = Path(out)
     latest_path, best_path = out / "latest.pt", out / "best.pt"
@@ -386,7 +355,11 @@ def train(
     dataset = TrajectoryDataset(dataset_folders, skip_corrupt=skip_corrupt)
     refuse_held_out_courses(dataset)
     # Before anything is written: its checks refuse bad episodes; MuJoCo's costs take a while.
-    planning = None if planning_episodes is None else PlanningSelection(planning_episodes, config)
+    planning = None
+    if planning_episodes is not None:
+        if planning_score is None:
+            raise ValueError("planning_episodes needs planning_score")
+        planning = planning_score(planning_episodes, config)
     training_ids, validation_ids = dataset.split(config.validation_fraction, config.seed)
     if not validation_ids:
         validation_ids = training_ids
@@ -494,7 +467,7 @@ def train(
             record.update(validation_e_pos=e_pos, validation_e_rot=e_rot)
             measured = {"e_pos": e_pos, "e_rot": e_rot, "step": step}
             if planning is not None:
-                measured["spearman"] = planning.median_spearman(model)
+                measured["spearman"] = planning(model)
                 record.update(validation_spearman=measured["spearman"])
             model.train()
             history.append(record)
