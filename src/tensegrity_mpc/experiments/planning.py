@@ -414,11 +414,11 @@ def score_states(
     """``score_state`` of one model at every prepared state (``factory`` called once per
     episode, as a controller builds its dynamics once per course); ``progress`` is called
     after each state."""
-    records, dynamics = [], {}
+    records, episode, model = [], None, None
     for state in prepared:
-        if state.episode not in dynamics:
-            dynamics = {state.episode: factory(state.course)}
-        records.append(score_state(state, dynamics[state.episode]))
+        if state.episode != episode:
+            episode, model = state.episode, factory(state.course)
+        records.append(score_state(state, model))
         if progress is not None:
             progress()
     return records
@@ -682,18 +682,15 @@ class PlanningSelection:
     (``model.train.train``'s ``planning_score``; ``config`` a ``TrainConfig``)."""
 
     def __init__(self, episodes: Path, config) -> None:
-        from tensegrity_mpc.data.episode import load_episode
-        from tensegrity_mpc.data.manifest import read_manifest
+        from tensegrity_mpc.data.collect import check_training_courses
 
-        # Checked before MuJoCo's costs are computed (minutes).
-        for entry in read_manifest(episodes).episodes:
-            course = load_episode(episodes / entry.file).metadata["course"]
-            if not course.get("training", True):
-                raise UserError(
-                    f"--planning-episodes {episodes}: episode {entry.file} is on course "
-                    f"{course.get('name')}, which is kept out of training; a model chosen "
-                    "there would be tuned to it"
-                )
+        # Checked from the manifest (collect's own check), before MuJoCo's costs (minutes):
+        # a model chosen on a held-out course would be tuned to it.
+        courses = sorted({entry.course for entry in read_manifest(episodes).episodes})
+        try:
+            check_training_courses(courses)
+        except UserError as error:
+            raise UserError(f"--planning-episodes {episodes}: {error}") from None
         self.samples = config.planning_samples
         self.states = prepare_states(
             episodes,
