@@ -433,3 +433,102 @@ def test_mujoco_from_the_observations_alone_ranks_nearly_as_well(evaluated: Path
     models = json.loads((out / "planning.json").read_text())["models"]
     assert models["oracle"]["all"]["spearman"] == pytest.approx(1.0)
     assert 0.5 < models["observed"]["all"]["spearman"] <= 1.0
+
+
+def test_an_earlier_run_joins_the_tables_without_being_scored_again(evaluated: Path, tmp_path):
+    out = tmp_path / "merged"
+    earlier = json.loads((evaluated / "planning.json").read_text())
+    result = run_cli(
+        "evaluate-planning",
+        "--model",
+        "again=oracle",
+        "--episodes",
+        str(evaluated / "episodes"),
+        "--reuse",
+        str(evaluated / "planning.json"),
+        "--states",
+        "2",
+        "--samples",
+        "8",
+        "--out",
+        str(out),
+    )
+    assert result.returncode == 0, result.stderr
+    merged = json.loads((out / "planning.json").read_text())
+    assert merged["model_names"] == ["oracle", "again"], "the earlier run's models first"
+    assert merged["models"]["oracle"] == earlier["models"]["oracle"]
+    assert [s["oracle"] for s in merged["states"]] == [s["oracle"] for s in earlier["states"]]
+    assert merged["models"]["again"]["all"]["spearman"] == pytest.approx(1.0)
+    overall = merged["paired"][-1]
+    assert (overall["model"], overall["against"], overall["course"]) == ("again", "oracle", "all")
+    assert overall["spearman_equal"] == 4, "MuJoCo against itself: equal at every state"
+    markdown = (out / "planning.md").read_text()
+    assert "| oracle | all |" in markdown and "| again | all |" in markdown
+
+
+def test_states_that_differ_are_not_merged(evaluated: Path):
+    from tensegrity_mpc.errors import UserError
+    from tensegrity_mpc.experiments.planning import merge_planning
+
+    results = json.loads((evaluated / "planning.json").read_text())
+    earlier = json.loads((evaluated / "planning.json").read_text())
+    earlier["models"] = {"before": earlier["models"]["oracle"]}
+    for state in earlier["states"]:
+        state["before"] = state.pop("oracle")
+    earlier["model_names"] = ["before"]
+    merged = merge_planning([(Path("before.json"), earlier)], results)
+    assert merged["model_names"] == ["before", "oracle"] == list(merged["models"])
+    earlier["states"] = earlier["states"][1:]
+    with pytest.raises(UserError, match="its states are not this run's"):
+        merge_planning([(Path("before.json"), earlier)], results)
+    earlier["samples"] = 16
+    with pytest.raises(UserError, match="it has samples 16, this run 8"):
+        merge_planning([(Path("before.json"), earlier)], results)
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        (("--model", "oracle=oracle", "--samples", "8"), "model name 'oracle' given twice"),
+        (("--model", "a=oracle", "--samples", "16"), "it has samples 8, this run 16"),
+        (("--model", "a=oracle", "--samples", "8", "--seed", "3"), "it has seed 0, this run 3"),
+        (
+            ("--model", "a=oracle", "--samples", "8", "--preset", "gentle"),
+            "it has preset tuned, this run gentle",
+        ),
+    ],
+)
+def test_a_run_that_cannot_be_reused_is_refused_in_one_line(
+    arguments, message, evaluated: Path, tmp_path: Path
+):
+    out = tmp_path / "run"
+    episodes = str(evaluated / "episodes")
+    reuse = str(evaluated / "planning.json")
+    result = run_cli(
+        "evaluate-planning", *arguments, "--episodes", episodes, "--reuse", reuse,
+        "--states", "2", "--out", str(out),
+    )  # fmt: skip
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    assert message in result.stderr, result.stderr
+    assert not out.exists()
+
+
+def test_reuse_needs_the_episodes_and_a_planning_json(evaluated: Path, tmp_path: Path):
+    out = tmp_path / "run"
+    for arguments, message in [
+        (("--courses", "flat", "--reuse", str(evaluated / "planning.json")), "needs --episodes"),
+        (
+            ("--episodes", str(evaluated / "episodes"), "--reuse", str(evaluated / "planning.md")),
+            "not a readable planning.json",
+        ),
+        (
+            ("--episodes", str(tmp_path), "--reuse", str(evaluated / "planning.json")),
+            "its states come from",
+        ),
+    ]:
+        result = run_cli("evaluate-planning", "--model", "a=oracle", *arguments, "--out", str(out))
+        assert result.returncode == 2, result.stderr
+        assert "Traceback" not in result.stderr
+        assert message in result.stderr, result.stderr
+        assert not out.exists()

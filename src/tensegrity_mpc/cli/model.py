@@ -197,11 +197,26 @@ def evaluate_planning(
             "or hill."
         ),
     ] = DEFAULT_PRESET,
+    reuse: Annotated[
+        list[Path] | None,
+        typer.Option(
+            help="An earlier run's planning.json on the same --episodes, --states, --samples, "
+            "--seed and --preset: its models join the tables (first, so the paired comparison "
+            "is against its first model) without being scored again; repeat for several."
+        ),
+    ] = None,
 ) -> None:
     """Planning-relevant accuracy: Spearman, top-1 regret and top-10 % share of each model's
     ranking of MPPI's candidates against MuJoCo's."""
+    from tensegrity_mpc.experiments.planning import (
+        check_reusable,
+        merge_planning,
+        model_factory,
+        read_planning,
+        record_states,
+        write_planning,
+    )
     from tensegrity_mpc.experiments.planning import evaluate_planning as run
-    from tensegrity_mpc.experiments.planning import model_factory, record_states, write_planning
 
     factories = {}
     for item in model:
@@ -219,6 +234,16 @@ def evaluate_planning(
 
     if record_starts not in STARTS:
         raise UserError(f"--record-starts: give {' or '.join(STARTS)}, not {record_starts!r}")
+    earlier = [(path, read_planning(path)) for path in reuse or []]
+    if earlier and episodes is None:
+        raise UserError("--reuse needs --episodes: the earlier run's states")
+    named = set(factories)
+    for path, results in earlier:
+        check_reusable(results, path, episodes, samples, seed, preset)
+        for name in results["models"]:
+            if name in named:
+                raise UserError(f"--reuse {path}: model name {name!r} given twice")
+            named.add(name)
     check_output_folder(out)
     if episodes is None:
         typer.echo(f"recording {len(courses)} hybrid episodes of {record_seconds:g} s")
@@ -233,6 +258,8 @@ def evaluate_planning(
             preset=preset,
             progress=lambda done, total: bar.update(completed=done, total=total),
         )
+    if earlier:
+        results = merge_planning(earlier, results)
     paths = write_planning(results, out)
     for name, per_course in results["models"].items():
         overall = per_course["all"]

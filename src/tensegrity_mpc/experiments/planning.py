@@ -54,6 +54,12 @@ With two models or more, each later model is also set against the first **state 
 its Spearman is higher, lower or equal, the median of the differences, and the two-sided
 sign test's p-value (ties left out). Medians over ten states per course cannot separate
 models a few hundredths apart; the paired count over the same states can.
+
+An earlier run on the same states and candidates (the same dataset, states per course,
+samples, seed and preset) can be merged into a new one (``evaluate-planning --reuse``,
+``merge_planning``): its models' per-state records join the new run's, first, and the
+summary and the paired comparison are made again over all of them, so that a model is
+scored once, not again in every comparison it is part of.
 """
 
 from __future__ import annotations
@@ -475,10 +481,25 @@ def evaluate_planning(
         for name in models:
             record[name] = scores[name][k]
         per_state.append(record)
+    return {
+        "dataset": str(dataset),
+        "paired": paired_comparison(per_state, list(models), [*labels.values(), "all"]),
+        "samples": samples,
+        "horizon_s": settings.horizon,
+        "preset": preset,
+        "seed": seed,
+        "models": summarise(per_state, list(models), [*labels.values(), "all"]),
+        "model_names": list(models),  # the order: the JSON's keys are sorted
+        "states": per_state,
+    }
+
+
+def summarise(per_state: list[dict], models: list[str], courses: list[str]) -> dict:
+    """``{model: {course: medians over its states}}`` from the per-state records."""
     summary: dict[str, dict] = {}
     for name in models:
         summary[name] = {}
-        for course_name in [*labels.values(), "all"]:
+        for course_name in courses:
             chosen = states_on(per_state, course_name)
             rows = [s[name] for s in chosen]
             if not rows:
@@ -502,15 +523,70 @@ def evaluate_planning(
                     for key in ("terms", "parts")
                 },
             }
+    return summary
+
+
+#: What must agree for two runs' per-state records to be of the same states and candidates.
+SAME_CANDIDATES = ("samples", "horizon_s", "preset", "seed")
+
+
+def read_planning(path: Path) -> dict:
+    """An earlier run's ``planning.json``, checked enough to merge (``UserError`` if not)."""
+    import json
+
+    try:
+        results = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise UserError(f"--reuse {path}: not a readable planning.json ({error})") from None
+    needed = ("dataset", "models", "states", *SAME_CANDIDATES)
+    if not isinstance(results, dict) or any(key not in results for key in needed):
+        raise UserError(f"--reuse {path}: not an evaluate-planning result (planning.json)")
+    return results
+
+
+def check_reusable(
+    earlier: dict, path: Path, dataset: Path, samples: int, seed: int, preset: str
+) -> None:
+    """Refuse an earlier run whose states or candidates cannot be this run's."""
+    if Path(earlier["dataset"]).resolve() != Path(dataset).resolve():
+        raise UserError(f"--reuse {path}: its states come from {earlier['dataset']}, not {dataset}")
+    given = {"samples": samples, "seed": seed, "preset": preset}
+    for key, value in given.items():
+        if earlier[key] != value:
+            raise UserError(f"--reuse {path}: it has {key} {earlier[key]}, this run {value}")
+
+
+def merge_planning(earlier: list[tuple[Path, dict]], results: dict) -> dict:
+    """``results`` with the models of ``earlier`` runs (their paths and results) put first,
+    their per-state records joined to this run's, the summary and the paired comparison
+    remade: the same states and candidates are scored once per model, not once per run.
+    Refused (``UserError``) where the runs differ in their states or candidates."""
+    merged = [dict(record) for record in results["states"]]
+    keys = [(s["course"], s["episode"], s["index"]) for s in merged]
+    names: list[str] = []
+    for path, run in earlier:
+        for key in SAME_CANDIDATES:
+            if run[key] != results[key]:
+                raise UserError(f"--reuse {path}: it has {key} {run[key]}, this run {results[key]}")
+        if [(s["course"], s["episode"], s["index"]) for s in run["states"]] != keys:
+            raise UserError(
+                f"--reuse {path}: its states are not this run's (another --states, or models "
+                "that remember another length of history)"
+            )
+        for name in run.get("model_names", sorted(run["models"])):
+            if name in names or name in results["models"]:
+                raise UserError(f"--reuse {path}: model name {name!r} given twice")
+            names.append(name)
+            for record, earlier_record in zip(merged, run["states"], strict=True):
+                record[name] = earlier_record[name]
+    models = [*names, *results["models"]]
+    courses = list(next(iter(results["models"].values())))
     return {
-        "dataset": str(dataset),
-        "paired": paired_comparison(per_state, list(models), [*labels.values(), "all"]),
-        "samples": samples,
-        "horizon_s": settings.horizon,
-        "preset": preset,
-        "seed": seed,
-        "models": summary,
-        "states": per_state,
+        **results,
+        "paired": paired_comparison(merged, models, courses),
+        "models": summarise(merged, models, courses),
+        "model_names": models,
+        "states": merged,
     }
 
 
