@@ -438,21 +438,11 @@ def test_mujoco_from_the_observations_alone_ranks_nearly_as_well(evaluated: Path
 def test_an_earlier_run_joins_the_tables_without_being_scored_again(evaluated: Path, tmp_path):
     out = tmp_path / "merged"
     earlier = json.loads((evaluated / "planning.json").read_text())
+    episodes, reuse = str(evaluated / "episodes"), str(evaluated / "planning.json")
     result = run_cli(
-        "evaluate-planning",
-        "--model",
-        "again=oracle",
-        "--episodes",
-        str(evaluated / "episodes"),
-        "--reuse",
-        str(evaluated / "planning.json"),
-        "--states",
-        "2",
-        "--samples",
-        "8",
-        "--out",
-        str(out),
-    )
+        "evaluate-planning", "--model", "again=oracle", "--episodes", episodes,
+        "--reuse", reuse, "--states", "2", "--samples", "8", "--out", str(out),
+    )  # fmt: skip
     assert result.returncode == 0, result.stderr
     merged = json.loads((out / "planning.json").read_text())
     assert merged["model_names"] == ["oracle", "again"], "the earlier run's models first"
@@ -516,6 +506,12 @@ def test_a_run_that_cannot_be_reused_is_refused_in_one_line(
 
 def test_reuse_needs_the_episodes_and_a_planning_json(evaluated: Path, tmp_path: Path):
     out = tmp_path / "run"
+    # a planning.json whose states lack a model's records
+    truncated = tmp_path / "truncated.json"
+    results = json.loads((evaluated / "planning.json").read_text())
+    for state in results["states"]:
+        del state["oracle"]
+    truncated.write_text(json.dumps(results))
     for arguments, message in [
         (("--courses", "flat", "--reuse", str(evaluated / "planning.json")), "needs --episodes"),
         (
@@ -526,6 +522,7 @@ def test_reuse_needs_the_episodes_and_a_planning_json(evaluated: Path, tmp_path:
             ("--episodes", str(tmp_path), "--reuse", str(evaluated / "planning.json")),
             "its states come from",
         ),
+        (("--episodes", str(tmp_path), "--reuse", str(truncated)), "not an evaluate-planning"),
     ]:
         result = run_cli("evaluate-planning", "--model", "a=oracle", *arguments, "--out", str(out))
         assert result.returncode == 2, result.stderr

@@ -539,7 +539,14 @@ def read_planning(path: Path) -> dict:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
         raise UserError(f"--reuse {path}: not a readable planning.json ({error})") from None
     needed = ("dataset", "models", "states", *SAME_CANDIDATES)
-    if not isinstance(results, dict) or any(key not in results for key in needed):
+    if (
+        not isinstance(results, dict)
+        or any(key not in results for key in needed)
+        or not all(
+            isinstance(state, dict) and all(name in state for name in results["models"])
+            for state in results["states"]
+        )
+    ):
         raise UserError(f"--reuse {path}: not an evaluate-planning result (planning.json)")
     return results
 
