@@ -239,7 +239,7 @@ def evaluate_planning(
         raise UserError("--reuse needs --episodes: the earlier run's states")
     named = set(factories)
     for path, results in earlier:
-        check_reusable(results, path, episodes, samples, seed, preset)
+        check_reusable(results, path, episodes, samples=samples, seed=seed, preset=preset)
         for name in results["models"]:
             if name in named:
                 raise UserError(f"--reuse {path}: model name {name!r} given twice")

@@ -66,6 +66,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 from collections import Counter
 from collections.abc import Callable
@@ -532,8 +533,6 @@ SAME_CANDIDATES = ("samples", "horizon_s", "preset", "seed")
 
 def read_planning(path: Path) -> dict:
     """An earlier run's ``planning.json``, checked enough to merge (``UserError`` if not)."""
-    import json
-
     try:
         results = json.loads(Path(path).read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
@@ -551,14 +550,12 @@ def read_planning(path: Path) -> dict:
     return results
 
 
-def check_reusable(
-    earlier: dict, path: Path, dataset: Path, samples: int, seed: int, preset: str
-) -> None:
-    """Refuse an earlier run whose states or candidates cannot be this run's."""
+def check_reusable(earlier: dict, path: Path, dataset: Path | str, **settings) -> None:
+    """Refuse an earlier run whose states or candidates cannot be this run's: another
+    dataset, or another value of any of ``settings`` (``samples=128, seed=0, ...``)."""
     if Path(earlier["dataset"]).resolve() != Path(dataset).resolve():
         raise UserError(f"--reuse {path}: its states come from {earlier['dataset']}, not {dataset}")
-    given = {"samples": samples, "seed": seed, "preset": preset}
-    for key, value in given.items():
+    for key, value in settings.items():
         if earlier[key] != value:
             raise UserError(f"--reuse {path}: it has {key} {earlier[key]}, this run {value}")
 
@@ -572,9 +569,9 @@ def merge_planning(earlier: list[tuple[Path, dict]], results: dict) -> dict:
     keys = [(s["course"], s["episode"], s["index"]) for s in merged]
     names: list[str] = []
     for path, run in earlier:
-        for key in SAME_CANDIDATES:
-            if run[key] != results[key]:
-                raise UserError(f"--reuse {path}: it has {key} {run[key]}, this run {results[key]}")
+        check_reusable(
+            run, path, results["dataset"], **{key: results[key] for key in SAME_CANDIDATES}
+        )
         if [(s["course"], s["episode"], s["index"]) for s in run["states"]] != keys:
             raise UserError(
                 f"--reuse {path}: its states are not this run's (another --states, or models "
