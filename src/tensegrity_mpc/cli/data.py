@@ -42,6 +42,7 @@ from tensegrity_mpc.cli.common import (
     SwitchbacksOption,
     TemperatureOption,
     check_output_folder,
+    mppi_options,
     mppi_options_of,
     parallel_settings,
     user_errors_as_one_line,
@@ -190,6 +191,69 @@ def collect(
             runners=runners,
             parallel=parallel_settings(workers, ray_address, retries),
             training=not evaluation,
+        )
+    hours = sum(entry.sim_time for entry in manifest.episodes) / 3600.0
+    size = sum(entry.bytes for entry in manifest.episodes)
+    typer.echo(
+        f"{len(manifest.episodes)} episodes, {hours:.2f} h simulated, {size / 1e6:.1f} MB in {out}"
+    )
+
+
+@app.command("collect-candidates")
+@user_errors_as_one_line
+def collect_candidates(
+    episodes: Annotated[
+        Path, typer.Option(help="A dataset of controller episodes to branch from.")
+    ],
+    out: Annotated[Path, typer.Option(help="Dataset folder (created; resumed if it exists).")],
+    states: Annotated[
+        int, typer.Option(help="States per episode, evenly spaced.", min=1, max=10_000)
+    ] = 10,
+    candidates: Annotated[
+        int, typer.Option(help="Candidates played per state.", min=1, max=4096)
+    ] = 16,
+    samples: Annotated[
+        int, typer.Option(help="Candidates drawn per state (the controller's).", min=2, max=4096)
+    ] = 128,
+    preset: PresetOption = None,
+    history: Annotated[
+        int,
+        typer.Option(
+            help="Recorded samples kept before each state (a model's command history).",
+            min=2,
+            max=1000,
+        ),
+    ] = 10,
+    seed: Annotated[int, typer.Option(help="Dataset seed.", min=0, max=SEED_MAX)] = 0,
+) -> None:
+    """Play the planner's own candidates from recorded states: a dataset of several
+    futures per state, drawn as MPPI draws them (default preset: gentle, MPPI alone's);
+    restarting the same command resumes it."""
+    from tensegrity_mpc.experiments.branching import collect_candidates as run
+
+    preset = preset or "gentle"
+    mppi_options(preset, samples=samples)  # an unknown preset: one line, before any work
+    with progress_bar(
+        "playing candidates",
+        None,
+        {"rate": ""},
+        log_every=100,
+        log_template="{completed:g} episodes {rate}",
+    ) as bar:
+
+        def report(done: int, count: int, rate: float) -> None:
+            bar.update(completed=done, total=count, rate=f"{rate:.0f} sim-s/s")
+
+        manifest = run(
+            episodes,
+            out,
+            states=states,
+            candidates=candidates,
+            samples=samples,
+            preset=preset,
+            history=history,
+            seed=seed,
+            progress=report,
         )
     hours = sum(entry.sim_time for entry in manifest.episodes) / 3600.0
     size = sum(entry.bytes for entry in manifest.episodes)

@@ -312,7 +312,9 @@ def record_and_save_episode(
 
 
 def replay_episode(path: Path) -> float:
-    """Re-run an episode's commands from its recorded seed; the largest end-cap deviation (m)."""
+    """Re-run an episode's commands from its recorded seed (an episode branched from a
+    recorded state, ``collect-candidates``', from its first recorded physics state); the
+    largest end-cap deviation (m)."""
     episode = load_episode(path)
     metadata = episode.metadata
     course = Course.model_validate(metadata["course"])
@@ -325,6 +327,8 @@ def replay_episode(path: Path) -> float:
         settle_time=metadata["settle_time"],
     )
     sim.reset()
+    if "branch" in metadata:
+        sim.set_physics_state(episode["physics_state"][0])
     replayed = [sim.true_end_caps()]
     for command in episode["commands"]:
         sim.step(command)

@@ -37,6 +37,7 @@ class LoadedEpisode:
     end_caps: np.ndarray  # [T+1, 6, 3]
     rest_lengths: np.ndarray  # [T+1, 6]
     commands: np.ndarray  # [T, 6]
+    dataset: int = 0  # index of its folder among those the dataset was built from
 
 
 class TrajectoryDataset:
@@ -48,8 +49,9 @@ class TrajectoryDataset:
             raise UserError("no dataset folders given")
         self.manifests: list[DatasetManifest] = []
         self.episodes: list[LoadedEpisode] = []
+        self.folders = [Path(folder) for folder in folders]
         self.skipped: list[str] = []
-        for folder in folders:
+        for dataset_number, folder in enumerate(folders):
             folder = Path(folder)
             manifest = read_manifest(folder)
             self.manifests.append(manifest)
@@ -70,6 +72,7 @@ class TrajectoryDataset:
                         end_caps=episode["end_caps"],
                         rest_lengths=episode["rest_lengths"],
                         commands=episode["commands"],
+                        dataset=dataset_number,
                     )
                 )
         if not self.episodes:

@@ -80,7 +80,7 @@ from tensegrity_mpc.control.cost import NavigationCost, total_cost
 from tensegrity_mpc.control.costmap import CostMap
 from tensegrity_mpc.control.mppi import MPPI
 from tensegrity_mpc.control.proposals import proposals_of
-from tensegrity_mpc.control.settings import MPPIOptions
+from tensegrity_mpc.control.settings import MPPIOptions, MPPISettings
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.data.manifest import read_manifest
 from tensegrity_mpc.errors import UserError
@@ -266,6 +266,50 @@ def history_at(episode, index: int, command_history: int) -> ObservationHistory:
     return history
 
 
+def candidate_sampler(
+    settings: MPPISettings,
+    period: float,
+    samples: int,
+    seed: int,
+    generator: torch.Generator,
+) -> Callable[[object, int, ObservationHistory], torch.Tensor]:
+    """``draw(episode, index, history)``: ``samples`` candidate sequences ``[M, T, 6]`` in
+    [-1, 1] (``T`` control periods of ``period`` s over ``settings.horizon``) drawn by
+    ``navigate``'s MPPI sampler with ``settings`` around what the recorded ``episode`` then
+    did (its commands from sample ``index`` over the horizon, the nominal: candidate 0),
+    from ``generator`` (shared, so one stream runs over all the states drawn with it).
+    With primitive proposals (``turning``, ``gentle``) the primitives' patterns from the
+    face of ``history``'s latest observation are among them, as in ``navigate``'s MPPI.
+    The episode must hold a whole horizon of commands after ``index``."""
+    steps = round(settings.horizon / period)
+    knot = round(settings.knot / period)
+    sampler = MPPI(
+        dynamics=lambda state, controls: controls,
+        cost=lambda states_, controls: torch.zeros(controls.shape[0]),
+        nu=NUM_ACTUATED_CABLES,
+        horizon=steps,
+        num_samples=samples,
+        temperature=settings.temperature,
+        noise_sigma=settings.noise_sigma,
+        u_min=-1.0,
+        u_max=1.0,
+        execute_steps=knot,
+        knot_steps=knot,
+        seed=seed,
+    )
+    sampler.generator = generator
+    proposals = proposals_of(settings, period)
+
+    def draw(episode, index: int, history: ObservationHistory) -> torch.Tensor:
+        executed = torch.as_tensor(episode["commands"][index : index + steps])
+        sampler.reset(executed.float())
+        return sampler.candidates(
+            None if proposals is None else proposals(history.observations[-1])
+        )
+
+    return draw
+
+
 def course_labels(names: dict[str, str]) -> dict[str, str]:
     """``{manifest course: label}`` from ``{manifest course: the course's own name}``: the
     name, or the manifest's entry (a course file's path) where two entries share a name."""
@@ -335,36 +379,14 @@ def prepare_states(
         oracle = MujocoOracle(course, threads=torch.get_num_threads())
         period = oracle.params.control_period
         steps = round(settings.horizon / period)
-        knot = round(settings.knot / period)
         cost = NavigationCost(course, CostMap.from_settings(course, settings), settings)
-        sampler = MPPI(
-            dynamics=lambda state, controls: controls,
-            cost=lambda states_, controls: torch.zeros(controls.shape[0]),
-            nu=NUM_ACTUATED_CABLES,
-            horizon=steps,
-            num_samples=samples,
-            temperature=settings.temperature,
-            noise_sigma=settings.noise_sigma,
-            u_min=-1.0,
-            u_max=1.0,
-            execute_steps=knot,
-            knot_steps=knot,
-            seed=seed,
-        )
-        sampler.generator = generator  # one stream over the whole evaluation
-        # A preset with primitive proposals (turning, gentle) has the primitives' patterns
-        # from the robot's present face among its candidates, as navigate's MPPI has.
-        proposals = proposals_of(settings, period)
+        draw = candidate_sampler(settings, period, samples, seed, generator)
         indices = state_indices(episode.steps, history_length + 1, steps, per_episode)
         for index in indices:
             if sum(1 for s in prepared if s.course_name == course_name) >= states:
                 break
-            executed = torch.as_tensor(episode["commands"][index : index + steps])
-            sampler.reset(executed.float())
             history = history_at(episode, index, history_length)
-            controls = sampler.candidates(
-                None if proposals is None else proposals(history.observations[-1])
-            )
+            controls = draw(episode, index, history)
             true_terms, true = costs_of(
                 cost, oracle.rollout(episode["physics_state"][index], controls)
             )

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -126,6 +126,13 @@ class TrainConfig(_Strict):
         description="training windows in which the robot touches a wall or a ceiling are "
         "drawn this many times as often as the others (1: uniform draws); "
         "validation windows stay uniform (model.contact_windows)",
+    )
+    dataset_shares: tuple[Annotated[float, Field(gt=0.0)], ...] | None = Field(
+        None,
+        description="share of the training draws from each dataset folder, in the order "
+        "given to train (normalised; within a folder, windows drawn as contact_weight "
+        "says); none: in proportion to the folders' windows. E.g. short collect-candidates "
+        "episodes, whose long windows are few",
     )
     contact_margin: float = Field(
         0.01, gt=0.0, le=0.1, description="m: a wall or ceiling this near counts as touched"

@@ -112,8 +112,11 @@ def windows_in_contact(flags: list[np.ndarray], index: np.ndarray, steps: int) -
     ``t .. t + steps`` with ``flags[episode]`` set (``flags``: per episode, ``[T + 1]``)."""
     index = np.asarray(index, dtype=int)
     out = np.zeros(len(index), dtype=bool)
-    for episode in np.unique(index[:, 0]):
-        rows = np.nonzero(index[:, 0] == episode)[0]
+    # The rows of each episode, by one stable sort (not one scan of all rows per episode:
+    # thousands of short episodes, e.g. collect-candidates', made that quadratic).
+    order = np.argsort(index[:, 0], kind="stable")
+    episodes, firsts = np.unique(index[order, 0], return_index=True)
+    for episode, rows in zip(episodes, np.split(order, firsts[1:]), strict=True):
         # Prefix sums: the count of flagged observations in [t, t + steps] in O(1).
         counts = np.concatenate([[0], np.cumsum(flags[int(episode)].astype(np.int64))])
         starts = index[rows, 1]
@@ -122,8 +125,24 @@ def windows_in_contact(flags: list[np.ndarray], index: np.ndarray, steps: int) -
     return out
 
 
-def sampling_probabilities(in_contact: np.ndarray, weight: float) -> np.ndarray:
+def sampling_probabilities(
+    in_contact: np.ndarray,
+    weight: float,
+    datasets: np.ndarray | None = None,
+    shares: tuple[float, ...] | None = None,
+) -> np.ndarray:
     """Probabilities ``[N]`` of drawing each window: ``weight`` for one in contact, 1 for
-    the others, normalised."""
+    the others, normalised; with ``shares`` (one per dataset folder) and ``datasets``
+    ``[N]`` (each window's folder), normalised within each folder first, so that folder
+    ``d``'s windows together are drawn with probability ``shares[d] / sum(shares)`` (the
+    shares of folders without a window of this length go to the others)."""
     weights = np.where(in_contact, float(weight), 1.0)
+    if shares is not None:
+        if datasets is None:
+            raise ValueError("shares need each window's dataset")
+        for number, share in enumerate(shares):
+            rows = datasets == number
+            total = weights[rows].sum()
+            if total > 0:
+                weights[rows] *= share / total
     return weights / weights.sum()

@@ -139,15 +139,29 @@ class WindowSampler:
         index = self.index(steps)
         return float(windows_in_contact(self.contact_flags(), index, steps).mean())
 
+    def contact_share_drawn(self, steps: int) -> float:
+        """The share of this sampler's draws of ``steps``-step windows that are in
+        contact (contact weights and dataset shares included)."""
+        in_contact = windows_in_contact(self.contact_flags(), self.index(steps), steps)
+        probabilities = self.probabilities(steps)
+        if probabilities is None:
+            return float(in_contact.mean())
+        return float(probabilities[in_contact].sum())
+
     def probabilities(self, steps: int) -> np.ndarray | None:
         """Draw probabilities of the ``steps``-step windows; ``None`` for uniform draws."""
-        if self.config.contact_weight == 1.0:
+        shares = self.config.dataset_shares
+        if self.config.contact_weight == 1.0 and shares is None:
             return None
         if steps not in self._probabilities:
             index = self.index(steps)
-            in_contact = windows_in_contact(self.contact_flags(), index, steps)
+            if self.config.contact_weight == 1.0:
+                in_contact = np.zeros(len(index), dtype=bool)
+            else:
+                in_contact = windows_in_contact(self.contact_flags(), index, steps)
+            folders = np.array([episode.dataset for episode in self.dataset.episodes])
             self._probabilities[steps] = sampling_probabilities(
-                in_contact, self.config.contact_weight
+                in_contact, self.config.contact_weight, folders[index[:, 0]], shares
             )
         return self._probabilities[steps]
 
@@ -352,6 +366,14 @@ def train(
     if config.threads:
         torch.set_num_threads(config.threads)
     params = RobotParameters()
+    shares = config.dataset_shares
+    if isinstance(dataset_folders, str | Path):
+        dataset_folders = [dataset_folders]
+    if shares is not None and len(shares) != len(dataset_folders):
+        raise UserError(
+            f"dataset_shares has {len(shares)} shares for {len(dataset_folders)} "
+            "dataset folders: give one per folder, in the order given"
+        )
     dataset = TrajectoryDataset(dataset_folders, skip_corrupt=skip_corrupt)
     refuse_held_out_courses(dataset)
     # Before anything is written: its checks refuse bad episodes; MuJoCo's costs take a while.
@@ -408,7 +430,7 @@ def train(
             "margin_m": config.contact_margin,
             "window_s": config.selection_horizon,
             "share_in_contact": share,
-            "share_drawn": weight * share / (weight * share + 1.0 - share) if share else 0.0,
+            "share_drawn": train_sampler.contact_share_drawn(selection_steps),
         }
     manifests = [manifest.model_dump(mode="json") for manifest in dataset.manifests]
     base_payload = {
