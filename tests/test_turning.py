@@ -512,3 +512,18 @@ def test_named_checkpoints_name_bare_paths_after_their_folder_and_refuse_a_name_
     }
     with pytest.raises(UserError, match="given twice"):
         named_checkpoints(["a=one.pt", "a=two.pt"])
+
+
+def test_the_proposals_share_of_the_weights_never_exceeds_one():
+    import torch
+
+    from tensegrity_mpc.control.mppi_controller import proposal_share
+
+    # float32 weights with nearly all the mass on the proposals: their float32 sum is
+    # 1.0000001 (what the decisions of a fine-tuned model recorded before the fix).
+    weights = torch.tensor([1e-9, 0.3333334, 0.3333334, 0.3333334], dtype=torch.float32)
+    assert float(weights[-3:].sum()) > 1.0
+    assert 0.999 < proposal_share(weights, 3) <= 1.0
+    assert proposal_share(weights[1:], 3) == 1.0
+    assert proposal_share(torch.tensor([0.25, 0.25, 0.5]), 1) == 0.5
+    assert proposal_share(torch.zeros(3), 1) == 0.0

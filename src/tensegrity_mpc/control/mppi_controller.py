@@ -32,6 +32,18 @@ from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 TRACE_PLANS = 32  # candidates whose predicted paths a decision carries (videos, Rerun)
 
 
+def proposal_share(weights: torch.Tensor, proposals: int) -> float:
+    """The share in [0, 1] of MPPI's weights ``[M]`` on its last ``proposals`` samples.
+
+    Summed in float64 and divided by the whole sum: float32 weights that put nearly all
+    the mass on the proposals summed to 1.0000001 (seen with a fine-tuned model)."""
+    weights = weights.detach().double()
+    total = float(weights.sum())
+    if total <= 0.0:
+        return 0.0
+    return min(1.0, float(weights[-proposals:].sum()) / total)
+
+
 class MPPIController(BaseController):
     """MPPI over ``dynamics``; its decisions carry ``mode`` (``"mppi"`` by default)."""
 
@@ -99,7 +111,7 @@ class MPPIController(BaseController):
         plans, weights = self.best_plans_and_weights()
         info = self.mppi.last
         proposal_weight = (
-            float(info.weights[-info.proposals :].sum()) if info and info.proposals else None
+            proposal_share(info.weights, info.proposals) if info and info.proposals else None
         )
         return Decision(
             commands,
