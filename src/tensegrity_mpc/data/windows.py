@@ -49,7 +49,6 @@ class TrajectoryDataset:
             raise UserError("no dataset folders given")
         self.manifests: list[DatasetManifest] = []
         self.episodes: list[LoadedEpisode] = []
-        self.folders = [Path(folder) for folder in folders]
         self.skipped: list[str] = []
         for dataset_number, folder in enumerate(folders):
             folder = Path(folder)

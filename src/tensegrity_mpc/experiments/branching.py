@@ -11,9 +11,9 @@ each with ``history`` samples before it and a whole horizon after), the MPPI sam
 ``navigate`` and ``evaluate-planning`` (``planning.candidate_sampler``: ``preset``'s noise,
 horizon and primitive proposals, around what the controller then did) draws ``samples``
 candidates; ``candidates`` of them, chosen at random without replacement (seeded), are
-played in the simulator from the recorded physics state (MuJoCo's solver warm start
-zeroed first, so an episode does not depend on which was played before it). Each becomes
-one episode of the new dataset (the ``data.episode`` format): the ``history`` samples
+played in the simulator from the recorded physics state (after a reset, and with the
+recorded solver warm start: an episode does not depend on which was played before it).
+Each becomes one episode of the new dataset (the ``data.episode`` format): the ``history`` samples
 before the state as recorded (mode ``executed``), then the candidate's commands and the
 states they lead to (mode ``candidate``). So a training window that starts at the branch
 point sees the history the controller saw and predicts what the candidate does.
@@ -79,7 +79,8 @@ def branch_episode(
     in ``sim`` (a simulator of ``source``'s course), after ``source``'s ``history`` samples
     before ``index``; ``seed`` seeds the observation noise (if ``sim`` has any). ``None``
     when the simulation diverges (what follows would not be physics)."""
-    # A reset first: no solver warm start and no noise stream left by the previous branch.
+    # A reset first: no noise stream left by the previous branch (the physics state, warm
+    # start included, is the recorded one).
     sim.reset(seed=seed)
     sim.set_physics_state(source["physics_state"][index])
     recorder = EpisodeRecorder(sim, metadata)
