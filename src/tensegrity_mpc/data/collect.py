@@ -218,21 +218,35 @@ def validate_settings(
     else:
         for name in settings.courses:
             load_course(name)  # an unknown course is refused here
+    new = deciding(settings)
+    check_dataset_folder(
+        out, lambda manifest: [k for k in new if deciding(manifest.settings).get(k) != new[k]]
+    )
+
+
+def check_dataset_folder(
+    out: Path, differing: Callable[[DatasetManifest], list[str]]
+) -> DatasetManifest | None:
+    """The dataset already in the output folder ``out`` (``None``: no manifest yet), for a
+    collection whose settings ``differing(manifest)`` compares with a manifest's (the names
+    of what differs; none: the same dataset, to be resumed). ``UserError`` for a file, a
+    folder with files but no manifest, or another dataset with episodes."""
     if out.exists() and not out.is_dir():
         raise UserError(f"output {out} is a file, not a dataset folder")
-    if out.is_dir() and (out / MANIFEST_NAME).exists():
+    if (out / MANIFEST_NAME).exists():
         manifest = read_manifest(out)
         # A manifest that lists no episode (a collection stopped before its first) holds
         # nothing: the folder is free for any settings.
-        old, new = deciding(manifest.settings), deciding(settings)
-        if old != new and manifest.episodes:
-            differing = [key for key in new if old.get(key) != new[key]]
+        names = differing(manifest) if manifest.episodes else []
+        if names:
             raise UserError(
-                f"output {out} holds another dataset (different {', '.join(differing)}); "
+                f"output {out} holds another dataset (different {', '.join(names)}); "
                 "use a new folder"
             )
-    elif out.is_dir() and any(out.iterdir()):
+        return manifest
+    if out.is_dir() and any(out.iterdir()):
         raise UserError(f"output {out} is not empty and holds no dataset manifest")
+    return None
 
 
 def _prepare_folder(out: Path, settings: CollectionSettings) -> DatasetManifest:

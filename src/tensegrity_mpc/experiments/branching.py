@@ -39,7 +39,7 @@ import torch
 
 from tensegrity_mpc.control.settings import MPPIOptions
 from tensegrity_mpc.courses import Course
-from tensegrity_mpc.data.collect import check_training_courses
+from tensegrity_mpc.data.collect import check_dataset_folder, check_training_courses
 from tensegrity_mpc.data.episode import (
     STATE_KEYS,
     CorruptEpisodeError,
@@ -49,7 +49,6 @@ from tensegrity_mpc.data.episode import (
     save_episode,
 )
 from tensegrity_mpc.data.manifest import (
-    MANIFEST_NAME,
     CollectionSettings,
     DatasetManifest,
     EpisodeEntry,
@@ -241,24 +240,17 @@ def _empty(source: Episode, metadata: dict) -> Episode:
 
 def _prepare(out: Path, settings: CollectionSettings, branched: dict) -> DatasetManifest:
     """The manifest of ``out``: its own when it holds this dataset, a new one when the
-    folder is new or empty; ``UserError`` when it holds anything else."""
-    if out.exists() and not out.is_dir():
-        raise UserError(f"output {out} is a file, not a dataset folder")
-    if (out / MANIFEST_NAME).exists():
-        manifest = read_manifest(out)
-        earlier = manifest.provenance.get("candidates")
-        if manifest.episodes and (manifest.settings != settings or earlier != branched):
-            differing = [
-                key for key in branched if not earlier or earlier.get(key) != branched[key]
-            ] or ["settings"]
-            raise UserError(
-                f"output {out} holds another dataset (different {', '.join(differing)}); "
-                "use a new folder"
-            )
-        if manifest.episodes:
-            return manifest
-    elif out.is_dir() and any(out.iterdir()):
-        raise UserError(f"output {out} is not empty and holds no dataset manifest")
+    folder is new or empty; ``UserError`` when it holds anything else
+    (``data.collect.check_dataset_folder``)."""
+
+    def differing(manifest: DatasetManifest) -> list[str]:
+        earlier = manifest.provenance.get("candidates") or {}
+        names = [key for key in branched if earlier.get(key) != branched[key]]
+        return names or (["settings"] if manifest.settings != settings else [])
+
+    manifest = check_dataset_folder(out, differing)
+    if manifest is not None and manifest.episodes:
+        return manifest
     out.mkdir(parents=True, exist_ok=True)
     manifest = DatasetManifest(
         settings=settings, provenance={**provenance(RobotParameters()), "candidates": branched}

@@ -605,7 +605,7 @@ def merge_planning(earlier: list[tuple[Path, dict]], results: dict) -> dict:
             names.append(name)
             for record, earlier_record in zip(merged, run["states"], strict=True):
                 record[name] = earlier_record[name]
-    models = [*names, *results["models"]]
+    models = [*names, *results["model_names"]]
     courses = list(next(iter(results["models"].values())))
     return {
         **results,

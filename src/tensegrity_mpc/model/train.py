@@ -101,6 +101,7 @@ class WindowSampler:
         self.history = max(2, config.model.command_history)
         self._indices: dict[int, np.ndarray] = {}
         self._probabilities: dict[int, np.ndarray] = {}
+        self._in_contact: dict[int, np.ndarray] = {}
         self._contact_flags: list[np.ndarray] | None = None
         self.environments = {
             i: config.model.environment(
@@ -134,15 +135,22 @@ class WindowSampler:
             self._contact_flags = flags
         return self._contact_flags
 
+    def in_contact(self, steps: int) -> np.ndarray:
+        """``[N]`` bool: which of ``index(steps)``'s windows are in contact (computed once)."""
+        if steps not in self._in_contact:
+            self._in_contact[steps] = windows_in_contact(
+                self.contact_flags(), self.index(steps), steps
+            )
+        return self._in_contact[steps]
+
     def contact_share(self, steps: int) -> float:
         """The share of this sampler's ``steps``-step windows that are in contact."""
-        index = self.index(steps)
-        return float(windows_in_contact(self.contact_flags(), index, steps).mean())
+        return float(self.in_contact(steps).mean())
 
     def contact_share_drawn(self, steps: int) -> float:
         """The share of this sampler's draws of ``steps``-step windows that are in
         contact (contact weights and dataset shares included)."""
-        in_contact = windows_in_contact(self.contact_flags(), self.index(steps), steps)
+        in_contact = self.in_contact(steps)
         probabilities = self.probabilities(steps)
         if probabilities is None:
             return float(in_contact.mean())
@@ -156,9 +164,9 @@ class WindowSampler:
         if steps not in self._probabilities:
             index = self.index(steps)
             if self.config.contact_weight == 1.0:
-                in_contact = np.zeros(len(index), dtype=bool)
+                in_contact = np.zeros(len(index), dtype=bool)  # no contact flags needed
             else:
-                in_contact = windows_in_contact(self.contact_flags(), index, steps)
+                in_contact = self.in_contact(steps)
             folders = np.array([episode.dataset for episode in self.dataset.episodes])
             self._probabilities[steps] = sampling_probabilities(
                 in_contact, self.config.contact_weight, folders[index[:, 0]], shares
