@@ -327,3 +327,88 @@ def test_the_planning_table_reads_a_loop_recorded_before_cost_errors():
     )
     assert "| 0 | full | flat | 3 | 0.50 | 0.020 | 50 % | - | - | - |" in table
     assert "| 1 | full | flat | 3 | 0.50 | 0.020 | 50 % | -0.005 | 0.012 | 0.034 |" in table
+
+
+def test_the_loop_plays_the_planners_candidates_and_gives_them_their_share(
+    tmp_path: Path, heldout: Path, monkeypatch
+):
+    """With ``candidate_states``, each controller dataset of iterations >= 1 is followed by
+    its candidates (collect-candidates), and training draws ``candidate_share`` of its
+    windows from them; iteration 0 trains as before."""
+    config = write_config(
+        tmp_path,
+        heldout,
+        mppi_horizon=1.0,
+        controller_duration=2.5,
+        candidate_states=1,
+        candidates_per_state=2,
+        candidate_samples=4,
+        candidate_preset='"tuned"',
+        candidate_share=0.6,
+    )
+    shares = []
+    original_train = loop_module._train_and_evaluate
+
+    def recording_train(title, label, folder, training, *args, **kwargs):
+        shares.append((label, training.dataset_shares))
+        return original_train(title, label, folder, training, *args, **kwargs)
+
+    monkeypatch.setattr(loop_module, "_train_and_evaluate", recording_train)
+    out = tmp_path / "run"
+    status = run_loop(config, out)
+    candidates = out / "iteration-1" / "data-mppi-candidates"
+    manifest = read_manifest(candidates)
+    assert manifest.settings.controller == "candidates"
+    assert manifest.provenance["candidates"]["source"] == str(out / "iteration-1" / "data-mppi")
+    assert manifest.provenance["candidates"]["preset"] == "tuned"
+    assert len(manifest.episodes) == 2  # 1 episode x 1 state x 2 candidates
+    branched = load_episode(candidates / manifest.episodes[0].file)
+    assert branched.mode_names == ["executed", "candidate"]
+    assert status["iterations"]["1"]["datasets"] == [
+        str(out / "iteration-0" / "data-primitives"),
+        str(out / "iteration-1" / "data-mppi"),
+        str(candidates),
+    ]
+    assert shares == [("iteration-0", None), ("iteration-1", pytest.approx((0.2, 0.2, 0.6)))]
+    # Resumed: nothing is collected again.
+    before = {path.name: path.stat().st_mtime_ns for path in candidates.iterdir()}
+    run_loop(config, out)
+    assert {path.name: path.stat().st_mtime_ns for path in candidates.iterdir()} == before
+
+
+def test_the_loop_sets_dataset_shares_evenly_within_each_kind():
+    from tensegrity_mpc.model.config import TrainConfig
+
+    training = TrainConfig()
+    folders = [Path("a/data-primitives"), Path("b/data-mppi"), Path("b/data-hybrid")]
+    assert loop_module.with_dataset_shares(training, folders, 0.5) is training
+    folders += [Path("b/data-mppi-candidates"), Path("b/data-hybrid-candidates")]
+    shared = loop_module.with_dataset_shares(training, folders, 0.4)
+    assert shared.dataset_shares == pytest.approx((0.2, 0.2, 0.2, 0.2, 0.2))
+    shared = loop_module.with_dataset_shares(training, folders, 0.7)
+    assert shared.dataset_shares == pytest.approx((0.1, 0.1, 0.1, 0.35, 0.35))
+
+
+def test_bad_candidate_settings_of_a_loop_are_refused(tmp_path: Path, heldout: Path):
+    cases = [
+        (
+            {"candidate_states": 1, "candidates_per_state": 8, "candidate_samples": 4},
+            r"candidates_per_state \(8\) must be <= candidate_samples \(4\)",
+        ),
+        (
+            {"candidate_states": 1, "controller_duration": 2.0},
+            r"too short for candidates: gentle's 4 s horizon",
+        ),
+        ({"candidate_preset": '"bold"'}, "candidate_preset"),
+        ({"candidate_share": 1.0}, "candidate_share"),
+        ({"candidate_states": -1}, "candidate_states"),
+    ]
+    for changes, message in cases:
+        with pytest.raises(UserError, match=message):
+            run_loop(write_config(tmp_path, heldout, **changes), tmp_path / "out")
+    shared = tmp_path / "shared.toml"
+    shared.write_text("dataset_shares = [1.0]\n" + TRAINING)
+    config = write_config(tmp_path, heldout, training_config=f'"{shared}"')
+    with pytest.raises(UserError, match=r"sets dataset_shares; .* the loop sets them"):
+        run_loop(config, tmp_path / "out")
+    assert not (tmp_path / "out").exists()

@@ -7,8 +7,11 @@ dataset so far (from scratch, or fine-tuned from the previous model) and evaluat
 held-out errors, and with ``planning_states > 0`` the planning-relevant accuracy
 (``experiments.planning``: how the model ranks MPPI's candidates against MuJoCo, at
 states of hybrid episodes recorded once into ``DIR/planning-states/`` and reused by every
-iteration). Every artefact stays under ``DIR/iteration-K/`` (``data-CONTROLLER/``,
-``model/``, ``evaluation/``, ``planning/``); ``DIR/loop.json`` says what is done.
+iteration). With ``candidate_states > 0`` each controller dataset is followed by the
+planner's own candidates played from its states (``collect-candidates``:
+``data-CONTROLLER-candidates/``), given ``candidate_share`` of the training draws. Every
+artefact stays under ``DIR/iteration-K/`` (``data-CONTROLLER/``, ``model/``,
+``evaluation/``, ``planning/``); ``DIR/loop.json`` says what is done.
 Each step resumes where it stopped: collection skips finished episodes, training
 continues from ``latest.pt``, a finished step is not redone. A config that differs only
 by a larger ``iterations``, more ``baselines`` or its ``planning_*`` settings continues a
@@ -21,13 +24,19 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from pydantic import ConfigDict, Field, field_validator
+from pydantic import ConfigDict, Field, field_validator, model_validator
 
-from tensegrity_mpc.control.settings import MPPI_OPTION_NAMES, MPPISettings, prefixed_mppi_options
+from tensegrity_mpc.control.settings import (
+    MPPI_OPTION_NAMES,
+    MPPISettings,
+    PresetName,
+    prefixed_mppi_options,
+)
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.data.collect import EpisodeRunner, collect
 from tensegrity_mpc.data.manifest import CollectionSettings, Starts
 from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.experiments.branching import collect_candidates
 from tensegrity_mpc.io import read_json_record, write_json_atomic, write_text_atomic
 from tensegrity_mpc.model.config import TrainConfig, load_train_config
 from tensegrity_mpc.parallel import ParallelSettings, parallel_session
@@ -37,6 +46,8 @@ LOOP_CONTROLLERS = ("hybrid", "mppi")
 #: What ``collect`` can drive episodes with besides primitives: the loop's controllers, and
 #: the MuJoCo-oracle MPPI (demonstrations of what a perfect model would do, for data).
 COLLECTION_CONTROLLERS = (*LOOP_CONTROLLERS, "oracle-mppi")
+#: Samples of recorded history before each branched candidate (collect-candidates' default).
+CANDIDATE_HISTORY = 10
 
 
 class LoopConfig(prefixed_mppi_options("mppi_")):
@@ -86,6 +97,31 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
         description="chance that an MPPI decision of a controller episode (iterations >= 1) "
         "plays one of that solve's candidates instead (collect --explore; 0: off)",
     )
+    candidate_states: int = Field(
+        0,
+        ge=0,
+        le=1000,
+        description="states per controller episode (iterations >= 1) at which the planner's "
+        "own candidates are played in the simulator into a dataset beside the episodes' "
+        "(collect-candidates, experiments.branching); 0: off",
+    )
+    candidates_per_state: int = Field(
+        16, ge=1, le=4096, description="candidates played at each state (collect-candidates)"
+    )
+    candidate_samples: int = Field(
+        128, ge=2, le=4096, description="candidates drawn at each state, as MPPI draws them"
+    )
+    candidate_preset: PresetName = Field(
+        "gentle", description="whose sampler draws the candidates (an MPPI preset)"
+    )
+    candidate_share: float = Field(
+        0.5,
+        gt=0.0,
+        lt=1.0,
+        description="with candidate_states: the share of the training draws from the "
+        "candidate datasets together (each the same share); every other dataset gets an "
+        "equal share of the rest (the training config's dataset_shares, set by the loop)",
+    )
     seed: Seed = 0
     training_config: str = Field(description="training config TOML (path)")
     initial_training_config: str | None = Field(
@@ -132,6 +168,28 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
     @classmethod
     def _known(cls, value: tuple[str, ...]) -> tuple[str, ...]:
         return known_names(value, LOOP_CONTROLLERS, "controllers")
+
+    @model_validator(mode="after")
+    def _candidates_fit(self) -> LoopConfig:
+        if self.candidate_states and self.candidates_per_state > self.candidate_samples:
+            raise ValueError(
+                f"candidates_per_state ({self.candidates_per_state}) must be <= "
+                f"candidate_samples ({self.candidate_samples})"
+            )
+        if self.candidate_states:
+            from tensegrity_mpc.control.settings import MPPIOptions
+            from tensegrity_mpc.robot import RobotParameters
+
+            horizon = MPPIOptions(preset=self.candidate_preset).settings().horizon
+            needed = horizon + CANDIDATE_HISTORY * RobotParameters().control_period
+            duration = self.controller_duration or self.duration
+            if duration < needed:
+                raise ValueError(
+                    f"controller episodes of {duration:g} s are too short for candidates: "
+                    f"{self.candidate_preset}'s {horizon:g} s horizon after "
+                    f"{CANDIDATE_HISTORY} samples of history needs >= {needed:g} s"
+                )
+        return self
 
     @field_validator("planning_courses")
     @classmethod
@@ -200,6 +258,13 @@ def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
         if not load_course(course).training:
             raise UserError(f"loop config {path}: course {course} is kept out of training")
     training = load_train_config(Path(config.training_config))
+    # The loop's datasets grow with its iterations, so one fixed list of shares cannot fit.
+    if training.dataset_shares is not None:
+        raise UserError(
+            f"loop config {path}: training_config {config.training_config} sets "
+            "dataset_shares; a loop's datasets grow with its iterations, so the loop sets "
+            "them (candidate_share): remove them from the training config"
+        )
     if config.initial_training_config is not None:
         initial = load_train_config(Path(config.initial_training_config))
         # Fine-tuning loads iteration 0's weights into the later recipe's network.
@@ -321,8 +386,25 @@ def _run_iterations(
                 parallel=parallel,
             )
             datasets.append(data)
+        if iteration > 0 and config.candidate_states:
+            for number, (controller, _, _) in enumerate(plans):
+                candidates = folder / f"data-{controller}-candidates"
+                say(f"iteration {iteration}: the planner's candidates at {controller}'s states")
+                collect_candidates(
+                    folder / f"data-{controller}",
+                    candidates,
+                    states=config.candidate_states,
+                    candidates=config.candidates_per_state,
+                    samples=config.candidate_samples,
+                    preset=config.candidate_preset,
+                    history=CANDIDATE_HISTORY,
+                    seed=config.seed + 1000 * iteration + 500 + number,
+                )
+                datasets.append(candidates)
         initial = previous_model if config.fine_tune else None
-        recipe = initial_training if iteration == 0 else training
+        recipe = with_dataset_shares(
+            initial_training if iteration == 0 else training, datasets, config.candidate_share
+        )
         previous_model = _train_and_evaluate(
             f"iteration {iteration}",
             f"iteration-{iteration}",
@@ -376,6 +458,25 @@ def _run_iterations(
                 status,
                 say,
             )
+
+
+def with_dataset_shares(
+    training: TrainConfig, datasets: list[Path], candidate_share: float
+) -> TrainConfig:
+    """``training`` with the loop's ``dataset_shares`` for ``datasets``: where some are
+    candidate datasets (``data-*-candidates``: 4 s episodes, whose long windows are few),
+    ``candidate_share`` of the draws split evenly between them and the rest evenly between
+    the others; with none, ``training`` unchanged (draws in proportion to the windows)."""
+    is_candidates = [folder.name.endswith("-candidates") for folder in datasets]
+    count = sum(is_candidates)
+    if count == 0:
+        return training
+    others = len(datasets) - count
+    shares = tuple(
+        candidate_share / count if flag else (1.0 - candidate_share) / others
+        for flag in is_candidates
+    )
+    return TrainConfig.model_validate({**training.model_dump(), "dataset_shares": shares})
 
 
 def _train_and_evaluate(
