@@ -412,3 +412,69 @@ def test_bad_candidate_settings_of_a_loop_are_refused(tmp_path: Path, heldout: P
     with pytest.raises(UserError, match=r"sets dataset_shares; .* the loop sets them"):
         run_loop(config, tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_loop_can_start_from_a_given_model_and_datasets(
+    tmp_path: Path, heldout: Path, monkeypatch
+):
+    """``initial_model`` is iteration 0's model (nothing collected or trained there);
+    ``initial_datasets`` are trained on at every iteration; iteration 1 drives MPPI with
+    the given model."""
+    made = tmp_path / "made"
+    run_loop(write_config(tmp_path, heldout, iterations=1), made)
+    checkpoint = made / "iteration-0" / "model" / "best.pt"
+    primitives = made / "iteration-0" / "data-primitives"
+    config = write_config(
+        tmp_path,
+        heldout,
+        initial_model=f'"{checkpoint}"',
+        initial_datasets=f'["{primitives}"]',
+        fine_tune="true",
+        baselines='["flat_ground"]',
+    )
+    models = []
+    original = loop_module.collect
+
+    def recording(settings, folder, **kwargs):
+        models.append((settings.controller, settings.model))
+        return original(settings, folder, **kwargs)
+
+    monkeypatch.setattr(loop_module, "collect", recording)
+    out = tmp_path / "run"
+    status = run_loop(config, out)
+    zero = out / "iteration-0"
+    assert not (zero / "data-primitives").exists()
+    assert (zero / "model" / "best.pt").read_bytes() == checkpoint.read_bytes()
+    assert status["iterations"]["0"]["given"] == str(checkpoint)
+    assert status["iterations"]["0"]["evaluated"]
+    assert models == [("mppi", str(zero / "model" / "best.pt"))]
+    assert status["iterations"]["1"]["datasets"] == [
+        str(primitives),
+        str(out / "iteration-1" / "data-mppi"),
+    ]
+    assert status["iterations"]["0"]["baselines"]["flat_ground"]["datasets"] == [str(primitives)]
+    # The bundled model by name; every bad start refused in one line, nothing written.
+    bundled = write_config(tmp_path, heldout, iterations=1, initial_model='"bundled"')
+    assert loop_module.load_loop_config(bundled)[0].initial_model == "bundled"
+    wider = tmp_path / "wider.toml"
+    wider.write_text(TRAINING.replace("latent = 8", "latent = 16"))
+    cases = [
+        ({"initial_model": '"nowhere.pt"'}, r"checkpoint nowhere\.pt: no such file"),
+        (
+            {
+                "initial_model": f'"{checkpoint}"',
+                "fine_tune": "true",
+                "training_config": f'"{wider}"',
+            },
+            "is another network than training_config",
+        ),
+        (
+            {"initial_model": f'"{checkpoint}"', "baselines": '["flat_ground"]'},
+            "trained on initial_datasets: name them",
+        ),
+        ({"initial_datasets": f'["{tmp_path}"]'}, "initial dataset .* has no manifest"),
+    ]
+    for changes, message in cases:
+        with pytest.raises(UserError, match=message):
+            run_loop(write_config(tmp_path, heldout, **changes), tmp_path / "out")
+    assert not (tmp_path / "out").exists()

@@ -7,7 +7,9 @@ dataset so far (from scratch, or fine-tuned from the previous model) and evaluat
 held-out errors, and with ``planning_states > 0`` the planning-relevant accuracy
 (``experiments.planning``: how the model ranks MPPI's candidates against MuJoCo, at
 states of hybrid episodes recorded once into ``DIR/planning-states/`` and reused by every
-iteration). With ``candidate_states > 0`` each controller dataset is followed by the
+iteration). With ``initial_model`` iteration 0 collects and trains nothing: the given
+checkpoint is its model (copied into ``iteration-0/model/``), and ``initial_datasets``,
+trained on at every iteration, stand for its data. With ``candidate_states > 0`` each controller dataset is followed by the
 planner's own candidates played from its states (``collect-candidates``:
 ``data-CONTROLLER-candidates/``), given ``candidate_share`` of the training draws. Every
 artefact stays under ``DIR/iteration-K/`` (``data-CONTROLLER/``, ``model/``,
@@ -20,6 +22,7 @@ finished run (so a planning evaluation can be added to a loop that has none).
 
 from __future__ import annotations
 
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -37,7 +40,13 @@ from tensegrity_mpc.data.collect import EpisodeRunner, collect
 from tensegrity_mpc.data.manifest import CollectionSettings, Starts
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments.branching import collect_candidates
-from tensegrity_mpc.io import read_json_record, write_json_atomic, write_text_atomic
+from tensegrity_mpc.io import (
+    atomic_output_path,
+    read_json_record,
+    write_json_atomic,
+    write_text_atomic,
+)
+from tensegrity_mpc.model.checkpoint import read_checkpoint
 from tensegrity_mpc.model.config import TrainConfig, load_train_config
 from tensegrity_mpc.parallel import ParallelSettings, parallel_session
 from tensegrity_mpc.validation import Seed, known_names, parse_toml_model, require_file
@@ -132,6 +141,19 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
         "iterations fine-tune with a shorter one",
     )
     fine_tune: bool = Field(False, description="start each retraining from the last model")
+    initial_model: str | None = Field(
+        None,
+        description="a checkpoint (path, or 'bundled': the package's model) that is "
+        "iteration 0's model: iteration 0 then collects and trains nothing (its held-out "
+        "and planning evaluations run as for any iteration), and iteration 1 drives the "
+        "controllers with it; e.g. to go on improving a model made elsewhere",
+    )
+    initial_datasets: tuple[str, ...] = Field(
+        (),
+        description="dataset folders trained on at every iteration, before the loop's own "
+        "(e.g. the data initial_model was trained on, so that fine-tuning does not "
+        "forget it)",
+    )
     heldout: str = Field(description="held-out dataset folder, the same for every iteration")
     evaluation_starts: int = Field(10, ge=1)
     baselines: tuple[str, ...] = Field(
@@ -274,9 +296,39 @@ def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
                 f"and training_config {config.training_config} describe different networks "
                 "([model] tables); a fine-tuning loop needs one"
             )
+    for folder in config.initial_datasets:
+        if not (Path(folder) / "manifest.json").is_file():
+            raise UserError(f"loop config {path}: initial dataset {folder} has no manifest")
+    if config.initial_model is not None:
+        given = TrainConfig.model_validate(
+            read_checkpoint(initial_model_path(config))["train_config"]
+        )
+        if config.fine_tune and (given.model, given.variant) != (
+            training.model,
+            training.variant,
+        ):
+            raise UserError(
+                f"loop config {path}: initial_model {config.initial_model} is another network "
+                f"than training_config {config.training_config} describes (variant and "
+                "[model] tables); a fine-tuning loop needs one"
+            )
+        if config.baselines and not config.initial_datasets:
+            raise UserError(
+                f"loop config {path}: with initial_model, the baselines of iteration 0 are "
+                "trained on initial_datasets: name them"
+            )
     if not (Path(config.heldout) / "manifest.json").is_file():
         raise UserError(f"loop config {path}: held-out dataset {config.heldout} has no manifest")
     return config, text
+
+
+def initial_model_path(config: LoopConfig) -> Path:
+    """The checkpoint file of ``config.initial_model`` ('bundled': the package's model)."""
+    if config.initial_model == "bundled":
+        from tensegrity_mpc.model.bundled import bundled_model_path
+
+        return bundled_model_path()
+    return Path(str(config.initial_model))
 
 
 def check_extension(config: LoopConfig, stored: Path, out: Path) -> None:
@@ -347,14 +399,15 @@ def _run_iterations(
     parallel: ParallelSettings | None,
 ) -> None:
     runners = navigation_runners()
-    datasets: list[Path] = []
+    datasets: list[Path] = [Path(folder) for folder in config.initial_datasets]
     previous_model: Path | None = None
     previous_baselines: dict[str, Path] = {}
     for iteration in range(config.iterations):
         folder = out / f"iteration-{iteration}"
         record = status["iterations"].setdefault(str(iteration), {})
         if iteration == 0:
-            plans = [("primitives", config.primitive_episodes, None)]
+            given = config.initial_model is not None
+            plans = [] if given else [("primitives", config.primitive_episodes, None)]
             duration, starts, explore = config.duration, config.starts, 0.0
         else:
             plans = [(c, config.controller_episodes, previous_model) for c in config.controllers]
@@ -417,6 +470,7 @@ def _run_iterations(
             status_path,
             status,
             say,
+            given=initial_model_path(config) if iteration == 0 and config.initial_model else None,
         )
         _evaluate_planning(
             f"iteration {iteration}",
@@ -491,13 +545,22 @@ def _train_and_evaluate(
     status_path: Path,
     status: dict,
     say: Callable[[str], None],
+    given: Path | None = None,
 ) -> Path:
     """Train ``folder/model`` on ``datasets`` (resumably), evaluate it on the held-out set
-    into ``folder/evaluation``, note both in ``record``; the model's ``best.pt``."""
+    into ``folder/evaluation``, note both in ``record``; the model's ``best.pt``. A
+    ``given`` checkpoint is copied there instead of training one (``initial_model``)."""
     from tensegrity_mpc.model.evaluate import evaluate_models, write_evaluation
     from tensegrity_mpc.model.train import train
 
     model_folder = folder / "model"
+    if given is not None and not record.get("trained"):
+        say(f"{title}: the given model {given}")
+        model_folder.mkdir(parents=True, exist_ok=True)
+        with atomic_output_path(model_folder / "best.pt") as temporary:
+            shutil.copyfile(given, temporary)
+        record.update(trained=True, given=str(given), datasets=[str(d) for d in datasets])
+        write_json_atomic(status_path, status)
     if not record.get("trained"):
         say(f"{title}: training on {len(datasets)} datasets")
         train(
