@@ -14,6 +14,7 @@ from tensegrity_mpc.data.manifest import read_manifest
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments import loop as loop_module
 from tensegrity_mpc.experiments.loop import navigation_runners, run_loop
+from tensegrity_mpc.model.checkpoint import read_checkpoint
 
 TRAINING = """
 steps = 2
@@ -472,9 +473,41 @@ def test_a_loop_can_start_from_a_given_model_and_datasets(
             {"initial_model": f'"{checkpoint}"', "baselines": '["flat_ground"]'},
             "trained on initial_datasets: name them",
         ),
-        ({"initial_datasets": f'["{tmp_path}"]'}, "initial dataset .* has no manifest"),
+        ({"initial_datasets": f'["{tmp_path}"]'}, r"initial dataset .* has no manifest"),
     ]
     for changes, message in cases:
         with pytest.raises(UserError, match=message):
             run_loop(write_config(tmp_path, heldout, **changes), tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_loop_chooses_its_models_by_the_planning_spearman_at_its_selection_episodes(
+    tmp_path: Path, heldout: Path, tmp_path_factory
+):
+    selection = noiseless_dataset(
+        tmp_path_factory, "selection", courses=["flat"], episodes=1, seed=3, episode_duration=3.0
+    )
+    ranked = tmp_path / "ranked.toml"
+    ranked.write_text(
+        'selection_metric = "spearman"\nplanning_states = 1\nplanning_samples = 4\n'
+        'planning_preset = "tuned"\n' + TRAINING
+    )
+    config = write_config(tmp_path, heldout, iterations=1, training_config=f'"{ranked}"')
+    with pytest.raises(UserError, match=r"ranked\.toml chooses best\.pt by the planning Spearman"):
+        run_loop(config, tmp_path / "run")
+    missing = write_config(tmp_path, heldout, selection_episodes=f'"{tmp_path}"')
+    with pytest.raises(UserError, match=r"selection episodes .* have no manifest"):
+        run_loop(missing, tmp_path / "run")
+    assert not (tmp_path / "run").exists()
+    config = write_config(
+        tmp_path,
+        heldout,
+        iterations=1,
+        training_config=f'"{ranked}"',
+        selection_episodes=f'"{selection}"',
+    )
+    run_loop(config, tmp_path / "run")
+    best = read_checkpoint(tmp_path / "run" / "iteration-0" / "model" / "best.pt")
+    assert best["planning_episodes"] == str(selection)
+    history = json.loads((tmp_path / "run" / "iteration-0" / "model" / "history.json").read_text())
+    assert all(-1.0 <= record["validation_spearman"] <= 1.0 for record in history)

@@ -9,9 +9,11 @@ held-out errors, and with ``planning_states > 0`` the planning-relevant accuracy
 states of hybrid episodes recorded once into ``DIR/planning-states/`` and reused by every
 iteration). With ``initial_model`` iteration 0 collects and trains nothing: the given
 checkpoint is its model (copied into ``iteration-0/model/``), and ``initial_datasets``,
-trained on at every iteration, stand for its data. With ``candidate_states > 0`` each controller dataset is followed by the
-planner's own candidates played from its states (``collect-candidates``:
-``data-CONTROLLER-candidates/``), given ``candidate_share`` of the training draws. Every
+trained on at every iteration, stand for its data. With ``candidate_states > 0`` each
+controller dataset is followed by the planner's own candidates played from its states
+(``collect-candidates``: ``data-CONTROLLER-candidates/``), given ``candidate_share`` of the
+training draws; with ``selection_episodes`` a training config may choose ``best.pt`` by the
+planning Spearman at their states. Every
 artefact stays under ``DIR/iteration-K/`` (``data-CONTROLLER/``, ``model/``,
 ``evaluation/``, ``planning/``); ``DIR/loop.json`` says what is done.
 Each step resumes where it stopped: collection skips finished episodes, training
@@ -141,6 +143,13 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
         "iterations fine-tune with a shorter one",
     )
     fine_tune: bool = Field(False, description="start each retraining from the last model")
+    selection_episodes: str | None = Field(
+        None,
+        description="controller episodes (a dataset folder) at whose states a training "
+        "config with selection_metric = 'spearman' ranks MPPI's candidates to choose each "
+        "model's best.pt (train --planning-episodes); not the planning states the loop "
+        "judges its models on",
+    )
     initial_model: str | None = Field(
         None,
         description="a checkpoint (path, or 'bundled': the package's model) that is "
@@ -296,6 +305,21 @@ def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
                 f"and training_config {config.training_config} describe different networks "
                 "([model] tables); a fine-tuning loop needs one"
             )
+    recipes = {config.training_config: training}
+    if config.initial_training_config is not None and config.initial_model is None:
+        recipes[config.initial_training_config] = load_train_config(
+            Path(config.initial_training_config)
+        )
+    for name, recipe in recipes.items():
+        if recipe.selection_metric == "spearman" and config.selection_episodes is None:
+            raise UserError(
+                f"loop config {path}: training config {name} chooses best.pt by the planning "
+                "Spearman (selection_metric); name the episodes it ranks at "
+                "(selection_episodes)"
+            )
+    selection = config.selection_episodes
+    if selection is not None and not (Path(selection) / "manifest.json").is_file():
+        raise UserError(f"loop config {path}: selection episodes {selection} have no manifest")
     for folder in config.initial_datasets:
         if not (Path(folder) / "manifest.json").is_file():
             raise UserError(f"loop config {path}: initial dataset {folder} has no manifest")
@@ -533,6 +557,18 @@ def with_dataset_shares(
     return TrainConfig.model_validate({**training.model_dump(), "dataset_shares": shares})
 
 
+def _selection(config: LoopConfig) -> dict:
+    """``train``'s planning-selection arguments for ``config.selection_episodes``."""
+    if config.selection_episodes is None:
+        return {}
+    from tensegrity_mpc.experiments.planning import PlanningSelection
+
+    return {
+        "planning_episodes": Path(config.selection_episodes),
+        "planning_score": PlanningSelection,
+    }
+
+
 def _train_and_evaluate(
     title: str,
     label: str,
@@ -569,6 +605,7 @@ def _train_and_evaluate(
             model_folder,
             resume=(model_folder / "latest.pt").exists(),
             initial_checkpoint=initial,
+            **_selection(config),
         )
         record["trained"] = True
         record["datasets"] = [str(d) for d in datasets]
