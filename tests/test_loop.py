@@ -440,10 +440,25 @@ def test_a_loop_can_start_from_a_given_model_and_datasets(
         models.append((settings.controller, settings.model))
         return original(settings, folder, **kwargs)
 
+    starts = []
+    original_train = loop_module._train_and_evaluate
+
+    def recording_train(title, label, folder, training, datasets, initial, *args, **kwargs):
+        starts.append((label, initial, kwargs.get("given")))
+        return original_train(title, label, folder, training, datasets, initial, *args, **kwargs)
+
     monkeypatch.setattr(loop_module, "collect", recording)
+    monkeypatch.setattr(loop_module, "_train_and_evaluate", recording_train)
     out = tmp_path / "run"
     status = run_loop(config, out)
     zero = out / "iteration-0"
+    # The baseline of iteration 0 is fine-tuned from the given model; later ones from theirs.
+    assert starts == [
+        ("iteration-0", None, checkpoint),
+        ("iteration-0-flat_ground", checkpoint, None),
+        ("iteration-1", zero / "model" / "best.pt", None),
+        ("iteration-1-flat_ground", zero / "baseline-flat_ground" / "model" / "best.pt", None),
+    ]
     assert not (zero / "data-primitives").exists()
     assert (zero / "model" / "best.pt").read_bytes() == checkpoint.read_bytes()
     assert status["iterations"]["0"]["given"] == str(checkpoint)

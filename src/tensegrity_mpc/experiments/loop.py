@@ -508,9 +508,16 @@ def _run_iterations(
             status,
             say,
         )
+        # A fine-tuning loop from a given model fine-tunes its baselines from it too (the
+        # variants share the network's weights), with the later iterations' recipe.
+        from_given = iteration == 0 and config.initial_model is not None and config.fine_tune
+        if from_given:
+            recipe = with_dataset_shares(training, datasets, config.candidate_share)
         for variant in config.baselines:
             baseline_record = record.setdefault("baselines", {}).setdefault(variant, {})
             initial = previous_baselines.get(variant) if config.fine_tune else None
+            if from_given:
+                initial = initial_model_path(config)
             previous_baselines[variant] = _train_and_evaluate(
                 f"iteration {iteration} baseline {variant}",
                 f"iteration-{iteration}-{variant}",
