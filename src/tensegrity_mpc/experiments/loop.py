@@ -13,9 +13,9 @@ trained on at every iteration, stand for its data. With ``candidate_states > 0``
 controller dataset is followed by the planner's own candidates played from its states
 (``collect-candidates``: ``data-CONTROLLER-candidates/``), given ``candidate_share`` of the
 training draws; with ``selection_episodes`` a training config may choose ``best.pt`` by the
-planning Spearman at their states. Every
-artefact stays under ``DIR/iteration-K/`` (``data-CONTROLLER/``, ``model/``,
-``evaluation/``, ``planning/``); ``DIR/loop.json`` says what is done.
+planning Spearman at their states. Every artefact stays under ``DIR/iteration-K/``
+(``data-CONTROLLER/``, ``model/``, ``evaluation/``, ``planning/``); ``DIR/loop.json`` says
+what is done.
 Each step resumes where it stopped: collection skips finished episodes, training
 continues from ``latest.pt``, a finished step is not redone. A config that differs only
 by a larger ``iterations``, more ``baselines`` or its ``planning_*`` settings continues a
