@@ -526,3 +526,43 @@ def test_a_loop_chooses_its_models_by_the_planning_spearman_at_its_selection_epi
     assert best["planning_episodes"] == str(selection)
     history = json.loads((tmp_path / "run" / "iteration-0" / "model" / "history.json").read_text())
     assert all(-1.0 <= record["validation_spearman"] <= 1.0 for record in history)
+
+
+def test_the_loops_planning_judges_with_its_preset_and_given_states_and_rejudges_on_change(
+    tmp_path: Path, heldout: Path, tmp_path_factory
+):
+    planning = {
+        "planning_states": 1,
+        "planning_courses": '["flat"]',
+        "planning_samples": 4,
+        "planning_seconds": 5.0,
+        "planning_starts": '"course"',
+    }
+    out = tmp_path / "run"
+    status = run_loop(write_config(tmp_path, heldout, iterations=1, **planning), out)
+    used = status["iterations"]["0"]["planning_settings"]
+    assert (used["preset"], used["starts"], used["episodes"]) == ("tuned", "course", None)
+    assert used["seed"] == 0  # the loop's seed where planning_seed is not given
+    assert read_manifest(out / "planning-states").settings.starts == "course"
+    # Another preset: judged again with it (the model kept).
+    trained = (out / "iteration-0" / "model" / "best.pt").read_bytes()
+    status = run_loop(
+        write_config(tmp_path, heldout, iterations=1, planning_preset='"paper"', **planning), out
+    )
+    assert status["iterations"]["0"]["planning_settings"]["preset"] == "paper"
+    assert (out / "iteration-0" / "model" / "best.pt").read_bytes() == trained
+    # Given states: the loop records none of its own.
+    given = noiseless_dataset(
+        tmp_path_factory, "judging", courses=["flat"], episodes=1, seed=4, episode_duration=3.0
+    )
+    other = tmp_path / "other"
+    judged = {"planning_episodes": f'"{given}"', "planning_seed": 7}
+    status = run_loop(write_config(tmp_path, heldout, iterations=1, **judged, **planning), other)
+    assert status["iterations"]["0"]["planning_settings"]["episodes"] == str(given)
+    assert status["iterations"]["0"]["planning_settings"]["seed"] == 7
+    assert status["iterations"]["0"]["planning"]["flat"]["states"] == 1
+    assert not (other / "planning-states").exists()
+    missing = write_config(tmp_path, heldout, planning_episodes=f'"{tmp_path}"', **planning)
+    with pytest.raises(UserError, match=r"planning episodes .* have no manifest"):
+        run_loop(missing, tmp_path / "refused")
+    assert not (tmp_path / "refused").exists()

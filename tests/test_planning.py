@@ -529,3 +529,18 @@ def test_reuse_needs_the_episodes_and_a_planning_json(evaluated: Path, tmp_path:
         assert "Traceback" not in result.stderr
         assert message in result.stderr, result.stderr
         assert not out.exists()
+
+
+def test_a_course_whose_episodes_end_too_early_is_named_not_dropped(tmp_path_factory):
+    """A course whose every episode is shorter than a horizon used to drop out of the
+    figures silently (the loop's low_clearance episode that reached its goal in 1.6 s)."""
+    from conftest import noiseless_dataset
+
+    from tensegrity_mpc.errors import UserError
+    from tensegrity_mpc.experiments.planning import prepare_states
+
+    dataset = noiseless_dataset(
+        tmp_path_factory, "short", courses=["flat"], episodes=1, seed=2, episode_duration=1.5
+    )
+    with pytest.raises(UserError, match=r"no episode of flat is long enough for a 2 s horizon"):
+        prepare_states(dataset, states=1, samples=4, preset="tuned")

@@ -187,6 +187,25 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
     planning_seconds: float = Field(
         60.0, ge=5.0, le=3600.0, description="s of hybrid episode recorded per course"
     )
+    planning_starts: Starts = Field(
+        "anywhere", description="where the recorded hybrid episodes start (anywhere, course, route)"
+    )
+    planning_preset: PresetName | None = Field(
+        None,
+        description="whose sampler draws the candidates and whose cost judges them; "
+        "default: mppi_preset, what the loop's controllers run",
+    )
+    planning_seed: Seed | None = Field(
+        None,
+        description="seeds the candidates' draw (and the recorded episodes); default: seed",
+    )
+    planning_episodes: str | None = Field(
+        None,
+        description="a dataset of controller episodes whose states judge every model "
+        "(evaluate-planning --episodes; its courses, not planning_courses), e.g. the states "
+        "earlier work was judged at; default: hybrid episodes recorded once into "
+        "DIR/planning-states/",
+    )
 
     @field_validator("baselines")
     @classmethod
@@ -320,6 +339,9 @@ def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
     selection = config.selection_episodes
     if selection is not None and not (Path(selection) / "manifest.json").is_file():
         raise UserError(f"loop config {path}: selection episodes {selection} have no manifest")
+    judged = config.planning_episodes
+    if config.planning_states and judged and not (Path(judged) / "manifest.json").is_file():
+        raise UserError(f"loop config {path}: planning episodes {judged} have no manifest")
     for folder in config.initial_datasets:
         if not (Path(folder) / "manifest.json").is_file():
             raise UserError(f"loop config {path}: initial dataset {folder} has no manifest")
@@ -644,7 +666,12 @@ def _evaluate_planning(
 ) -> None:
     """With ``config.planning_states``: the planning-relevant accuracy of ``model`` into
     ``folder/planning``, its medians per course in ``record["planning"]``."""
-    if not config.planning_states or "planning" in record:
+    used = planning_settings(config)
+    # Re-judged when the planning settings changed (a continued run: check_extension); a
+    # record from before the settings were recorded is kept.
+    if not config.planning_states or (
+        "planning" in record and record.get("planning_settings", used) == used
+    ):
         return
     from tensegrity_mpc.experiments.planning import (
         checkpoint_factory,
@@ -654,19 +681,39 @@ def _evaluate_planning(
     )
 
     say(f"{title}: planning-relevant accuracy")
-    states = record_states(
-        list(config.planning_courses),
-        out / "planning-states",
-        config.planning_seconds,
-        config.seed,
-    )
+    if config.planning_episodes is not None:
+        states = Path(config.planning_episodes)
+    else:
+        states = record_states(
+            list(config.planning_courses),
+            out / "planning-states",
+            config.planning_seconds,
+            used["seed"],
+            starts=config.planning_starts,
+        )
     results = evaluate_planning(
         {label: checkpoint_factory(model, config.planning_samples)},
         states,
         states=config.planning_states,
         samples=config.planning_samples,
-        seed=config.seed,
+        seed=used["seed"],
+        preset=used["preset"],
     )
     write_planning(results, folder / "planning")
     record["planning"] = results["models"][label]
+    record["planning_settings"] = used
     write_json_atomic(status_path, status)
+
+
+def planning_settings(config: LoopConfig) -> dict:
+    """What a planning evaluation of ``config`` depends on (recorded with its results)."""
+    return {
+        "states": config.planning_states,
+        "samples": config.planning_samples,
+        "preset": config.planning_preset or config.mppi_preset,
+        "episodes": config.planning_episodes,
+        "courses": list(config.planning_courses),
+        "seconds": config.planning_seconds,
+        "starts": config.planning_starts,
+        "seed": config.seed if config.planning_seed is None else config.planning_seed,
+    }

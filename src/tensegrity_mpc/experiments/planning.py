@@ -365,6 +365,24 @@ def prepare_states(
     by_course: dict[str, list] = {}
     for entry in manifest.episodes:
         by_course.setdefault(entry.course, []).append(entry)
+    # A course without one long enough episode would silently drop out of the figures.
+    from tensegrity_mpc.robot import RobotParameters
+
+    horizon_steps = round(settings.horizon / RobotParameters().control_period)
+    short = sorted(
+        course_name
+        for course_name, entries in by_course.items()
+        if not any(
+            state_indices(entry.steps, history_length + 1, horizon_steps, 1) for entry in entries
+        )
+    )
+    if short:
+        raise UserError(
+            f"dataset {dataset}: no episode of {', '.join(short)} is long enough for a "
+            f"{settings.horizon:g} s horizon after {history_length + 1} samples of history "
+            "(it ended early, at the goal or the bounds): record them from the course's own "
+            "start or its route, or longer"
+        )
     prepared: list[PlanningState] = []
     generator = torch.Generator().manual_seed(seed)
     tasks = []
