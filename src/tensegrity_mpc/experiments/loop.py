@@ -48,7 +48,7 @@ from tensegrity_mpc.io import (
     write_json_atomic,
     write_text_atomic,
 )
-from tensegrity_mpc.model.checkpoint import read_checkpoint
+from tensegrity_mpc.model.checkpoint import load_model
 from tensegrity_mpc.model.config import TrainConfig, load_train_config
 from tensegrity_mpc.parallel import ParallelSettings, parallel_session
 from tensegrity_mpc.validation import Seed, known_names, parse_toml_model, require_file
@@ -221,24 +221,25 @@ class LoopConfig(prefixed_mppi_options("mppi_")):
 
     @model_validator(mode="after")
     def _candidates_fit(self) -> LoopConfig:
-        if self.candidate_states and self.candidates_per_state > self.candidate_samples:
+        if not self.candidate_states:
+            return self
+        if self.candidates_per_state > self.candidate_samples:
             raise ValueError(
                 f"candidates_per_state ({self.candidates_per_state}) must be <= "
                 f"candidate_samples ({self.candidate_samples})"
             )
-        if self.candidate_states:
-            from tensegrity_mpc.control.settings import MPPIOptions
-            from tensegrity_mpc.robot import RobotParameters
+        from tensegrity_mpc.control.settings import MPPIOptions
+        from tensegrity_mpc.robot import RobotParameters
 
-            horizon = MPPIOptions(preset=self.candidate_preset).settings().horizon
-            needed = horizon + CANDIDATE_HISTORY * RobotParameters().control_period
-            duration = self.controller_duration or self.duration
-            if duration < needed:
-                raise ValueError(
-                    f"controller episodes of {duration:g} s are too short for candidates: "
-                    f"{self.candidate_preset}'s {horizon:g} s horizon after "
-                    f"{CANDIDATE_HISTORY} samples of history needs >= {needed:g} s"
-                )
+        horizon = MPPIOptions(preset=self.candidate_preset).settings().horizon
+        needed = horizon + CANDIDATE_HISTORY * RobotParameters().control_period
+        duration = self.controller_duration or self.duration
+        if duration < needed:
+            raise ValueError(
+                f"controller episodes of {duration:g} s are too short for candidates: "
+                f"{self.candidate_preset}'s {horizon:g} s horizon after "
+                f"{CANDIDATE_HISTORY} samples of history needs >= {needed:g} s"
+            )
         return self
 
     @field_validator("planning_courses")
@@ -315,6 +316,7 @@ def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
             "dataset_shares; a loop's datasets grow with its iterations, so the loop sets "
             "them (candidate_share): remove them from the training config"
         )
+    recipes = {config.training_config: training}
     if config.initial_training_config is not None:
         initial = load_train_config(Path(config.initial_training_config))
         # Fine-tuning loads iteration 0's weights into the later recipe's network.
@@ -324,11 +326,8 @@ def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
                 f"and training_config {config.training_config} describe different networks "
                 "([model] tables); a fine-tuning loop needs one"
             )
-    recipes = {config.training_config: training}
-    if config.initial_training_config is not None and config.initial_model is None:
-        recipes[config.initial_training_config] = load_train_config(
-            Path(config.initial_training_config)
-        )
+        if config.initial_model is None:  # with a given model, iteration 0 trains nothing
+            recipes[config.initial_training_config] = initial
     for name, recipe in recipes.items():
         if recipe.selection_metric == "spearman" and config.selection_episodes is None:
             raise UserError(
@@ -346,9 +345,9 @@ def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
         if not (Path(folder) / "manifest.json").is_file():
             raise UserError(f"loop config {path}: initial dataset {folder} has no manifest")
     if config.initial_model is not None:
-        given = TrainConfig.model_validate(
-            read_checkpoint(initial_model_path(config))["train_config"]
-        )
+        # load_model: a damaged or foreign checkpoint is refused in one line.
+        _, payload = load_model(initial_model_path(config))
+        given = TrainConfig.model_validate(payload["train_config"])
         if config.fine_tune and (given.model, given.variant) != (
             training.model,
             training.variant,
@@ -445,6 +444,7 @@ def _run_iterations(
     parallel: ParallelSettings | None,
 ) -> None:
     runners = navigation_runners()
+    given_model = initial_model_path(config) if config.initial_model is not None else None
     datasets: list[Path] = [Path(folder) for folder in config.initial_datasets]
     previous_model: Path | None = None
     previous_baselines: dict[str, Path] = {}
@@ -452,8 +452,7 @@ def _run_iterations(
         folder = out / f"iteration-{iteration}"
         record = status["iterations"].setdefault(str(iteration), {})
         if iteration == 0:
-            given = config.initial_model is not None
-            plans = [] if given else [("primitives", config.primitive_episodes, None)]
+            plans = [] if given_model else [("primitives", config.primitive_episodes, None)]
             duration, starts, explore = config.duration, config.starts, 0.0
         else:
             plans = [(c, config.controller_episodes, previous_model) for c in config.controllers]
@@ -516,7 +515,7 @@ def _run_iterations(
             status_path,
             status,
             say,
-            given=initial_model_path(config) if iteration == 0 and config.initial_model else None,
+            given=given_model if iteration == 0 else None,
         )
         _evaluate_planning(
             f"iteration {iteration}",
@@ -532,14 +531,14 @@ def _run_iterations(
         )
         # A fine-tuning loop from a given model fine-tunes its baselines from it too (the
         # variants share the network's weights), with the later iterations' recipe.
-        from_given = iteration == 0 and config.initial_model is not None and config.fine_tune
+        from_given = iteration == 0 and given_model is not None and config.fine_tune
         if from_given:
             recipe = with_dataset_shares(training, datasets, config.candidate_share)
         for variant in config.baselines:
             baseline_record = record.setdefault("baselines", {}).setdefault(variant, {})
             initial = previous_baselines.get(variant) if config.fine_tune else None
             if from_given:
-                initial = initial_model_path(config)
+                initial = given_model
             previous_baselines[variant] = _train_and_evaluate(
                 f"iteration {iteration} baseline {variant}",
                 f"iteration-{iteration}-{variant}",

@@ -87,7 +87,7 @@ from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.interfaces import BatchedDynamics, Observation, ObservationHistory
 from tensegrity_mpc.io import write_json_atomic, write_text_atomic
 from tensegrity_mpc.report.table import PLANNING_HEADER, PLANNING_METRICS, planning_cells
-from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
+from tensegrity_mpc.robot import NUM_ACTUATED_CABLES, RobotParameters
 from tensegrity_mpc.sim.oracle import MujocoOracle, physics_state_from_observations
 
 ORACLE = "oracle"  # a model "path" meaning MuJoCo itself
@@ -366,8 +366,6 @@ def prepare_states(
     for entry in manifest.episodes:
         by_course.setdefault(entry.course, []).append(entry)
     # A course without one long enough episode would silently drop out of the figures.
-    from tensegrity_mpc.robot import RobotParameters
-
     horizon_steps = round(settings.horizon / RobotParameters().control_period)
     short = sorted(
         course_name
