@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from conftest import collection_settings, run_cli
 
 from tensegrity_mpc.courses import Course
@@ -195,3 +196,81 @@ def test_a_candidate_episode_replays_exactly(branched: Path):
     from tensegrity_mpc.data.collect import replay_episode
 
     assert replay_episode(branched / "episode-000004.npz") <= 1e-10
+
+
+def _ranking_sampler(source: Path, branched: Path, **settings) -> WindowSampler:
+    data = TrajectoryDataset([source, branched])
+    config = TrainConfig(
+        ranking_weight=1.0, ranking_groups=2, ranking_candidates=3, batch_size=8, **settings
+    )
+    return WindowSampler(data, list(range(len(data.episodes))), config, RobotParameters(), 8)
+
+
+def test_candidate_groups_are_the_candidates_of_one_state(source: Path, branched: Path):
+    sampler = _ranking_sampler(source, branched)
+    groups = sampler.candidate_groups(200)
+    # Two states of three candidates each (the source episode is in no group).
+    assert [group.tolist() for group in groups] == [[1, 2, 3], [4, 5, 6]]
+    assert sampler.candidate_groups(201) == []  # longer than the candidates' 2 s
+    batch = sampler.random_batch(np.random.default_rng(3), calls=10)
+    assert batch.groups.shape == (2, 3) and batch.groups[0, 0] == 2  # after 2 random rows
+    caps = batch.state.end_caps
+    for group in batch.groups:
+        # One history, rotation and noise per group: the candidates start alike ...
+        assert torch.equal(caps[group[1]], caps[group[0]])
+        assert torch.equal(caps[group[2]], caps[group[0]])
+        # ... and then play different commands.
+        assert not torch.equal(batch.future_commands[group[1]], batch.future_commands[group[0]])
+    assert not torch.equal(caps[batch.groups[0, 0]], caps[batch.groups[1, 0]])
+
+
+def test_the_ranking_error_ignores_an_error_shared_by_the_group():
+    from tensegrity_mpc.model.train import POSITION_SCALE, ranking_error
+
+    true = torch.randn(6, 2, 6, 3, generator=torch.Generator().manual_seed(0))
+    groups = torch.tensor([[0, 1, 2], [3, 4, 5]])
+    shift = torch.zeros_like(true)
+    shift[:3] += torch.tensor([0.1, -0.2, 0.05])  # one bias for the first group's candidates
+    shift[3:] -= 0.3
+    assert ranking_error(true + shift, true, groups).item() == pytest.approx(0.0, abs=1e-9)
+    moved = true.clone()
+    moved[1] += 0.01  # one candidate 1 cm off in every coordinate: 2/3 cm from its group
+    expected = ((2 / 3) ** 2 + 2 * (1 / 3) ** 2) / 6 * (0.01 / POSITION_SCALE) ** 2
+    assert ranking_error(moved, true, groups).item() == pytest.approx(expected, rel=1e-5)
+
+
+def test_the_ranking_loss_adds_its_weighted_error_to_the_rollout_loss(source: Path, branched: Path):
+    from tensegrity_mpc.model.dynamics import GNNModel
+    from tensegrity_mpc.model.train import accumulate_normalizers, ranking_error, rollout_loss
+
+    sampler = _ranking_sampler(source, branched, normalizer_batches=5)
+    config = sampler.config
+    torch.manual_seed(0)
+    model = GNNModel(config.model, RobotParameters())
+    accumulate_normalizers(model, sampler, config)
+    batch = sampler.random_batch(np.random.default_rng(1), calls=1)
+    with torch.no_grad():
+        with_ranking = rollout_loss(
+            model, batch, 1, config.model_copy(update={"ranking_weight": 3.0})
+        )
+        without = rollout_loss(model, batch, 1, config.model_copy(update={"ranking_weight": 0.0}))
+        output = model.step(batch.state, batch.future_commands[:, :10], batch.environment)
+        error = ranking_error(output.end_caps, batch.future_end_caps[:, :10], batch.groups)
+    assert error.item() > 0
+    assert (with_ranking - without).item() == pytest.approx(3.0 * error.item(), rel=1e-4)
+
+
+def test_a_ranking_loss_without_candidates_is_refused_in_one_line(source: Path, tmp_path: Path):
+    config = tmp_path / "train.toml"
+    config.write_text("steps = 2\nranking_weight = 1.0\n", encoding="utf-8")
+    out = tmp_path / "run"
+    result = run_cli("train", str(source), "--config", str(config), "--out", str(out))
+    assert result.returncode != 0 and "Traceback" not in result.stderr
+    assert "ranking_weight > 0: the training episodes hold no 8 candidates" in result.stderr
+    assert not out.exists()
+    config.write_text("ranking_weight = 1.0\nranking_groups = 5\nbatch_size = 32\n", "utf-8")
+    result = run_cli("train", str(source), "--config", str(config), "--out", str(out))
+    assert result.returncode != 0 and "Traceback" not in result.stderr
+    assert "ranking_groups x ranking_candidates = 40 rows exceed batch_size = 32" in (
+        result.stderr + result.stdout
+    )

@@ -38,6 +38,11 @@ class LoadedEpisode:
     rest_lengths: np.ndarray  # [T+1, 6]
     commands: np.ndarray  # [T, 6]
     dataset: int = 0  # index of its folder among those the dataset was built from
+    # For a collect-candidates episode: (folder index, state number) shared by the
+    # candidates played from one recorded state, and the sample at which they branch
+    # (the observation their commands start from); None for any other episode.
+    branch_group: tuple[int, int] | None = None
+    branch_sample: int | None = None
 
 
 class TrajectoryDataset:
@@ -54,6 +59,9 @@ class TrajectoryDataset:
             folder = Path(folder)
             manifest = read_manifest(folder)
             self.manifests.append(manifest)
+            # collect-candidates numbers its episodes state by state (experiments.branching)
+            branched = manifest.provenance.get("candidates") or {}
+            per_state, history = branched.get("candidates"), branched.get("history")
             for entry in manifest.episodes:
                 path = folder / entry.file
                 try:
@@ -72,6 +80,10 @@ class TrajectoryDataset:
                         rest_lengths=episode["rest_lengths"],
                         commands=episode["commands"],
                         dataset=dataset_number,
+                        branch_group=(
+                            (dataset_number, entry.index // per_state) if per_state else None
+                        ),
+                        branch_sample=history if per_state else None,
                     )
                 )
         if not self.episodes:

@@ -134,6 +134,18 @@ class TrainConfig(_Strict):
         "says); none: in proportion to the folders' windows. E.g. short collect-candidates "
         "episodes, whose long windows are few",
     )
+    ranking_weight: float = Field(
+        0.0,
+        ge=0.0,
+        description="weight of the ranking loss: over groups of candidates played from one "
+        "state (collect-candidates datasets), the squared error (1 cm units) of each "
+        "candidate's end caps relative to its group's mean, what ranks candidates and a "
+        "bias shared by all of them does not change; 0: off (model.train)",
+    )
+    ranking_groups: int = Field(2, ge=1, description="candidate groups per batch")
+    ranking_candidates: int = Field(
+        8, ge=2, description="candidates per group (of those played from its state)"
+    )
     contact_margin: float = Field(
         0.01, gt=0.0, le=0.1, description="m: a wall or ceiling this near counts as touched"
     )
@@ -155,6 +167,16 @@ class TrainConfig(_Strict):
         "gentle", description="the MPPI preset whose candidates, horizon and cost are judged"
     )
     threads: int = Field(0, ge=0, description="torch threads; 0 keeps torch's default")
+
+    @model_validator(mode="after")
+    def _check_ranking(self) -> TrainConfig:
+        rows = self.ranking_groups * self.ranking_candidates
+        if self.ranking_weight > 0 and rows > self.batch_size:
+            raise ValueError(
+                f"ranking_groups x ranking_candidates = {rows} rows exceed batch_size = "
+                f"{self.batch_size}"
+            )
+        return self
 
     @model_validator(mode="after")
     def _apply_variant(self) -> TrainConfig:

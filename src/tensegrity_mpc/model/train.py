@@ -8,6 +8,14 @@ changes plus ``rest_weight`` times that of the normalised rest-length changes pl
 ``position_weight`` times the squared position error in centimetres. Targets are taken
 relative to the model's own input state, so later calls learn to undo earlier drift.
 
+With ``ranking_weight > 0``, ``ranking_groups x ranking_candidates`` rows of each batch are
+groups of candidates that ``collect-candidates`` played from one recorded state (one
+history, rotation and input noise per group, as MPPI's candidates share theirs), and the loss adds
+``ranking_weight`` times the squared error (in centimetres) of each candidate's end caps
+*relative to its group's mean*. That is the part of the prediction by which MPPI ranks its
+candidates; an error shared by the whole group (a bias) does not change the ranking and is
+left to the other terms.
+
 Every ``validate_every`` steps a 2 s rollout error on validation episodes (split by
 episode) is measured, and with ``--planning-episodes`` also how the model ranks MPPI's
 candidates at those episodes' states (``experiments.planning.PlanningSelection``);
@@ -60,6 +68,7 @@ class Batch:
     future_rest_lengths: torch.Tensor  # [B, T, 6]
     environment: EnvironmentTensors
     episodes: list[str]
+    groups: torch.Tensor | None = None  # [G, K] rows: candidates played from one state
 
 
 def refuse_held_out_courses(dataset: TrajectoryDataset) -> None:
@@ -103,6 +112,7 @@ class WindowSampler:
         self._probabilities: dict[int, np.ndarray] = {}
         self._in_contact: dict[int, np.ndarray] = {}
         self._contact_flags: list[np.ndarray] | None = None
+        self._groups: dict[int, list[np.ndarray]] = {}
         self.environments = {
             i: config.model.environment(
                 Course.model_validate(dataset.episodes[i].course), surfaces=surfaces
@@ -174,20 +184,36 @@ class WindowSampler:
         return self._probabilities[steps]
 
     def batch(
-        self, rows: np.ndarray, steps: int, rng: np.random.Generator | None, noise: float
+        self,
+        rows: np.ndarray,
+        steps: int,
+        rng: np.random.Generator | None,
+        noise: float,
+        shared: np.ndarray | None = None,
+        groups: torch.Tensor | None = None,
     ) -> Batch:
+        """The windows at ``rows`` (``[B, 2]``, ``index``'s), turned and noised with ``rng``
+        (none: as recorded); with ``shared`` ``[B]``, row ``i`` takes row ``shared[i]``'s
+        history, rotation and noise (a candidate group, ``groups`` ``[G, K]``)."""
         arrays = self.dataset.batch(rows, self.history, steps)
+        if shared is not None:
+            # A group's candidates start from one observation, as MPPI's do (their branch
+            # points were observed with noise of their own).
+            for key in ("history_end_caps", "history_rest_lengths", "history_commands"):
+                arrays[key] = arrays[key][shared]
         history_caps = arrays["history_end_caps"][:, -2:]
         future_caps = arrays["future_end_caps"]
         environment = stack_environments([self.environments[int(e)] for e in rows[:, 0]])
         if rng is not None and self.config.rotation_augmentation:
-            rotation = _rotation_matrices(rng.uniform(-np.pi, np.pi, len(rows)))
+            angles = rng.uniform(-np.pi, np.pi, len(rows))
+            rotation = _rotation_matrices(angles if shared is None else angles[shared])
             history_caps = np.einsum("bij,bknj->bkni", rotation, history_caps)
             future_caps = np.einsum("bij,bknj->bkni", rotation, future_caps)
             environment = environment.rotated_about_z(torch.from_numpy(rotation).float())
         true_start = history_caps[:, -1].copy()
         if rng is not None and noise > 0:
-            history_caps = history_caps + rng.normal(0.0, noise, history_caps.shape)
+            draws = rng.normal(0.0, noise, history_caps.shape)
+            history_caps = history_caps + (draws if shared is None else draws[shared])
         h = self.config.model
         state = state_from_history(
             history_caps,
@@ -204,17 +230,77 @@ class WindowSampler:
             future_rest_lengths=torch.as_tensor(arrays["future_rest_lengths"], dtype=torch.float32),
             environment=environment,
             episodes=sorted({self.dataset.episodes[int(e)].name for e in rows[:, 0]}),
+            groups=groups,
         )
+
+    def candidate_groups(self, steps: int) -> list[np.ndarray]:
+        """This sampler's groups of candidates played from one state (episode ids, at least
+        ``ranking_candidates`` each) whose ``steps``-step window at the branch fits."""
+        if steps not in self._groups:
+            members: dict[tuple[int, int], list[int]] = {}
+            for i in self.episode_ids:
+                episode = self.dataset.episodes[i]
+                if episode.branch_group is None or episode.branch_sample is None:
+                    continue
+                if episode.branch_sample < self.history - 1:
+                    continue
+                if episode.commands.shape[0] - episode.branch_sample < steps:
+                    continue  # too short (a branch that diverged is empty)
+                members.setdefault(episode.branch_group, []).append(i)
+            self._groups[steps] = [
+                np.array(ids)
+                for _, ids in sorted(members.items())
+                if len(ids) >= self.config.ranking_candidates
+            ]
+        return self._groups[steps]
+
+    def _group_rows(
+        self, rng: np.random.Generator, steps: int, first: int
+    ) -> tuple[np.ndarray, np.ndarray, torch.Tensor]:
+        """``(rows [G K, 2], shared [G K], groups [G, K])`` of ``ranking_groups`` random
+        candidate groups, the batch's rows from ``first`` on: ``shared`` the row whose
+        rotation and noise each row takes (its group's first)."""
+        groups = self.candidate_groups(steps)
+        if not groups:
+            raise UserError(
+                f"ranking_weight > 0: no {self.config.ranking_candidates} candidates played "
+                f"from one state with a {steps}-step window in the training episodes "
+                "(give a collect-candidates dataset)"
+            )
+        count, per_group = self.config.ranking_groups, self.config.ranking_candidates
+        chosen = rng.choice(len(groups), size=count, replace=len(groups) < count)
+        rows = []
+        for g in chosen:
+            for i in rng.choice(groups[g], size=per_group, replace=False):
+                rows.append((int(i), self.dataset.episodes[int(i)].branch_sample))
+        layout = first + np.arange(count * per_group).reshape(count, per_group)
+        shared = np.repeat(layout[:, 0], per_group)
+        return np.array(rows, dtype=int).reshape(-1, 2), shared, torch.from_numpy(layout)
 
     def random_batch(self, rng: np.random.Generator, calls: int) -> Batch:
         steps = calls * self.config.model.horizon
         index = self.index(steps)
         probabilities = self.probabilities(steps)
+        grouped = 0
+        if self.config.ranking_weight > 0:
+            grouped = self.config.ranking_groups * self.config.ranking_candidates
+        size = self.config.batch_size - grouped
         if probabilities is None:  # uniform: the draws of every run before contact weights
-            rows = index[rng.integers(len(index), size=self.config.batch_size)]
+            rows = index[rng.integers(len(index), size=size)]
         else:
-            rows = index[rng.choice(len(index), size=self.config.batch_size, p=probabilities)]
-        return self.batch(rows, steps, rng, self.config.input_noise)
+            rows = index[rng.choice(len(index), size=size, p=probabilities)]
+        if not grouped:
+            return self.batch(rows, steps, rng, self.config.input_noise)
+        group_rows, shared, groups = self._group_rows(rng, steps, size)
+        shared = np.concatenate([np.arange(size), shared])
+        return self.batch(
+            np.concatenate([rows, group_rows]),
+            steps,
+            rng,
+            self.config.input_noise,
+            shared=shared,
+            groups=groups,
+        )
 
 
 def targets_for_call(
@@ -235,6 +321,17 @@ def targets_for_call(
     return velocity_change, rest_change, positions
 
 
+def ranking_error(
+    predicted: torch.Tensor, true: torch.Tensor, groups: torch.Tensor
+) -> torch.Tensor:
+    """Mean squared error (in ``POSITION_SCALE`` units) of the end caps ``[B, h, 6, 3]``
+    relative to their group's mean, over the rows of ``groups`` ``[G, K]``: what tells the
+    candidates of one state apart, without the error they share."""
+    predicted, true = predicted[groups], true[groups]  # [G, K, h, 6, 3]
+    relative = (predicted - predicted.mean(1, keepdim=True)) - (true - true.mean(1, keepdim=True))
+    return ((relative / POSITION_SCALE) ** 2).mean()
+
+
 def rollout_loss(model: GNNModel, batch: Batch, calls: int, config: TrainConfig) -> torch.Tensor:
     h = model.horizon
     state = batch.state
@@ -250,6 +347,10 @@ def rollout_loss(model: GNNModel, batch: Batch, calls: int, config: TrainConfig)
         total = total + config.rest_weight * ((output.rest_change - rest_target) ** 2).mean()
         position_error = ((output.end_caps - positions) / POSITION_SCALE) ** 2
         total = total + config.position_weight * position_error.mean()
+        if batch.groups is not None and config.ranking_weight > 0:
+            total = total + config.ranking_weight * ranking_error(
+                output.end_caps, positions, batch.groups
+            )
         state = output.state
     return total / calls
 
@@ -306,6 +407,16 @@ def calls_at(config: TrainConfig, step: int) -> int:
         if step < stage.until_step:
             return stage.calls
     return config.curriculum[-1].calls
+
+
+def stage_calls(config: TrainConfig) -> list[int]:
+    """The calls per rollout of every curriculum stage that ``config.steps`` reaches."""
+    calls, start = [], 0
+    for stage in config.curriculum:
+        if start < config.steps:
+            calls.append(stage.calls)
+        start = stage.until_step
+    return calls
 
 
 def learning_rate_schedule(
@@ -397,6 +508,15 @@ def train(
     if not config.model.flat_ground_only:
         surfaces = max(1 + len(episode.course.get("boxes", [])) for episode in dataset.episodes)
     train_sampler = WindowSampler(dataset, training_ids, config, params, surfaces)
+    if config.ranking_weight > 0:  # refused now, not at the curriculum stage that needs it
+        for calls in stage_calls(config):
+            if not train_sampler.candidate_groups(calls * config.model.horizon):
+                raise UserError(
+                    f"ranking_weight > 0: the training episodes hold no "
+                    f"{config.ranking_candidates} candidates played from one state with a "
+                    f"{calls * config.model.horizon * params.control_period:g} s window "
+                    "(give a collect-candidates dataset)"
+                )
     validation_sampler = WindowSampler(dataset, validation_ids, config, params, surfaces)
     selection_steps = round(config.selection_horizon / params.control_period)
     validation_index = validation_sampler.index(selection_steps)
