@@ -7,6 +7,12 @@ candidates, horizon and cost of ``--preset`` (``evaluate-planning``'s, seed 0), 
 MuJoCo itself. Prints the medians over states of Spearman, top-1 regret (m), the share of
 states whose choice is among MuJoCo's best 10 % and the cost error about its bias (m).
 
+With ``--subsets``, instead: every model alone and every subset of two or more ranked by
+the mean of its members' predicted *costs* (the same states and candidates; median
+Spearman, median and mean regret, share in the best 10 %), to see how much of the
+models' errors they share (session 30: ``--states 10`` on the 50 judging states of
+``runs/s24/planning_gentle_route/episodes``, six models).
+
     .venv/bin/python benchmarks/ensemble_planning.py --episodes runs/data/mppi_block_entry_heldout \
         --model bundled=src/tensegrity_mpc/model/data/bundled.pt \
         --model block_entry=runs/block_entry/model/best.pt --states 20 --preset gentle
@@ -15,17 +21,22 @@ states whose choice is among MuJoCo's best 10 % and the cost error about its bia
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+import numpy as np
 import torch
 
 from tensegrity_mpc.experiments.planning import (
     checkpoint_factory,
+    costs_of,
     evaluate_planning,
     oracle_factory,
+    prepare_states,
+    spearman,
 )
 from tensegrity_mpc.interfaces import Prediction
 
@@ -50,6 +61,40 @@ class Ensemble:
         )
 
 
+def subsets(factories: dict, episodes: Path, states: int, samples: int, preset: str) -> None:
+    """Print every model's and every subset's ranking by the mean of the predicted costs."""
+    history = max(factory_history(factory) for factory in factories.values())
+    prepared = prepare_states(episodes, states, samples, 0, preset, max(1, history))
+    costs: dict[str, list[np.ndarray]] = {}
+    for name, factory in factories.items():
+        costs[name], episode, model = [], None, None
+        for state in prepared:
+            if state.episode != episode:
+                episode, model = state.episode, factory(state.course)
+            with torch.inference_mode():
+                prediction = model.rollout(model.belief(state.history), state.controls)
+            costs[name].append(costs_of(state.cost, prediction)[1])
+    print(f"{len(prepared)} states of {episodes}, {samples} {preset} candidates each")
+    print(f"{'models':48s} {'Spearman':>8s} {'regret m':>9s} {'mean m':>7s} {'top 10 %':>8s}")
+    names = list(factories)
+    for size in range(1, len(names) + 1):
+        for subset in itertools.combinations(names, size):
+            mean = [np.mean([costs[n][i] for n in subset], axis=0) for i in range(len(prepared))]
+            choices = [int(np.argmin(c)) for c in mean]
+            regret = [s.true[c] - s.true.min() for c, s in zip(choices, prepared, strict=True)]
+            top = [s.true[c] <= s.threshold for c, s in zip(choices, prepared, strict=True)]
+            rho = [spearman(c, s.true) for c, s in zip(mean, prepared, strict=True)]
+            print(
+                f"{'+'.join(subset):48s} {np.median(rho):8.3f} {np.median(regret):9.3f} "
+                f"{np.mean(regret):7.3f} {100 * np.mean(top):7.0f}%"
+            )
+
+
+def factory_history(factory) -> int:
+    """The command history the factory's model reads (built on no course: GNNs need none)."""
+    return getattr(factory(None), "command_history", 0)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--episodes", type=Path, required=True)
@@ -57,11 +102,15 @@ def main() -> None:
     parser.add_argument("--states", type=int, default=20)
     parser.add_argument("--samples", type=int, default=128)
     parser.add_argument("--preset", default="gentle")
+    parser.add_argument("--subsets", action="store_true", help="cost means of every subset")
     args = parser.parse_args()
     factories = {}
     for item in args.model:
         name, _, path = item.partition("=")
         factories[name] = checkpoint_factory(Path(path), args.samples)
+    if args.subsets:
+        subsets(factories, args.episodes, args.states, args.samples, args.preset)
+        return
     models = dict(factories)
     if len(factories) > 1:
         members = list(factories.values())
