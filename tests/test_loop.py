@@ -415,6 +415,38 @@ def test_bad_candidate_settings_of_a_loop_are_refused(tmp_path: Path, heldout: P
     assert not (tmp_path / "out").exists()
 
 
+def test_a_ranking_loss_without_candidates_in_the_loop_is_refused(tmp_path: Path, heldout: Path):
+    ranking = tmp_path / "ranking.toml"
+    ranking.write_text(
+        "ranking_weight = 1.0\nranking_groups = 1\nranking_candidates = 3\n"
+        + TRAINING.replace("batch_size = 2", "batch_size = 4")
+    )
+    plain = f'"{tmp_path / "train.toml"}"'  # write_config's training config: no ranking loss
+    later = {
+        "training_config": f'"{ranking}"',
+        "initial_training_config": plain,
+        "controller_duration": 4.5,
+    }
+    cases = [
+        (later, "set candidate_states or name a collect-candidates dataset"),
+        (
+            {**later, "candidate_states": 1, "candidates_per_state": 2},
+            r"groups 3 candidates per state .* \(candidates_per_state = 2\)",
+        ),
+        (  # iteration 0 has no candidates of its own, whatever the later ones have
+            {"training_config": f'"{ranking}"', "candidate_states": 1, "controller_duration": 4.5},
+            "iteration 0 trains on initial_datasets only",
+        ),
+    ]
+    for changes, message in cases:
+        with pytest.raises(UserError, match=message):
+            run_loop(write_config(tmp_path, heldout, **changes), tmp_path / "out")
+        assert not (tmp_path / "out").exists()
+    # Candidates enough from iteration 1 on, none needed at iteration 0: accepted.
+    accepted = write_config(tmp_path, heldout, **later, candidate_states=1, candidates_per_state=3)
+    loop_module.load_loop_config(accepted)
+
+
 def test_a_loop_can_start_from_a_given_model_and_datasets(
     tmp_path: Path, heldout: Path, monkeypatch
 ):

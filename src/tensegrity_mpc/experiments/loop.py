@@ -39,8 +39,9 @@ from tensegrity_mpc.control.settings import (
 )
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.data.collect import EpisodeRunner, collect
-from tensegrity_mpc.data.manifest import CollectionSettings, Starts
+from tensegrity_mpc.data.manifest import CollectionSettings, Starts, read_manifest
 from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.experiments.branching import CONTROLLER as CANDIDATES_CONTROLLER
 from tensegrity_mpc.experiments.branching import collect_candidates
 from tensegrity_mpc.io import (
     atomic_output_path,
@@ -364,7 +365,45 @@ def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
             )
     if not (Path(config.heldout) / "manifest.json").is_file():
         raise UserError(f"loop config {path}: held-out dataset {config.heldout} has no manifest")
+    check_ranking_data(config, training, path)
     return config, text
+
+
+def check_ranking_data(config: LoopConfig, training: TrainConfig, path: Path) -> None:
+    """A training recipe with a ranking loss needs candidates played from one state at
+    every training that uses it: refused at load, not after an iteration's collection."""
+    given = any(
+        read_manifest(Path(folder)).settings.controller == CANDIDATES_CONTROLLER
+        for folder in config.initial_datasets
+    )
+    if given:
+        return
+    first_name = config.initial_training_config or config.training_config
+    first = training
+    if config.initial_training_config is not None:
+        first = load_train_config(Path(config.initial_training_config))
+    # Iteration 0 trains its model (no initial_model) or its baselines on what is given.
+    if first.ranking_weight > 0 and (config.initial_model is None or config.baselines):
+        raise UserError(
+            f"loop config {path}: training config {first_name} has a ranking loss "
+            "(ranking_weight > 0), which needs candidates played from one state, and "
+            "iteration 0 trains on initial_datasets only: name a collect-candidates dataset "
+            "among them"
+        )
+    if config.iterations < 2 or training.ranking_weight == 0:
+        return
+    if config.candidate_states == 0:
+        raise UserError(
+            f"loop config {path}: training config {config.training_config} has a ranking "
+            "loss (ranking_weight > 0), which needs candidates played from one state: set "
+            "candidate_states or name a collect-candidates dataset among initial_datasets"
+        )
+    if config.candidates_per_state < training.ranking_candidates:
+        raise UserError(
+            f"loop config {path}: training config {config.training_config} groups "
+            f"{training.ranking_candidates} candidates per state (ranking_candidates), more "
+            f"than the loop plays (candidates_per_state = {config.candidates_per_state})"
+        )
 
 
 def initial_model_path(config: LoopConfig) -> Path:
