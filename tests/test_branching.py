@@ -250,14 +250,16 @@ def test_the_ranking_loss_adds_its_weighted_error_to_the_rollout_loss(source: Pa
     accumulate_normalizers(model, sampler, config)
     batch = sampler.random_batch(np.random.default_rng(1), calls=1)
     with torch.no_grad():
+        parts: dict[str, float] = {}
         with_ranking = rollout_loss(
-            model, batch, 1, config.model_copy(update={"ranking_weight": 3.0})
+            model, batch, 1, config.model_copy(update={"ranking_weight": 3.0}), parts
         )
         without = rollout_loss(model, batch, 1, config.model_copy(update={"ranking_weight": 0.0}))
         output = model.step(batch.state, batch.future_commands[:, :10], batch.environment)
         error = ranking_error(output.end_caps, batch.future_end_caps[:, :10], batch.groups)
     assert error.item() > 0
     assert (with_ranking - without).item() == pytest.approx(3.0 * error.item(), rel=1e-4)
+    assert parts["ranking"] == pytest.approx(3.0 * error.item(), rel=1e-6)
 
 
 def test_a_ranking_loss_without_candidates_is_refused_in_one_line(source: Path, tmp_path: Path):
@@ -274,3 +276,24 @@ def test_a_ranking_loss_without_candidates_is_refused_in_one_line(source: Path, 
     assert "ranking_groups x ranking_candidates = 40 rows exceed batch_size = 32" in (
         result.stderr + result.stdout
     )
+
+
+def test_training_with_a_ranking_loss_records_its_share(
+    source: Path, branched: Path, tmp_path: Path
+):
+    config = tmp_path / "train.toml"
+    config.write_text(
+        "steps = 2\nbatch_size = 4\nvalidate_every = 1\nnormalizer_batches = 1\n"
+        "validation_windows = 2\nselection_horizon = 0.2\n"
+        "ranking_weight = 2.0\nranking_groups = 1\nranking_candidates = 3\n"
+        "[model]\nlatent = 8\nmessage_passing_steps = 1\nhorizon = 5\ncommand_history = 3\n",
+        encoding="utf-8",
+    )
+    out = tmp_path / "run"
+    result = run_cli(
+        "train", str(source), str(branched), "--config", str(config), "--out", str(out)
+    )
+    assert result.returncode == 0, result.stderr
+    history = json.loads((out / "history.json").read_text())
+    assert [record["step"] for record in history] == [1, 2]
+    assert all(0 < record["ranking_loss"] < record["loss"] for record in history)

@@ -84,6 +84,8 @@ def train(
 
         def report(step: int, total: int, loss: float, record: dict) -> None:
             fields = {"loss": f"loss {loss:.4f}"}
+            if "ranking_loss" in record:  # the ranking term's share of it
+                fields["loss"] += f" (ranking {record['ranking_loss']:.4f})"
             if "validation_e_pos" in record:
                 fields["validation"] = f"val e_pos {record['validation_e_pos']:.5f} m"
             bar.update(completed=step, **fields)

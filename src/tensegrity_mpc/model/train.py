@@ -332,8 +332,17 @@ def ranking_error(
     return ((relative / POSITION_SCALE) ** 2).mean()
 
 
-def rollout_loss(model: GNNModel, batch: Batch, calls: int, config: TrainConfig) -> torch.Tensor:
+def rollout_loss(
+    model: GNNModel,
+    batch: Batch,
+    calls: int,
+    config: TrainConfig,
+    parts: dict[str, float] | None = None,
+) -> torch.Tensor:
+    """The training loss of ``calls`` autoregressive calls (the module docstring);
+    ``parts``, if given, receives the weighted ranking term's share of it (``ranking``)."""
     h = model.horizon
+    ranking = 0.0
     state = batch.state
     total = batch.state.end_caps.new_zeros(())
     for call in range(calls):
@@ -348,10 +357,12 @@ def rollout_loss(model: GNNModel, batch: Batch, calls: int, config: TrainConfig)
         position_error = ((output.end_caps - positions) / POSITION_SCALE) ** 2
         total = total + config.position_weight * position_error.mean()
         if batch.groups is not None and config.ranking_weight > 0:
-            total = total + config.ranking_weight * ranking_error(
-                output.end_caps, positions, batch.groups
-            )
+            term = config.ranking_weight * ranking_error(output.end_caps, positions, batch.groups)
+            total = total + term
+            ranking += term.item()
         state = output.state
+    if parts is not None:
+        parts["ranking"] = ranking / calls
     return total / calls
 
 
@@ -588,12 +599,13 @@ def train(
 
     schedule = learning_rate_schedule(optimizer, config, step)
     model.train()
-    running = None
+    running = running_ranking = None
     while step < config.steps:
         rng = np.random.default_rng([config.seed, step])
         calls = calls_at(config, step)
         batch = train_sampler.random_batch(rng, calls)
-        loss = rollout_loss(model, batch, calls, config)
+        parts: dict[str, float] = {}
+        loss = rollout_loss(model, batch, calls, config, parts)
         if not torch.isfinite(loss):
             names = ", ".join(batch.episodes[:4]) + (", ..." if len(batch.episodes) > 4 else "")
             raise UserError(
@@ -609,6 +621,12 @@ def train(
         value = loss.item()
         running = value if running is None else 0.98 * running + 0.02 * value
         record = {"step": step, "loss": running, "calls": calls}
+        if config.ranking_weight > 0:  # its share of the loss, averaged alike
+            term = parts["ranking"]
+            running_ranking = (
+                term if running_ranking is None else 0.98 * running_ranking + 0.02 * term
+            )
+            record["ranking_loss"] = running_ranking
         if step % config.validate_every == 0 or step == config.steps:
             model.eval()
             e_pos, e_rot = validation_errors(
