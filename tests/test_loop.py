@@ -442,6 +442,23 @@ def test_a_ranking_loss_without_candidates_in_the_loop_is_refused(tmp_path: Path
         with pytest.raises(UserError, match=message):
             run_loop(write_config(tmp_path, heldout, **changes), tmp_path / "out")
         assert not (tmp_path / "out").exists()
+    # From a given model, iteration 0 fine-tunes only its baselines, with the later recipe.
+    bundled_network = tmp_path / "ranking_bundled.toml"
+    bundled_network.write_text(
+        'variant = "full"\nranking_weight = 1.0\n[model]\nlatent = 64\nhorizon = 20\n'
+    )
+    given = {
+        "training_config": f'"{bundled_network}"',
+        "initial_model": '"bundled"',
+        "initial_datasets": f'["{heldout}"]',
+        "candidate_states": 1,
+        "controller_duration": 4.5,
+    }
+    with pytest.raises(UserError, match="iteration 0 trains on initial_datasets only"):
+        loop_module.load_loop_config(
+            write_config(tmp_path, heldout, **given, baselines='["flat_ground"]')
+        )
+    loop_module.load_loop_config(write_config(tmp_path, heldout, **given, baselines="[]"))
     # Candidates enough from iteration 1 on, none needed at iteration 0: accepted.
     accepted = write_config(tmp_path, heldout, **later, candidate_states=1, candidates_per_state=3)
     loop_module.load_loop_config(accepted)

@@ -378,17 +378,24 @@ def check_ranking_data(config: LoopConfig, training: TrainConfig, path: Path) ->
     )
     if given:
         return
-    first_name = config.initial_training_config or config.training_config
-    first = training
+    initial_name = config.initial_training_config or config.training_config
+    initial = training
     if config.initial_training_config is not None:
-        first = load_train_config(Path(config.initial_training_config))
-    # Iteration 0 trains its model (no initial_model) or its baselines on what is given.
-    if first.ranking_weight > 0 and (config.initial_model is None or config.baselines):
+        initial = load_train_config(Path(config.initial_training_config))
+    # Iteration 0 trains on what is given: its model with the initial recipe (no
+    # initial_model), or only its baselines (fine-tuned from a given model with the later
+    # recipe, as _run_iterations does).
+    first: tuple[str, TrainConfig] | None = None
+    if config.initial_model is None:
+        first = (initial_name, initial)
+    elif config.baselines:
+        first = (config.training_config, training) if config.fine_tune else (initial_name, initial)
+    if first is not None and first[1].ranking_weight > 0:
         raise UserError(
-            f"loop config {path}: training config {first_name} has a ranking loss "
+            f"loop config {path}: training config {first[0]} has a ranking loss "
             "(ranking_weight > 0), which needs candidates played from one state, and "
-            "iteration 0 trains on initial_datasets only: name a collect-candidates dataset "
-            "among them"
+            "iteration 0 trains on initial_datasets only: name a collect-candidates "
+            "dataset among them"
         )
     if config.iterations < 2 or training.ranking_weight == 0:
         return

@@ -259,7 +259,7 @@ class WindowSampler:
     ) -> tuple[np.ndarray, np.ndarray, torch.Tensor]:
         """``(rows [G K, 2], shared [G K], groups [G, K])`` of ``ranking_groups`` random
         candidate groups, the batch's rows from ``first`` on: ``shared`` the row whose
-        rotation and noise each row takes (its group's first)."""
+        history, rotation and noise each row takes (its group's first)."""
         groups = self.candidate_groups(steps)
         if not groups:
             raise UserError(
