@@ -32,11 +32,11 @@ import torch
 
 from tensegrity_mpc.experiments.planning import (
     checkpoint_factory,
-    costs_of,
+    costs_at_states,
     evaluate_planning,
     oracle_factory,
     prepare_states,
-    spearman,
+    score_costs,
 )
 from tensegrity_mpc.interfaces import Prediction
 
@@ -65,28 +65,27 @@ def subsets(factories: dict, episodes: Path, states: int, samples: int, preset: 
     """Print every model's and every subset's ranking by the mean of the predicted costs."""
     history = max(factory_history(factory) for factory in factories.values())
     prepared = prepare_states(episodes, states, samples, 0, preset, max(1, history))
-    costs: dict[str, list[np.ndarray]] = {}
-    for name, factory in factories.items():
-        costs[name], episode, model = [], None, None
-        for state in prepared:
-            if state.episode != episode:
-                episode, model = state.episode, factory(state.course)
-            with torch.inference_mode():
-                prediction = model.rollout(model.belief(state.history), state.controls)
-            costs[name].append(costs_of(state.cost, prediction)[1])
+    costs = {name: costs_at_states(prepared, factory) for name, factory in factories.items()}
     print(f"{len(prepared)} states of {episodes}, {samples} {preset} candidates each")
     print(f"{'models':48s} {'Spearman':>8s} {'regret m':>9s} {'mean m':>7s} {'top 10 %':>8s}")
     names = list(factories)
     for size in range(1, len(names) + 1):
         for subset in itertools.combinations(names, size):
-            mean = [np.mean([costs[n][i] for n in subset], axis=0) for i in range(len(prepared))]
-            choices = [int(np.argmin(c)) for c in mean]
-            regret = [s.true[c] - s.true.min() for c, s in zip(choices, prepared, strict=True)]
-            top = [s.true[c] <= s.threshold for c, s in zip(choices, prepared, strict=True)]
-            rho = [spearman(c, s.true) for c, s in zip(mean, prepared, strict=True)]
+            records = []
+            for i, state in enumerate(prepared):
+                members = [costs[name][i] for name in subset]
+                terms = {
+                    term: np.mean([member[0][term] for member in members], axis=0)
+                    for term in members[0][0]
+                }
+                mean = np.mean([member[1] for member in members], axis=0)
+                records.append(score_costs(state, terms, mean))
+            regret = [record["regret"] for record in records]
             print(
-                f"{'+'.join(subset):48s} {np.median(rho):8.3f} {np.median(regret):9.3f} "
-                f"{np.mean(regret):7.3f} {100 * np.mean(top):7.0f}%"
+                f"{'+'.join(subset):48s} "
+                f"{np.median([record['spearman'] for record in records]):8.3f} "
+                f"{np.median(regret):9.3f} {np.mean(regret):7.3f} "
+                f"{100 * np.mean([record['top10'] for record in records]):7.0f}%"
             )
 
 

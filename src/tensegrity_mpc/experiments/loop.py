@@ -318,6 +318,7 @@ def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
             "them (candidate_share): remove them from the training config"
         )
     recipes = {config.training_config: training}
+    initial = training  # iteration 0's recipe
     if config.initial_training_config is not None:
         initial = load_train_config(Path(config.initial_training_config))
         # Fine-tuning loads iteration 0's weights into the later recipe's network.
@@ -365,13 +366,16 @@ def load_loop_config(path: Path) -> tuple[LoopConfig, str]:
             )
     if not (Path(config.heldout) / "manifest.json").is_file():
         raise UserError(f"loop config {path}: held-out dataset {config.heldout} has no manifest")
-    check_ranking_data(config, training, path)
+    check_ranking_data(config, training, initial, path)
     return config, text
 
 
-def check_ranking_data(config: LoopConfig, training: TrainConfig, path: Path) -> None:
+def check_ranking_data(
+    config: LoopConfig, training: TrainConfig, initial: TrainConfig, path: Path
+) -> None:
     """A training recipe with a ranking loss needs candidates played from one state at
-    every training that uses it: refused at load, not after an iteration's collection."""
+    every training that uses it: refused at load, not after an iteration's collection.
+    ``training``: the recipe of iterations >= 1; ``initial``: iteration 0's."""
     given = any(
         read_manifest(Path(folder)).settings.controller == CANDIDATES_CONTROLLER
         for folder in config.initial_datasets
@@ -379,9 +383,6 @@ def check_ranking_data(config: LoopConfig, training: TrainConfig, path: Path) ->
     if given:
         return
     initial_name = config.initial_training_config or config.training_config
-    initial = training
-    if config.initial_training_config is not None:
-        initial = load_train_config(Path(config.initial_training_config))
     # Iteration 0 trains on what is given: its model with the initial recipe (no
     # initial_model), or only its baselines (fine-tuned from a given model with the later
     # recipe, as _run_iterations does).

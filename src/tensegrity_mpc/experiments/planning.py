@@ -430,13 +430,22 @@ def prepare_states(
     return prepared
 
 
-def score_state(state: PlanningState, model: BatchedDynamics) -> dict:
-    """One model's record at one prepared state: ``spearman``, ``regret``, ``top10``,
-    ``cost_bias``, ``cost_error``, ``terms`` and ``parts`` (the module docstring)."""
+def predicted_costs(
+    state: PlanningState, model: BatchedDynamics
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """``model``'s cost terms and costs ``[M]`` (m) of ``state``'s candidates."""
     belief = model.belief(state.history)
     with torch.inference_mode():
         prediction = model.rollout(belief, state.controls)
-    predicted_terms, predicted = costs_of(state.cost, prediction)
+    return costs_of(state.cost, prediction)
+
+
+def score_costs(
+    state: PlanningState, predicted_terms: dict[str, np.ndarray], predicted: np.ndarray
+) -> dict:
+    """The record of predicted cost terms and costs ``[M]`` at one prepared state:
+    ``spearman``, ``regret``, ``top10``, ``cost_bias``, ``cost_error``, ``terms`` and
+    ``parts`` (the module docstring)."""
     true = state.true
     choice = int(np.argmin(predicted))
     bias, error = bias_and_error(predicted - true)
@@ -451,22 +460,37 @@ def score_state(state: PlanningState, model: BatchedDynamics) -> dict:
     }
 
 
+def score_state(state: PlanningState, model: BatchedDynamics) -> dict:
+    """One model's record at one prepared state (``score_costs``)."""
+    return score_costs(state, *predicted_costs(state, model))
+
+
+def costs_at_states(
+    prepared: list[PlanningState],
+    factory: DynamicsFactory,
+    progress: Callable[[], None] | None = None,
+) -> list[tuple[dict[str, np.ndarray], np.ndarray]]:
+    """``predicted_costs`` of one model at every prepared state (``factory`` called once
+    per episode, as a controller builds its dynamics once per course); ``progress`` is
+    called after each state."""
+    costs, episode, model = [], None, None
+    for state in prepared:
+        if state.episode != episode:
+            episode, model = state.episode, factory(state.course)
+        costs.append(predicted_costs(state, model))
+        if progress is not None:
+            progress()
+    return costs
+
+
 def score_states(
     prepared: list[PlanningState],
     factory: DynamicsFactory,
     progress: Callable[[], None] | None = None,
 ) -> list[dict]:
-    """``score_state`` of one model at every prepared state (``factory`` called once per
-    episode, as a controller builds its dynamics once per course); ``progress`` is called
-    after each state."""
-    records, episode, model = [], None, None
-    for state in prepared:
-        if state.episode != episode:
-            episode, model = state.episode, factory(state.course)
-        records.append(score_state(state, model))
-        if progress is not None:
-            progress()
-    return records
+    """``score_costs`` of one model at every prepared state (``costs_at_states``)."""
+    costs = costs_at_states(prepared, factory, progress)
+    return [score_costs(state, *cost) for state, cost in zip(prepared, costs, strict=True)]
 
 
 def evaluate_planning(

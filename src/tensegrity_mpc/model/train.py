@@ -254,19 +254,25 @@ class WindowSampler:
             ]
         return self._groups[steps]
 
+    def require_candidate_groups(self, steps: int) -> list[np.ndarray]:
+        """``candidate_groups(steps)``; ``UserError`` when there are none."""
+        groups = self.candidate_groups(steps)
+        if not groups:
+            seconds = steps * self.params.control_period
+            raise UserError(
+                f"ranking_weight > 0: the training episodes hold no "
+                f"{self.config.ranking_candidates} candidates played from one state with a "
+                f"{seconds:g} s window (give a collect-candidates dataset)"
+            )
+        return groups
+
     def _group_rows(
         self, rng: np.random.Generator, steps: int, first: int
     ) -> tuple[np.ndarray, np.ndarray, torch.Tensor]:
         """``(rows [G K, 2], shared [G K], groups [G, K])`` of ``ranking_groups`` random
         candidate groups, the batch's rows from ``first`` on: ``shared`` the row whose
         history, rotation and noise each row takes (its group's first)."""
-        groups = self.candidate_groups(steps)
-        if not groups:
-            raise UserError(
-                f"ranking_weight > 0: no {self.config.ranking_candidates} candidates played "
-                f"from one state with a {steps}-step window in the training episodes "
-                "(give a collect-candidates dataset)"
-            )
+        groups = self.require_candidate_groups(steps)
         count, per_group = self.config.ranking_groups, self.config.ranking_candidates
         chosen = rng.choice(len(groups), size=count, replace=len(groups) < count)
         rows = []
@@ -342,7 +348,7 @@ def rollout_loss(
     """The training loss of ``calls`` autoregressive calls (the module docstring);
     ``parts``, if given, receives the weighted ranking term's share of it (``ranking``)."""
     h = model.horizon
-    ranking = 0.0
+    ranking = batch.state.end_caps.new_zeros(())
     state = batch.state
     total = batch.state.end_caps.new_zeros(())
     for call in range(calls):
@@ -359,10 +365,10 @@ def rollout_loss(
         if batch.groups is not None and config.ranking_weight > 0:
             term = config.ranking_weight * ranking_error(output.end_caps, positions, batch.groups)
             total = total + term
-            ranking += term.item()
+            ranking = ranking + term.detach()
         state = output.state
     if parts is not None:
-        parts["ranking"] = ranking / calls
+        parts["ranking"] = ranking.item() / calls
     return total / calls
 
 
@@ -521,13 +527,7 @@ def train(
     train_sampler = WindowSampler(dataset, training_ids, config, params, surfaces)
     if config.ranking_weight > 0:  # refused now, not at the curriculum stage that needs it
         for calls in stage_calls(config):
-            if not train_sampler.candidate_groups(calls * config.model.horizon):
-                raise UserError(
-                    f"ranking_weight > 0: the training episodes hold no "
-                    f"{config.ranking_candidates} candidates played from one state with a "
-                    f"{calls * config.model.horizon * params.control_period:g} s window "
-                    "(give a collect-candidates dataset)"
-                )
+            train_sampler.require_candidate_groups(calls * config.model.horizon)
     validation_sampler = WindowSampler(dataset, validation_ids, config, params, surfaces)
     selection_steps = round(config.selection_horizon / params.control_period)
     validation_index = validation_sampler.index(selection_steps)
