@@ -22,7 +22,12 @@ from tensegrity_mpc.model.dynamics import GNNModel, rigid_rods, state_from_histo
 from tensegrity_mpc.model.environment import environment_tensors
 from tensegrity_mpc.model.evaluate import evaluate_models, write_evaluation
 from tensegrity_mpc.model.graph import build_graph
-from tensegrity_mpc.model.train import train
+from tensegrity_mpc.model.train import (
+    load_initial_weights,
+    message_passing_steps_in,
+    parameter_groups,
+    train,
+)
 from tensegrity_mpc.robot import RobotParameters
 from tensegrity_mpc.sim import TensegritySim
 from tensegrity_mpc.sim.oracle import MujocoOracle
@@ -530,3 +535,113 @@ def test_the_selection_metric_decides_which_validation_is_better():
     assert better(worse_e_pos_better_ranking, best, "spearman")
     assert not better(worse_e_pos_better_ranking, best, "e_pos")
     assert better(worse_e_pos_better_ranking, {"e_pos": 1.0, "step": -1}, "spearman")
+
+
+# Deepening a trained GNN (TrainConfig.deepen_initial): more message-passing steps, started
+# as the identity, so the deeper model first predicts what the initial one did.
+
+DEEPER = dict(TINY_MODEL, message_passing_steps=4)
+
+
+def test_a_deepened_model_predicts_what_the_initial_one_did(trained: Path):
+    initial, _ = load_model(trained / "best.pt")
+    config = tiny_config(model=DEEPER, deepen_initial=True)
+    deeper = GNNModel(config.model, RobotParameters())
+    assert load_initial_weights(deeper, trained / "best.pt", config) == 2
+    assert message_passing_steps_in(deeper.state_dict()) == 4
+    initial, deeper = initial.double(), deeper.double()
+    state, environment = _state_and_environment("low_clearance")
+    controls = torch.rand(3, 12, 6, dtype=torch.float64, generator=torch.Generator().manual_seed(2))
+    with torch.no_grad():
+        for fast in (True, False):
+            before = initial.rollout(state, controls, environment, fast=fast)
+            after = deeper.rollout(state, controls, environment, fast=fast)
+            torch.testing.assert_close(after.end_caps, before.end_caps, atol=0, rtol=0)
+            torch.testing.assert_close(after.rest_lengths, before.rest_lengths, atol=0, rtol=0)
+    # Not trivially: a model whose added steps are not the identity predicts otherwise.
+    with torch.no_grad():
+        deeper.network.node_updates[3][-1].weight.fill_(1.0)
+        moved = deeper.rollout(state, controls, environment)
+    assert (moved.end_caps - before.end_caps).abs().max() > 1e-6
+
+
+def test_deepened_training_learns_the_added_steps_at_their_own_rate(
+    tiny_dataset: Path, trained: Path, tmp_path: Path
+):
+    config = tiny_config(model=DEEPER, deepen_initial=True, added_steps_learning_rate=1e-2)
+    out = tmp_path / "deeper"
+    train([tiny_dataset], config, out, initial_checkpoint=trained / "best.pt")
+    payload = read_checkpoint(out / "latest.pt")
+    assert payload["deepened_from_steps"] == 2
+    rates = [group["initial_lr"] for group in payload["optimizer"]["param_groups"]]
+    assert rates == [config.learning_rate, 1e-2]
+    gain = payload["state_dict"]["network.node_updates.3.3.weight"]
+    assert gain.abs().max() > 0, "the added steps learn from zero gain"
+    # The steps it was given moved less than the added ones, at a tenth of the rate.
+    kept = read_checkpoint(trained / "best.pt")["state_dict"]["network.node_updates.1.3.weight"]
+    moved = (payload["state_dict"]["network.node_updates.1.3.weight"] - kept).abs().max()
+    assert moved < gain.abs().max()
+
+
+def test_a_deepened_training_resumes_exactly(tiny_dataset: Path, trained: Path, tmp_path: Path):
+    config = tiny_config(model=DEEPER, deepen_initial=True, added_steps_learning_rate=1e-2)
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    train([tiny_dataset], config, straight, initial_checkpoint=trained / "best.pt")
+
+    def stop_after_two(step, total, loss, record):
+        if step == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(
+            [tiny_dataset],
+            config,
+            split,
+            progress=stop_after_two,
+            initial_checkpoint=trained / "best.pt",
+        )
+    train([tiny_dataset], config, split, resume=True, initial_checkpoint=trained / "best.pt")
+    first = read_checkpoint(straight / "latest.pt")["state_dict"]
+    second = read_checkpoint(split / "latest.pt")["state_dict"]
+    for key in first:
+        torch.testing.assert_close(first[key], second[key], atol=1e-6, rtol=1e-5)
+
+
+def test_one_optimiser_group_unless_deepened_with_a_rate_of_its_own():
+    model = GNNModel(ModelConfig(**DEEPER), RobotParameters())
+    plain = tiny_config(model=DEEPER)
+    assert len(parameter_groups(model, plain, None)) == 1
+    deepened = tiny_config(model=DEEPER, deepen_initial=True, added_steps_learning_rate=1e-2)
+    kept, added = parameter_groups(model, deepened, 2)
+    assert len(kept["params"]) + len(added["params"]) == len(list(model.parameters()))
+    # Two steps of 4 edge updates and one node update, 6 tensors each (2 linear, 1 norm).
+    assert len(added["params"]) == 2 * 5 * 6
+
+
+def test_bad_deepening_is_refused(tiny_dataset: Path, trained: Path, tmp_path: Path):
+    with pytest.raises(UserError, match="must be the same, but for more message-passing"):
+        config = tiny_config(model=dict(DEEPER, latent=16), deepen_initial=True)
+        train([tiny_dataset], config, tmp_path / "a", initial_checkpoint=trained / "best.pt")
+    shallower = tiny_config(model=dict(TINY_MODEL, message_passing_steps=1), deepen_initial=True)
+    with pytest.raises(UserError, match="2 message-passing steps, more than"):
+        train([tiny_dataset], shallower, tmp_path / "b", initial_checkpoint=trained / "best.pt")
+    with pytest.raises(UserError, match="deepen_initial = true needs an initial checkpoint"):
+        train([tiny_dataset], tiny_config(model=DEEPER, deepen_initial=True), tmp_path / "c")
+    with pytest.raises(UserError, match=r"\(variant and \[model\] must be the same\)"):
+        train(
+            [tiny_dataset],
+            tiny_config(model=DEEPER),
+            tmp_path / "d",
+            initial_checkpoint=trained / "best.pt",
+        )
+    for name in "abcd":
+        assert not (tmp_path / name).exists(), "nothing written"
+    with pytest.raises(ValueError, match="added_steps_learning_rate needs deepen_initial"):
+        TrainConfig.model_validate({"added_steps_learning_rate": 1e-3})
+    toml = tmp_path / "bad.toml"
+    toml.write_text("added_steps_learning_rate = 1e-3\n")
+    result = run_cli(
+        "train", str(tiny_dataset), "--config", str(toml), "--out", str(tmp_path / "e")
+    )
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+    assert "added_steps_learning_rate needs deepen_initial" in result.stderr

@@ -146,6 +146,19 @@ class TrainConfig(_Strict):
     ranking_candidates: int = Field(
         8, ge=2, description="candidates per group (of those played from its state)"
     )
+    deepen_initial: bool = Field(
+        False,
+        description="an initial checkpoint (train --initial) with fewer message-passing "
+        "steps than [model] starts this deeper model: its steps are loaded, the added ones "
+        "start as the identity, so the deeper model first predicts what the initial one "
+        "did (every other weight's shape must match); false: shapes must match exactly",
+    )
+    added_steps_learning_rate: float | None = Field(
+        None,
+        gt=0.0,
+        description="learning rate of the message-passing steps deepen_initial adds "
+        "(decayed by the same ratio as learning_rate); none: learning_rate",
+    )
     contact_margin: float = Field(
         0.01, gt=0.0, le=0.1, description="m: a wall or ceiling this near counts as touched"
     )
@@ -176,6 +189,8 @@ class TrainConfig(_Strict):
                 f"ranking_groups x ranking_candidates = {rows} rows exceed batch_size = "
                 f"{self.batch_size}"
             )
+        if self.added_steps_learning_rate is not None and not self.deepen_initial:
+            raise ValueError("added_steps_learning_rate needs deepen_initial = true")
         return self
 
     @model_validator(mode="after")

@@ -144,6 +144,19 @@ class EncodeProcessDecode(nn.Module):
             self.register_buffer(f"{kind}_receivers", torch.tensor(receivers), persistent=False)
         self.register_buffer("end_cap_nodes", torch.tensor(END_CAP_NODES), persistent=False)
 
+    def make_identity_steps(self, first: int) -> None:
+        """Message-passing steps ``first`` and later pass their latents on unchanged: the
+        final LayerNorm of each of their edge and node updates gets zero gain and bias, so
+        every residual update is exactly zero (``model.train``'s ``deepen_initial``: a
+        deeper model that starts by predicting what a shallower one did, and still learns,
+        since the gains' gradients are not zero)."""
+        with torch.no_grad():
+            for step in range(first, self.steps):
+                for update in (*self.edge_updates[step].values(), self.node_updates[step]):
+                    norm = update[-1]
+                    norm.weight.zero_()
+                    norm.bias.zero_()
+
     def _contact_indices(self, surfaces: int, device: torch.device) -> tuple[torch.Tensor, ...]:
         # Surface-major order: edge e * 9 + n goes from surface node e to robot node n.
         senders = torch.arange(surfaces, device=device).repeat_interleave(NUM_ROBOT_NODES)

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -436,6 +437,77 @@ def stage_calls(config: TrainConfig) -> list[int]:
     return calls
 
 
+_STEP_PARAMETER = re.compile(r"^network\.(?:edge|node)_updates\.(\d+)\.")
+
+
+def message_passing_steps_in(state_dict: dict[str, torch.Tensor]) -> int:
+    """How many message-passing steps a GNN's ``state_dict`` holds."""
+    steps = {int(match[1]) for key in state_dict if (match := _STEP_PARAMETER.match(key))}
+    return max(steps) + 1 if steps else 0
+
+
+def load_initial_weights(
+    model: GNNModel, initial_checkpoint: Path, config: TrainConfig
+) -> int | None:
+    """``initial_checkpoint``'s weights and normalisers into ``model`` (fine-tuning).
+
+    With ``config.deepen_initial`` the checkpoint may hold fewer message-passing steps
+    than ``model``: its steps fill the first ones, the rest start as the identity
+    (``EncodeProcessDecode.make_identity_steps``), and the number of steps it held is
+    returned (``None`` without ``deepen_initial``). One-line ``UserError`` when the
+    shapes do not fit.
+    """
+    state = read_checkpoint(initial_checkpoint)["state_dict"]
+    mismatch = UserError(
+        f"initial checkpoint {initial_checkpoint}: its model does not match the training "
+        "config's (variant and [model] must be the same"
+        + (", but for more message-passing steps)" if config.deepen_initial else ")")
+    )
+    if not config.deepen_initial:
+        try:
+            model.load_state_dict(state)
+        except RuntimeError:
+            raise mismatch from None
+        return None
+    initial_steps = message_passing_steps_in(state)
+    if not 1 <= initial_steps <= config.model.message_passing_steps:
+        raise UserError(
+            f"initial checkpoint {initial_checkpoint}: {initial_steps} message-passing steps, "
+            f"more than [model]'s {config.model.message_passing_steps} (deepen_initial adds "
+            "steps, it does not remove them)"
+        )
+    own = model.state_dict()
+    missing = set(own) - set(state)
+    expected = {
+        key
+        for key in own
+        if (match := _STEP_PARAMETER.match(key)) and int(match[1]) >= initial_steps
+    }
+    fits = missing == expected and set(state) <= set(own)
+    if not fits or any(state[key].shape != own[key].shape for key in state):
+        raise mismatch
+    model.load_state_dict(state, strict=False)
+    model.network.make_identity_steps(initial_steps)
+    return initial_steps
+
+
+def parameter_groups(model: GNNModel, config: TrainConfig, initial_steps: int | None) -> list[dict]:
+    """The optimiser's parameter groups: one, or with ``added_steps_learning_rate`` two
+    (the steps that deepening added, at their own rate; ``base_lr`` is each group's rate
+    before the decay)."""
+    rate = config.added_steps_learning_rate
+    if initial_steps is None or rate is None:
+        return [{"params": list(model.parameters()), "lr": config.learning_rate}]
+    added, kept = [], []
+    for name, parameter in model.named_parameters():
+        match = _STEP_PARAMETER.match(name)
+        (added if match and int(match[1]) >= initial_steps else kept).append(parameter)
+    return [
+        {"params": kept, "lr": config.learning_rate, "base_lr": config.learning_rate},
+        {"params": added, "lr": rate, "base_lr": rate},
+    ]
+
+
 def learning_rate_schedule(
     optimizer: torch.optim.Optimizer, config: TrainConfig, step: int
 ) -> torch.optim.lr_scheduler.LambdaLR:
@@ -444,8 +516,9 @@ def learning_rate_schedule(
     (a resumed run continues where it stopped)."""
     ratio = config.final_learning_rate / config.learning_rate
     for group in optimizer.param_groups:
-        # Checkpoints written before the scheduler existed lack it; the base is the config's.
-        group.setdefault("initial_lr", config.learning_rate)
+        # Checkpoints written before the scheduler existed lack it; the base is the config's
+        # (or the group's own, for the steps deepen_initial adds).
+        group.setdefault("initial_lr", group.get("base_lr", config.learning_rate))
     return torch.optim.lr_scheduler.LambdaLR(
         optimizer,
         lambda at: ratio ** min(1.0, at / max(1, config.steps)),
@@ -540,25 +613,26 @@ def train(
     ]
     torch.manual_seed(config.seed)
     model = GNNModel(config.model, params)
-    optimizer = torch.optim.Adam(
-        model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
-    )
     step, best, history = 0, {"e_pos": math.inf, "e_rot": math.inf, "step": -1}, []
+    initial_steps = None
     if resume:
         model.load_state_dict(payload["state_dict"])
+        initial_steps = payload.get("deepened_from_steps")
+    elif initial_checkpoint is not None:
+        initial_steps = load_initial_weights(model, initial_checkpoint, config)
+    elif config.deepen_initial:
+        raise UserError("deepen_initial = true needs an initial checkpoint (--initial)")
+    optimizer = torch.optim.Adam(
+        parameter_groups(model, config, initial_steps),
+        lr=config.learning_rate,
+        weight_decay=config.weight_decay,
+    )
+    if resume:
         optimizer.load_state_dict(payload["optimizer"])
         step, best, history = payload["step"], payload["best"], payload["history"]
     else:
         out.mkdir(parents=True, exist_ok=True)
-        if initial_checkpoint is not None:
-            try:
-                model.load_state_dict(read_checkpoint(initial_checkpoint)["state_dict"])
-            except RuntimeError:
-                raise UserError(
-                    f"initial checkpoint {initial_checkpoint}: its model does not match the "
-                    "training config's (variant and [model] must be the same)"
-                ) from None
-        else:
+        if initial_checkpoint is None:
             accumulate_normalizers(model, train_sampler, config)
     contact_windows = None
     if config.contact_weight != 1.0:
@@ -580,6 +654,7 @@ def train(
         "provenance": provenance(params),
         "split": {"training": len(training_ids), "validation": len(validation_ids)},
         "initial_checkpoint": str(initial_checkpoint) if initial_checkpoint else None,
+        "deepened_from_steps": initial_steps,
         "contact_windows": contact_windows,
         "planning_episodes": planning_source,
     }
