@@ -636,6 +636,12 @@ def test_bad_deepening_is_refused(tiny_dataset: Path, trained: Path, tmp_path: P
         )
     for name in "abcd":
         assert not (tmp_path / name).exists(), "nothing written"
+    # Deepening to the depth it already has is a plain fine-tune: one optimiser group.
+    same = tiny_config(deepen_initial=True, added_steps_learning_rate=1e-2)
+    train([tiny_dataset], same, tmp_path / "f", initial_checkpoint=trained / "best.pt")
+    payload = read_checkpoint(tmp_path / "f" / "latest.pt")
+    assert payload["deepened_from_steps"] is None
+    assert len(payload["optimizer"]["param_groups"]) == 1
     with pytest.raises(ValueError, match="added_steps_learning_rate needs deepen_initial"):
         TrainConfig.model_validate({"added_steps_learning_rate": 1e-3})
     toml = tmp_path / "bad.toml"

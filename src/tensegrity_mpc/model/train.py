@@ -454,8 +454,8 @@ def load_initial_weights(
     With ``config.deepen_initial`` the checkpoint may hold fewer message-passing steps
     than ``model``: its steps fill the first ones, the rest start as the identity
     (``EncodeProcessDecode.make_identity_steps``), and the number of steps it held is
-    returned (``None`` without ``deepen_initial``). One-line ``UserError`` when the
-    shapes do not fit.
+    returned (``None`` where nothing was added). One-line ``UserError`` when the shapes do
+    not fit.
     """
     state = read_checkpoint(initial_checkpoint)["state_dict"]
     mismatch = UserError(
@@ -463,19 +463,19 @@ def load_initial_weights(
         "config's (variant and [model] must be the same"
         + (", but for more message-passing steps)" if config.deepen_initial else ")")
     )
-    if not config.deepen_initial:
+    steps = config.model.message_passing_steps
+    initial_steps = message_passing_steps_in(state) if config.deepen_initial else steps
+    if initial_steps > steps:
+        raise UserError(
+            f"initial checkpoint {initial_checkpoint}: {initial_steps} message-passing steps, "
+            f"more than [model]'s {steps} (deepen_initial adds steps, it does not remove them)"
+        )
+    if initial_steps in (0, steps):  # nothing to add (or nothing to add to): a plain load
         try:
             model.load_state_dict(state)
         except RuntimeError:
             raise mismatch from None
         return None
-    initial_steps = message_passing_steps_in(state)
-    if not 1 <= initial_steps <= config.model.message_passing_steps:
-        raise UserError(
-            f"initial checkpoint {initial_checkpoint}: {initial_steps} message-passing steps, "
-            f"more than [model]'s {config.model.message_passing_steps} (deepen_initial adds "
-            "steps, it does not remove them)"
-        )
     own = model.state_dict()
     missing = set(own) - set(state)
     expected = {
@@ -559,6 +559,8 @@ def train(
             'selection_metric = "spearman" needs --planning-episodes DATASET (controller '
             "episodes whose states the candidates are drawn at)"
         )
+    if config.deepen_initial and initial_checkpoint is None and not resume:
+        raise UserError("deepen_initial = true needs an initial checkpoint (--initial)")
     planning_source = str(planning_episodes) if planning_episodes is not None else None
     payload = None
     if resume:
@@ -620,8 +622,6 @@ def train(
         initial_steps = payload.get("deepened_from_steps")
     elif initial_checkpoint is not None:
         initial_steps = load_initial_weights(model, initial_checkpoint, config)
-    elif config.deepen_initial:
-        raise UserError("deepen_initial = true needs an initial checkpoint (--initial)")
     optimizer = torch.optim.Adam(
         parameter_groups(model, config, initial_steps),
         lr=config.learning_rate,
