@@ -440,6 +440,13 @@ def stage_calls(config: TrainConfig) -> list[int]:
 _STEP_PARAMETER = re.compile(r"^network\.(?:edge|node)_updates\.(\d+)\.")
 
 
+def in_added_step(name: str, initial_steps: int) -> bool:
+    """Is parameter ``name`` (a GNN ``state_dict`` key) in a message-passing step that
+    deepening a model of ``initial_steps`` steps added?"""
+    match = _STEP_PARAMETER.match(name)
+    return match is not None and int(match[1]) >= initial_steps
+
+
 def message_passing_steps_in(state_dict: dict[str, torch.Tensor]) -> int:
     """How many message-passing steps a GNN's ``state_dict`` holds."""
     steps = {int(match[1]) for key in state_dict if (match := _STEP_PARAMETER.match(key))}
@@ -478,11 +485,7 @@ def load_initial_weights(
         return None
     own = model.state_dict()
     missing = set(own) - set(state)
-    expected = {
-        key
-        for key in own
-        if (match := _STEP_PARAMETER.match(key)) and int(match[1]) >= initial_steps
-    }
+    expected = {key for key in own if in_added_step(key, initial_steps)}
     fits = missing == expected and set(state) <= set(own)
     if not fits or any(state[key].shape != own[key].shape for key in state):
         raise mismatch
@@ -500,8 +503,7 @@ def parameter_groups(model: GNNModel, config: TrainConfig, initial_steps: int | 
         return [{"params": list(model.parameters()), "lr": config.learning_rate}]
     added, kept = [], []
     for name, parameter in model.named_parameters():
-        match = _STEP_PARAMETER.match(name)
-        (added if match and int(match[1]) >= initial_steps else kept).append(parameter)
+        (added if in_added_step(name, initial_steps) else kept).append(parameter)
     return [
         {"params": kept, "lr": config.learning_rate, "base_lr": config.learning_rate},
         {"params": added, "lr": rate, "base_lr": rate},
