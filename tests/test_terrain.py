@@ -15,7 +15,7 @@ from conftest import assert_option_refused, hybrid_settings_recorded, navigate_r
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.cli.common import mppi_settings
-from tensegrity_mpc.control.costmap import CostMap
+from tensegrity_mpc.control.costmap import CostMap, climbs_hill
 from tensegrity_mpc.control.hybrid import HybridController
 from tensegrity_mpc.control.settings import FOOTPRINT_RADIUS
 from tensegrity_mpc.courses import Course, load_course
@@ -527,20 +527,35 @@ def test_the_hill_preset_is_tuned_plus_the_hill_settings(tmp_path: Path):
     assert math.degrees(recorded["hill_roll_tolerance"]) == pytest.approx(60.0)  # given wins
 
 
-def test_navigate_names_the_hill_preset_on_a_hill_run_without_it(tmp_path: Path):
-    def note(*options: str) -> str:
-        out = tmp_path / "-".join(options).replace("-", "")
+def test_a_course_climbs_a_hill_only_where_its_goal_lies_uphill_of_its_start():
+    assert climbs_hill(load_course("rough_hill"))  # 7 degrees up to the goal
+    assert not climbs_hill(load_course("rough"))  # bumps, level on average
+    assert not climbs_hill(load_course("incline"))  # a ramp is a box, not terrain
+    assert climbs_hill(hill_course(5.0))
+    assert not climbs_hill(hill_course(2.0))  # below HILL_ROLL_GRADE
+    assert not climbs_hill(hill_course(-7.0))  # downhill all the way to the goal
+
+
+def test_navigate_runs_the_hybrid_with_the_hill_preset_up_a_hill_unless_told(tmp_path: Path):
+    def run(*options: str, controller: str = "hybrid") -> tuple[dict, str]:
+        out = tmp_path / "-".join((controller, *options)).replace("-", "")
         result = run_cli(
-            "navigate", "--controller", "hybrid", "--samples", "8", "--time-limit", "0.5",
+            "navigate", "--controller", controller, "--samples", "16", "--time-limit", "0.5",
             "--no-video", "--out", str(out), *options,
         )  # fmt: skip
         assert result.returncode == 0, result.stderr
-        return result.stderr
+        return json.loads((out / "result.json").read_text())["mppi_settings"], result.stderr
 
-    assert "--preset hill" in note("--course", "rough_hill")
-    assert "--preset hill" not in note("--course", "rough_hill", "--preset", "hill")
-    assert "--preset hill" not in note("--course", "rough")  # level bumps
-    assert "--preset hill" not in note("--course", "rough_hill", "--preset", "tuned")
+    settings, note = run("--course", "rough_hill", "--orientation-tolerance", "60")
+    assert settings["preset"] == "hill" and settings["hill_rolling"] and "hill preset" in note
+    assert math.degrees(settings["orientation_tolerance"]) == pytest.approx(60.0)  # given wins
+    settings, note = run("--course", "rough_hill", "--preset", "tuned")
+    assert settings["preset"] == "tuned" and not settings["hill_rolling"]
+    assert "hill preset" not in note
+    settings, note = run("--course", "flat")  # climbs_hill: rough's bumps are no hill either
+    assert settings["preset"] == "tuned" and "hill preset" not in note
+    settings, note = run("--course", "rough_hill", controller="mppi")
+    assert settings["preset"] == "gentle" and "hill preset" not in note
 
 
 def test_bounds_as_walls_turn_the_descent_back_from_the_edge_of_the_course(tmp_path: Path):

@@ -52,23 +52,27 @@ def _both(name: str, unit: str = "") -> str:
             return "on" if value else "off"
         return value if isinstance(value, str) else f"{value:g}{unit}"
 
-    # Parentheses, not brackets: the help is Rich markup, where "[tuned: 2; ...]" reads as
-    # a style tag and vanishes.
+    # Parentheses, not brackets (here and in every help): the help is Rich markup, where
+    # "[tuned: 2; ...]" reads as a style tag and vanishes.
     return "(" + "; ".join(f"{preset} {shown(PRESETS[preset][name])}" for preset in PRESETS) + ")"
 
 
+#: What each preset is (the end of every ``--preset`` help).
+PRESETS_HELP = (
+    "tuned (the best measured), "
+    "paper (the paper's settings, as in Table I's paper rows), turning (tuned, plus "
+    "primitive proposals, heading weight 1 and a 4 s horizon, without stall recovery: "
+    "MPPI that turns by itself), gentle (turning, plus a heading-aware cost-to-go: the "
+    "angle measure, terminal heading weight 0.5, the cosine up slopes, 0.3 m past their "
+    "tops and under ceilings) or hill (tuned, plus hill rolling within 70 degrees with "
+    "the steep-hill gaits, the bounds as walls and an orientation tolerance of 70: the "
+    "hybrid that climbs rough hills)."
+)
 PresetOption = Annotated[
     str | None,
     typer.Option(
-        help="Where the MPPI options not given come from [default: gentle for mppi and "
-        "oracle-mppi, tuned for the others]: tuned (the best measured), "
-        "paper (the paper's settings, as in Table I's paper rows), turning (tuned, plus "
-        "primitive proposals, heading weight 1 and a 4 s horizon, without stall recovery: "
-        "MPPI that turns by itself), gentle (turning, plus a heading-aware cost-to-go: the "
-        "angle measure, terminal heading weight 0.5, the cosine up slopes, 0.3 m past their "
-        "tops and under ceilings) or hill (tuned, plus hill rolling within 70 degrees with "
-        "the steep-hill gaits, the bounds as walls and an orientation tolerance of 70: the "
-        "hybrid that climbs rough hills).",
+        help="Where the MPPI options not given come from (default: gentle for mppi and "
+        f"oracle-mppi, tuned for the others): {PRESETS_HELP}",
         show_default=False,
     ),
 ]

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import typer
 
 from tensegrity_mpc.cli.app import app
 from tensegrity_mpc.cli.common import (
+    PRESETS_HELP,
     SEED_MAX,
     BodyWeightOption,
     BoundsAsWallsOption,
@@ -31,7 +32,6 @@ from tensegrity_mpc.cli.common import (
     NoiseAnnealOption,
     NoiseCorrelationOption,
     OrientationToleranceOption,
-    PresetOption,
     PrimitiveProposalsOption,
     RealignToleranceOption,
     SamplesOption,
@@ -44,13 +44,20 @@ from tensegrity_mpc.cli.common import (
     user_errors_as_one_line,
 )
 from tensegrity_mpc.cli.progress import progress_bar
+from tensegrity_mpc.control.costmap import HILL_ROLL_GRADE
 from tensegrity_mpc.errors import UserError
 
-if TYPE_CHECKING:
-    from tensegrity_mpc.control.settings import MPPISettings
-    from tensegrity_mpc.courses import Course
-
 NAVIGATION_LOG_PERIOD = 10.0  # s of simulated time between progress lines in a log file
+NavigatePresetOption = Annotated[
+    str | None,
+    typer.Option(
+        help="Where the MPPI options not given come from (default: gentle for mppi and "
+        "oracle-mppi; for hybrid and oracle-hybrid hill on a course whose goal lies uphill "
+        f"of its start, its terrain climbing more than {HILL_ROLL_GRADE:g} degrees on average, "
+        f"else tuned; tuned for the others): {PRESETS_HELP}",
+        show_default=False,
+    ),
+]
 
 
 @app.command()
@@ -89,7 +96,7 @@ def navigate(
     time_limit: Annotated[
         float | None, typer.Option(help="Stop earlier than the course's limit (s).", min=0.01)
     ] = None,
-    preset: PresetOption = None,
+    preset: NavigatePresetOption = None,
     samples: SamplesOption = None,
     clearance_penalty: ClearancePenaltyOption = None,
     horizon: HorizonOption = None,
@@ -132,12 +139,13 @@ def navigate(
         Path | None,
         typer.Option(
             help="Also record the episode for the Rerun viewer into this .rrd file "
-            '(needs pip install -e ".[rerun]").'
+            '(needs pip install -e ".\\[rerun]").'
         ),
     ] = None,
 ) -> None:
     """Run one navigation episode in MuJoCo."""
-    from tensegrity_mpc.control.settings import HYBRID_CONTROLLERS
+    from tensegrity_mpc.control.costmap import climbs_hill
+    from tensegrity_mpc.control.settings import HILL_PRESET, HYBRID_CONTROLLERS
     from tensegrity_mpc.courses import load_course
     from tensegrity_mpc.experiments.controllers import CONTROLLERS, check_device
     from tensegrity_mpc.experiments.navigate import run_episode
@@ -145,17 +153,18 @@ def navigate(
     # The registry as it is now: a controller registered by a user's code is known too.
     if controller not in CONTROLLERS:
         raise UserError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")
+    loaded = load_course(course)
+    if preset is None and controller in HYBRID_CONTROLLERS and climbs_hill(loaded):
+        preset = HILL_PRESET
+        typer.echo(
+            f"note: {loaded.name} climbs a hill from start to goal; hybrid MPPI runs the "
+            f"{HILL_PRESET} preset there (--preset tuned for the level-ground settings)",
+            err=True,
+        )
     settings = mppi_options_of(locals()).settings()
     check_device(device)
     check_output_folder(out)
-    loaded = load_course(course)
     limit = loaded.time_limit
-    if preset is None and controller in HYBRID_CONTROLLERS and hill_advised(loaded, settings):
-        typer.echo(
-            f"note: {loaded.name} is a hill ({loaded.terrain.slope:g} degrees); hybrid MPPI "
-            "climbs hills with --preset hill (rough_hill: 20 of 20 with it; tuned slid back down)",
-            err=True,
-        )
     limit = limit if time_limit is None else min(limit, time_limit)
     with progress_bar(
         "simulated s",
@@ -200,14 +209,3 @@ def navigate(
         + (f"median solve {solve:.0f} ms" if solve else "no solves")
     )
     typer.echo(f"results in {out}")
-
-
-def hill_advised(course: Course, settings: MPPISettings) -> bool:
-    """Does ``course`` rise along its procedural terrain's slope by more than
-    ``HILL_ROLL_GRADE`` degrees where ``settings`` climb without hill rolling? (Then
-    ``navigate`` names the hill preset: the plain tuned hybrid slides back down hills.)"""
-    from tensegrity_mpc.control.costmap import HILL_ROLL_GRADE
-
-    terrain = course.terrain
-    slope = 0.0 if terrain is None else abs(terrain.slope)
-    return slope > HILL_ROLL_GRADE and not settings.hill_rolling

@@ -91,6 +91,20 @@ HILL_ROLL_GRADE = 3.0
 CLIMB_ALIGNMENT = 0.5
 
 
+def climbs_hill(course: Course) -> bool:
+    """Does the way from ``course``'s start to its goal climb its terrain by more than
+    ``HILL_ROLL_GRADE`` on average: the goal's ground higher than the start's by more than
+    ``tan(HILL_ROLL_GRADE)`` times their distance? (Procedural slopes and image heights
+    alike; ramps are boxes and do not count, and neither does a course that runs downhill.)
+    ``rough_hill`` climbs 7 degrees, ``rough``'s bumps less than one."""
+    if course.terrain is None:
+        return False
+    start, goal = course.start, course.goal
+    rise = float(course.ground_height(goal.x, goal.y) - course.ground_height(start.x, start.y))
+    run = math.hypot(goal.x - start.x, goal.y - start.y)
+    return rise > math.tan(math.radians(HILL_ROLL_GRADE)) * run
+
+
 def terrain_step_weight(slope_degrees: np.ndarray) -> np.ndarray:
     """How many times longer a metre takes on ``slope_degrees`` than on level ground, from
     the measured progress per roll falling linearly to zero at ``CLIMB_LIMIT``, at most

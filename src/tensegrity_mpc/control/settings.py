@@ -262,7 +262,8 @@ PRESETS["gentle"] = {
 #: map's descent, where Algorithm 1 turns only beyond 70 too (every turn slides down a
 #: hill; near the goal, once the patience has run out, beyond 45: hybrid.NEAR_GOAL_TOLERANCE);
 #: the bounds count as walls (the slope-weighted wavefront otherwise leads out at
-#: the side). Not the default: on level ground it is not measured better than tuned.
+#: the side). Not the default on level ground (not measured better than tuned there);
+#: ``navigate``'s default for a hybrid on a course that climbs a hill (``HILL_PRESET``).
 PRESETS["hill"] = {
     **PRESETS["tuned"],
     "gaits": "steep_hill",
@@ -272,6 +273,11 @@ PRESETS["hill"] = {
     "hill_roll_tolerance": 70.0,
 }
 DEFAULT_PRESET = "tuned"
+#: The preset ``navigate`` runs a hybrid with, where none is named, on a course whose way
+#: from start to goal climbs its terrain (``costmap.climbs_hill``): rough_hill 18 of 20
+#: with it and the bundled model (seeds 0-19, session 32), where ``tuned`` slides back
+#: down and out of the course (docs/results/rough_terrain/README.md).
+HILL_PRESET = "hill"
 #: The preset a controller runs with where none is named (``DEFAULT_PRESET`` for any
 #: other): MPPI alone with ``gentle``, measured better than ``turning`` (and that better
 #: than ``tuned``) for it (docs/results/turning/README.md); the oracle runs the same
