@@ -340,18 +340,19 @@ def test_each_controller_takes_its_own_default_preset_in_an_experiment(tmp_path:
 def test_the_help_names_every_presets_value():
     import re
 
-    result = run_cli("navigate", "--help")
-    text = " ".join(re.sub(r"[│╭╮╰╯─]", " ", result.stdout).split())
+    def help_text(command: str) -> str:
+        """The command's ``--help`` as one line of words, the box drawing removed."""
+        result = run_cli(command, "--help")
+        return " ".join(re.sub(r"[│╭╮╰╯─]", " ", result.stdout).split())
+
+    text = help_text("navigate")
     swallowed = "brackets were swallowed as markup"
     assert "(paper off; tuned off; turning on; gentle on; hill off)" in text, swallowed
     assert "(paper 2 s; tuned 2 s; turning 4 s; gentle 4 s; hill 2 s)" in text
     assert "come from (default: gentle for mppi and oracle-mppi; for hybrid" in text, swallowed
-    result = run_cli("collect", "--help")
-    text = " ".join(re.sub(r"[│╭╮╰╯─]", " ", result.stdout).split())
-    assert "(default: gentle for mppi and oracle-mppi, tuned for the others)" in text, swallowed
-    result = run_cli("navigate", "--help")
-    text = " ".join(re.sub(r"[│╭╮╰╯─]", " ", result.stdout).split())
     assert 'pip install -e ".[rerun]"' in text, swallowed
+    text = help_text("collect")
+    assert "(default: gentle for mppi and oracle-mppi, tuned for the others)" in text, swallowed
 
 
 def test_the_course_sections_benchmark_times_each_section_by_the_com_s_x():
