@@ -100,7 +100,11 @@ def climbs_hill(course: Course) -> bool:
     if course.terrain is None:
         return False
     start, goal = course.start, course.goal
-    rise = float(course.ground_height(goal.x, goal.y) - course.ground_height(start.x, start.y))
+    # One call: each builds the course's heightfield.
+    goal_height, start_height = course.ground_height(
+        np.array([goal.x, start.x]), np.array([goal.y, start.y])
+    )
+    rise = float(goal_height - start_height)
     run = math.hypot(goal.x - start.x, goal.y - start.y)
     return rise > math.tan(math.radians(HILL_ROLL_GRADE)) * run
 

@@ -275,8 +275,8 @@ PRESETS["hill"] = {
 DEFAULT_PRESET = "tuned"
 #: The preset ``navigate`` runs a hybrid with, where none is named, on a course whose way
 #: from start to goal climbs its terrain (``costmap.climbs_hill``): rough_hill 18 of 20
-#: with it and the bundled model (seeds 0-19, session 32), where ``tuned`` slides back
-#: down and out of the course (docs/results/rough_terrain/README.md).
+#: with it and the bundled model (seeds 0-19, session 32), where ``tuned`` reached the
+#: goal 0 of 5 (docs/results/rough_terrain/README.md).
 HILL_PRESET = "hill"
 #: The preset a controller runs with where none is named (``DEFAULT_PRESET`` for any
 #: other): MPPI alone with ``gentle``, measured better than ``turning`` (and that better
