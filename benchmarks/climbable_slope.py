@@ -20,20 +20,29 @@ uphill positive) and the heading turned (degrees), over the six faces, heading u
 ``--gaits`` measures another gait library (``hill``, or a file from ``primitives search
 --slope``) instead of the bundled one; ``--course`` measures the rolls on a course (e.g.
 ``rough_hill``, heading 0 = +x, up its hill) from its start instead of on the planes.
+``--steps`` (cm) measures steps instead of slopes: level ground rising by each height at
+``STEP_EDGE`` ahead of the robot (``courses.step_course``), the same rolls (``--rolls``,
+the better of the two each time), and prints the share of faces whose CoM ends beyond
+the step: the step height beyond which the cost map blocks a climb
+(``control.ground_steps.STEP_CLIMB_LIMIT``).
 """
 
 from __future__ import annotations
 
 import argparse
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
 from tensegrity_mpc import geometry
-from tensegrity_mpc.courses import Course, hill_course, load_course
+from tensegrity_mpc.courses import Course, hill_course, load_course, step_course
 from tensegrity_mpc.primitives import execute, load_gait_library
 from tensegrity_mpc.sim import TensegritySim
 
 PROGRESS = 0.05  # m over the rolls that counts as climbing
+STEP_EDGE = 0.3  # m ahead of the robot's centre: its front end caps rest about 0.16 m ahead
+BEYOND = 0.15  # m past the edge that the CoM must end to count as having climbed the step
 
 
 def hill(slope: float, heading: float = 0.0) -> Course:
@@ -93,8 +102,21 @@ def main() -> None:
         help="measure the rolls on this course (name or TOML) from its start instead of on "
         "the bump-free planes (--slopes is then ignored)",
     )
+    parser.add_argument(
+        "--steps", type=float, nargs="+", default=None, help="step heights (cm) instead of slopes"
+    )
+    parser.add_argument(
+        "--faces",
+        type=float,
+        nargs="+",
+        default=[0.0],
+        help="with --steps: horizontal runs (cm) of the steps' faces (0: sheer, one 2 cm pixel)",
+    )
     arguments = parser.parse_args()
     library = load_gait_library(arguments.gaits)
+    if arguments.steps:
+        steps(arguments, library)
+        return
     if arguments.turns:
         turns(arguments, library)
         return
@@ -126,6 +148,25 @@ def main() -> None:
                 f"| {arguments.course or format(slope, 'g')} | {heading:g} "
                 f"| {np.median(per_roll):+.3f} | {per_roll.min():+.3f} "
                 f"| {np.median(rise):+.3f} | {gaining} of 6 | {np.median(turn):+.1f} |"
+            )
+
+
+def steps(arguments, library) -> None:
+    """Each step height from each face, heading up the step: how many faces climb it."""
+    print(
+        f"{arguments.rolls} rolls per face, the better of roll_forward and roll_backward each "
+        f"time; the step {STEP_EDGE:g} m ahead, climbed where the CoM ends {BEYOND:g} m past it"
+    )
+    print("| step (cm) | faces climbing it | median CoM end x (m) | lowest CoM end x (m) |")
+    print("|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as folder:
+        for height in arguments.steps:
+            course = step_course(height / 100.0, STEP_EDGE, Path(folder))
+            ends = np.array([climb(course, face, arguments.rolls, library)[1] for face in range(6)])
+            climbed = int((ends >= STEP_EDGE + BEYOND).sum())
+            print(
+                f"| {height:g} | {climbed} of 6 | {np.median(ends):+.3f} | {ends.min():+.3f} |",
+                flush=True,
             )
 
 

@@ -15,7 +15,9 @@ On a course with terrain, the slope under the robot (the heights smoothed over i
 footprint) weighs each step by how much slower the robot climbs it
 (``terrain_step_weight``): steep ground costs up to ``CLIMB_WEIGHT_MAX`` times level
 ground, never blocks (a blocked band across a hill would leave no finite value at the
-start, and MPPI nothing to descend).
+start, and MPPI nothing to descend). A step up that the robot cannot climb (a rise of
+more than ``ground_steps.STEP_CLIMB_LIMIT`` within ``ground_steps.STEP_RUN``) closes the
+moves that climb it, not the way down (``closed_moves``): the wavefront leads around it.
 
 Hills steeper than the robot climbs head-on are climbed slanting
 (``CostMap.switchback_direction``, for the hybrid's turn decisions): measured, the roll
@@ -34,6 +36,11 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from tensegrity_mpc.control.ground_steps import (
+    STEP_CLIMB_LIMIT,
+    climbed_steps,
+    may_have_steps,
+)
 from tensegrity_mpc.control.settings import FOOTPRINT_RADIUS, MPPISettings
 from tensegrity_mpc.courses import Box, Course
 from tensegrity_mpc.errors import UserError
@@ -157,6 +164,9 @@ class CostMap:
     blocked: np.ndarray  # [ny, nx] bool
     #: [ny, nx, 2] smoothed terrain gradient (dh/dx, dh/dy), None on level ground
     ground_gradient: np.ndarray | None = None
+    #: [8, ny, nx] bool: the robot's move from a cell to its neighbour ``NEIGHBOURS[k]``
+    #: climbs a step it cannot (``ground_steps``); None where the ground has no such step
+    closed_moves: np.ndarray | None = None
     _tables: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -204,10 +214,12 @@ class CostMap:
                 | (grid_y < ymin + footprint_radius)
                 | (grid_y > ymax - footprint_radius)
             )
-        climb_weight, gradient = np.ones((ny, nx)), None
+        climb_weight, gradient, closed_moves = np.ones((ny, nx)), None, None
         if course.terrain is not None:
             gradient = terrain_gradient(course, xs, ys, max(footprint_radius, resolution))
             climb_weight = terrain_step_weight(gradient_slope(gradient))
+            if may_have_steps(course):
+                closed_moves = climbed_steps(course, xs, ys, NEIGHBOURS) > STEP_CLIMB_LIMIT
         cost_map = cls(
             np.full((ny, nx), np.inf), (float(xmin), float(ymin)), resolution, blocked, gradient
         )
@@ -220,7 +232,10 @@ class CostMap:
 
             clearance = distance_transform_edt(~blocked) * resolution
             step_weight = 1.0 + clearance_penalty * np.exp(-clearance / CLEARANCE_SCALE)
-        cost_map.values = wavefront(blocked, goal, resolution, step_weight * climb_weight)
+        cost_map.values = wavefront(
+            blocked, goal, resolution, step_weight * climb_weight, closed_moves
+        )
+        cost_map.closed_moves = closed_moves
         return cost_map
 
     @classmethod
@@ -621,12 +636,19 @@ def inside_inflated_footprint(points: np.ndarray, box, radius: float) -> np.ndar
 
 
 def wavefront(
-    blocked: np.ndarray, goal: tuple[int, int], resolution: float, step_weight: np.ndarray
+    blocked: np.ndarray,
+    goal: tuple[int, int],
+    resolution: float,
+    step_weight: np.ndarray,
+    closed_moves: np.ndarray | None = None,
 ) -> np.ndarray:
     """Dijkstra from ``goal`` over free cells, 8-connected; ``[ny, nx]`` costs.
 
     A step from a cell to a free neighbour ``j`` costs the distance between their centres
     times ``step_weight[j]``; the graph is directed because of that weight.
+    ``closed_moves[k, iy, ix]`` (``[8, ny, nx]`` bool), where given, closes the robot's
+    move from cell (iy, ix) to its neighbour ``NEIGHBOURS[k]`` (a step up it cannot climb)
+    while the move back stays open.
     """
     ny, nx = blocked.shape
     index = np.arange(ny * nx).reshape(ny, nx)
@@ -638,6 +660,10 @@ def wavefront(
         to_y = slice(max(0, dy), ny - max(0, -dy))
         to_x = slice(max(0, dx), nx - max(0, -dx))
         free = ~blocked[from_y, from_x] & ~blocked[to_y, to_x]
+        if closed_moves is not None:
+            # The search runs from the goal outwards: this edge is the robot's move from
+            # cell + (dy, dx) back to cell, in direction (-dy, -dx).
+            free &= ~closed_moves[NEIGHBOURS.index((-dy, -dx))][to_y, to_x]
         sources.append(index[from_y, from_x][free])
         targets.append(index[to_y, to_x][free])
         weights.append(resolution * math.hypot(dy, dx) * step_weight[to_y, to_x][free])

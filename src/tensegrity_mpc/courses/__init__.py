@@ -7,7 +7,12 @@ from tensegrity_mpc.courses.loader import (
     parse_course,
 )
 from tensegrity_mpc.courses.schema import Box, Course, Goal, Start
-from tensegrity_mpc.courses.variants import RANDOMIZED_BASES, hill_course, randomize_course
+from tensegrity_mpc.courses.variants import (
+    RANDOMIZED_BASES,
+    hill_course,
+    randomize_course,
+    step_course,
+)
 
 __all__ = [
     "RANDOMIZED_BASES",
@@ -21,4 +26,5 @@ __all__ = [
     "load_course",
     "parse_course",
     "randomize_course",
+    "step_course",
 ]

@@ -16,6 +16,9 @@ are training courses although ``rough`` itself is kept out of training.
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import numpy as np
 from pydantic import ValidationError
 
@@ -159,6 +162,74 @@ def randomize_course(course: Course, seed: int) -> Course:
         if _start_is_clear(variant) and _goal_is_clear(variant):
             return variant
     raise RuntimeError(f"no valid variant of {course.name} after {MAX_ATTEMPTS} attempts")
+
+
+#: ``step_course``'s bounds (m) and the pixel spacing (m) of its image: the step's face
+#: spans one pixel, so it rises 2 cm across.
+STEP_COURSE_BOUNDS = (-2.0, 4.0, -2.0, 2.0)
+STEP_PIXEL = 0.02
+
+
+def step_course(
+    height: float,
+    edge: float,
+    folder: Path,
+    ramp: tuple[float, float] | None = None,
+    face: float = 0.0,
+) -> Course:
+    """Level ground with a step up of ``height`` (m) across the whole width at x = ``edge``
+    (m), the robot at the origin facing +x (up the step), a goal 3.5 m ahead on the upper
+    level: where the climbable step is measured (``benchmarks/climbable_slope.py
+    --steps``) and the cost map's steps tested. The heights are a 16-bit greyscale PNG
+    written (atomically) into ``folder``; with ``ramp = (y_min, y_max)`` (m) the step is
+    instead a gentle ramp (4 degrees) between those y, a way up around it. ``face`` (m):
+    the horizontal run over which the step rises, ending at ``edge`` (at least one pixel,
+    ``STEP_PIXEL``: the face of a sheer step)."""
+    import imageio.v3 as iio
+
+    from tensegrity_mpc.io import atomic_output_path
+
+    xmin, xmax, ymin, ymax = STEP_COURSE_BOUNDS
+    columns = round((xmax - xmin) / STEP_PIXEL) + 1
+    rows = round((ymax - ymin) / STEP_PIXEL) + 1
+    x = xmin + STEP_PIXEL * np.arange(columns)
+    y = ymin + STEP_PIXEL * np.arange(rows)
+    face = max(face, STEP_PIXEL)
+    rise = np.clip((x - (edge - face)) / face, 0.0, 1.0)
+    level = np.broadcast_to(rise, (rows, columns)).copy()
+    if ramp is not None:
+        run = height / np.tan(np.radians(4.0))
+        ramped = np.clip((x - (edge - run)) / run, 0.0, 1.0)
+        inside = (y >= ramp[0]) & (y <= ramp[1])
+        level[inside] = ramped
+    # Image row 0 is the top (the highest y).
+    pixels = np.round(level[::-1] * 65535).astype(np.uint16)
+    folder.mkdir(parents=True, exist_ok=True)
+    name = f"step_{height * 100:g}cm_face_{face * 100:g}cm"
+    if ramp is not None:
+        name += f"_ramp_{ramp[0]:g}_{ramp[1]:g}"
+    image = folder / f"{name}.png"
+    with atomic_output_path(image) as temporary:
+        iio.imwrite(temporary, pixels, extension=".png")
+    # The digest, as the loader records it: heightfields are cached by their spec.
+    digest = hashlib.sha256(image.read_bytes()).hexdigest()
+    return Course.model_validate(
+        {
+            "name": "step",
+            "time_limit": 600.0,
+            "bounds": list(STEP_COURSE_BOUNDS),
+            "start": {"x": 0.0, "y": 0.0, "heading": 0.0},
+            "goal": {"x": 3.5, "y": 0.0, "radius": 0.3},
+            "terrain": {
+                "image": str(image),
+                "size": [xmax - xmin, ymax - ymin],
+                "origin": [xmin, ymin],
+                "height_scale": height,
+                "resolution": STEP_PIXEL,
+                "image_sha256": digest,
+            },
+        }
+    )
 
 
 def hill_course(slope: float, heading: float = 0.0, bumps: float = 0.0) -> Course:
