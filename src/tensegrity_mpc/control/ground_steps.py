@@ -7,7 +7,7 @@ wavefront leads around the step, by a ramp or a gentler slope, or the cells beyo
 unreachable. The way down the same step stays open (the robot drops off a step; measured
 it does not climb one), so the cost map is directed there, as its slope weights already
 make it. Smooth ground never closes a move: a slope rises ``tan(slope) * STEP_RUN`` within
-the run, 2.5 cm only at 27 degrees, far beyond the 9.4 degrees the rolls climb
+the run, 2 cm only at 22 degrees, far beyond the 9.4 degrees the rolls climb
 (``costmap.CLIMB_LIMIT``), which the slope weights price instead.
 """
 
@@ -20,10 +20,11 @@ import numpy as np
 from tensegrity_mpc.courses import Course
 
 #: The highest step (m) the roll primitives climb: ``benchmarks/climbable_slope.py --steps
-#: 1 2 3 4 5 6 8 10 --rolls 6`` (a sheer step, its face rising over 2 cm, 0.3 m ahead;
-#: six faces, the better of roll_forward and roll_backward at each roll): every face
-#: climbed 1 and 2 cm, none 3 cm or more (session 33, docs/results/rough_terrain/).
-STEP_CLIMB_LIMIT = 0.025
+#: 1 2 2.1 2.2 2.25 2.5 2.75 3 4 --rolls 6`` (a sheer step, its face rising over 2 cm, 0.3 m
+#: ahead; six faces, the better of roll_forward and roll_backward at each roll): every face
+#: climbed 1 and 2 cm, three of six 2.1 and 2.2 cm, none 2.25 cm or more (sessions 33 and
+#: 34, docs/results/rough_terrain/). A rise of more than this closes a move.
+STEP_CLIMB_LIMIT = 0.02
 #: The horizontal run (m) within which a rise of more than ``STEP_CLIMB_LIMIT`` is a step.
 STEP_RUN = 0.05
 #: Height samples per ``STEP_RUN`` along a move (the terrain is bilinear between its
