@@ -96,6 +96,14 @@ def test_a_step_closes_the_way_up_and_the_wavefront_leads_round_by_the_ramp(tmp_
     assert 0.8 <= crossing[1] <= 1.4
 
 
+def test_the_measured_limit_splits_two_and_two_and_a_quarter_centimetres(tmp_path: Path):
+    """Every face climbs a 2 cm step, none a 2.25 cm one (benchmarks/climbable_slope.py
+    --steps): the first leaves the goal reachable straight ahead, the second cuts the start
+    off."""
+    assert math.isfinite(cost_map(step_course(0.02, EDGE, tmp_path)).value_at(0.0, 0.0))
+    assert math.isinf(cost_map(step_course(0.0225, EDGE, tmp_path)).value_at(0.0, 0.0))
+
+
 def test_the_way_down_a_step_stays_open(tmp_path: Path):
     """The robot drops off a step: a goal below it is reachable from above."""
     course = step_course(0.04, EDGE, tmp_path)
