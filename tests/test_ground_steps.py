@@ -169,14 +169,8 @@ def test_navigate_refuses_a_course_whose_steps_cut_the_start_off(tmp_path: Path)
         f"""name = "walled_in"
 time_limit = 60.0
 bounds = [-2.0, 4.0, -2.0, 2.0]
-[start]
-x = 0.0
-y = 0.0
-heading = 0.0
-[goal]
-x = 3.5
-y = 0.0
-radius = 0.3
+start = {{ x = 0.0, y = 0.0, heading = 0.0 }}
+goal = {{ x = 3.5, y = 0.0, radius = 0.3 }}
 [terrain]
 image = "{image.name}"
 size = [6.0, 4.0]
