@@ -37,6 +37,7 @@ import numpy as np
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.courses import Course, hill_course, load_course, step_course
+from tensegrity_mpc.courses.variants import STEP_PIXEL
 from tensegrity_mpc.primitives import execute, load_gait_library
 from tensegrity_mpc.sim import TensegritySim
 
@@ -152,22 +153,31 @@ def main() -> None:
 
 
 def steps(arguments, library) -> None:
-    """Each step height from each face, heading up the step: how many faces climb it."""
+    """Each step height, for each face run (``--faces``), from each resting face, heading
+    up the step: how many faces climb it."""
     print(
         f"{arguments.rolls} rolls per face, the better of roll_forward and roll_backward each "
         f"time; the step {STEP_EDGE:g} m ahead, climbed where the CoM ends {BEYOND:g} m past it"
     )
-    print("| step (cm) | faces climbing it | median CoM end x (m) | lowest CoM end x (m) |")
-    print("|---|---|---|---|")
+    print(
+        "| step (cm) | face run (cm) | faces climbing it | median CoM end x (m) "
+        "| lowest CoM end x (m) |"
+    )
+    print("|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as folder:
-        for height in arguments.steps:
-            course = step_course(height / 100.0, STEP_EDGE, Path(folder))
-            ends = np.array([climb(course, face, arguments.rolls, library)[1] for face in range(6)])
-            climbed = int((ends >= STEP_EDGE + BEYOND).sum())
-            print(
-                f"| {height:g} | {climbed} of 6 | {np.median(ends):+.3f} | {ends.min():+.3f} |",
-                flush=True,
-            )
+        for run in arguments.faces:
+            for height in arguments.steps:
+                course = step_course(height / 100.0, STEP_EDGE, Path(folder), face=run / 100.0)
+                ends = np.array(
+                    [climb(course, face, arguments.rolls, library)[1] for face in range(6)]
+                )
+                climbed = int((ends >= STEP_EDGE + BEYOND).sum())
+                face_run = max(run / 100.0, STEP_PIXEL) * 100.0
+                print(
+                    f"| {height:g} | {face_run:g} | {climbed} of 6 | {np.median(ends):+.3f} "
+                    f"| {ends.min():+.3f} |",
+                    flush=True,
+                )
 
 
 def turns(arguments, library) -> None:
