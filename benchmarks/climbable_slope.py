@@ -24,7 +24,8 @@ uphill positive) and the heading turned (degrees), over the six faces, heading u
 ``STEP_EDGE`` ahead of the robot (``courses.step_course``), the same rolls (``--rolls``,
 the better of the two each time), and prints the share of faces whose CoM ends beyond
 the step: the step height beyond which the cost map blocks a climb
-(``control.ground_steps.STEP_CLIMB_LIMIT``).
+(``control.ground_steps.STEP_CLIMB_LIMIT``); ``--faces`` (cm) spreads each step's rise over
+that horizontal run instead of one 2 cm pixel.
 """
 
 from __future__ import annotations
