@@ -17,10 +17,13 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from tensegrity_mpc.control.costmap import CostMap
-from tensegrity_mpc.control.ground_steps import STEP_CLIMB_LIMIT, STEP_RUN, may_have_steps
+from tensegrity_mpc.control.ground_steps import (
+    STEP_CLIMB_LIMIT,
+    STEP_RUN,
+    may_have_steps,
+    steepest_rise,
+)
 from tensegrity_mpc.control.settings import MPPIOptions
 from tensegrity_mpc.courses import Course, load_course, step_course
 
@@ -56,15 +59,10 @@ def main() -> None:
             print(row(f"step {height_cm:g} cm + ramp", ramped))
     for name in ("rough", "rough_hill", "rough_random"):
         course = load_course(name)
-        field = course.heightfield()
-        steepest = (
-            max(np.abs(np.diff(field.heights, axis=axis)).max() for axis in (0, 1))
-            / field.resolution
-        )
         searched = "searched" if may_have_steps(course) else "search skipped"
         print(
-            f"{name:<28} steepest rise along x or y within the run "
-            f"{steepest * STEP_RUN * 100:.2f} cm ({searched})"
+            f"{name:<28} steepest rise within the run at most "
+            f"{steepest_rise(course) * 100:.2f} cm ({searched})"
         )
         print(row(f"{name}", course))
 

@@ -221,7 +221,12 @@ class CostMap:
             if may_have_steps(course):
                 closed_moves = climbed_steps(course, xs, ys, NEIGHBOURS) > STEP_CLIMB_LIMIT
         cost_map = cls(
-            np.full((ny, nx), np.inf), (float(xmin), float(ymin)), resolution, blocked, gradient
+            np.full((ny, nx), np.inf),
+            (float(xmin), float(ymin)),
+            resolution,
+            blocked,
+            gradient,
+            closed_moves,
         )
         goal = cost_map.cell_of(course.goal.x, course.goal.y)
         if blocked[goal]:
@@ -235,7 +240,6 @@ class CostMap:
         cost_map.values = wavefront(
             blocked, goal, resolution, step_weight * climb_weight, closed_moves
         )
-        cost_map.closed_moves = closed_moves
         return cost_map
 
     @classmethod

@@ -32,23 +32,28 @@ STEP_RUN = 0.05
 SAMPLES_PER_RUN = 4
 
 
-def may_have_steps(course: Course) -> bool:
-    """Can any move on ``course`` climb a step? ``False`` when the terrain's steepest
-    gradient (bounded exactly from its bilinear samples: within a cell the slope along x
-    lies between its two x-edges', along y between its y-edges') times ``STEP_RUN`` is at
-    most ``STEP_CLIMB_LIMIT``: then no rise within the run can exceed the limit, and the
-    search is skipped (the bundled rough courses: at most 1.1 cm)."""
+def steepest_rise(course: Course) -> float:
+    """An upper bound (m) on the ground's rise within any ``STEP_RUN`` of ``course``: its
+    steepest gradient, bounded exactly from the bilinear samples (within a cell the slope
+    along x lies between its two x-edges', along y between its y-edges'), times
+    ``STEP_RUN``. 0 without terrain."""
     field = course.heightfield()
     if field is None:
-        return False
+        return 0.0
     heights = field.heights
     along_x = np.abs(np.diff(heights, axis=1))  # [rows, columns - 1]
     along_y = np.abs(np.diff(heights, axis=0))  # [rows - 1, columns]
     # Per cell, the larger of its two edges in each direction.
     slope_x = np.maximum(along_x[:-1], along_x[1:]) / field.resolution
     slope_y = np.maximum(along_y[:, :-1], along_y[:, 1:]) / field.resolution
-    steepest = float(np.sqrt(slope_x**2 + slope_y**2).max(initial=0.0))
-    return steepest * STEP_RUN > STEP_CLIMB_LIMIT
+    return float(np.sqrt(slope_x**2 + slope_y**2).max(initial=0.0)) * STEP_RUN
+
+
+def may_have_steps(course: Course) -> bool:
+    """Can any move on ``course`` climb a step? ``False`` when ``steepest_rise`` is at most
+    ``STEP_CLIMB_LIMIT``: then no rise within the run can exceed the limit, and the search
+    is skipped (the bundled rough courses: at most 1.1 cm)."""
+    return steepest_rise(course) > STEP_CLIMB_LIMIT
 
 
 def climbed_steps(
