@@ -25,7 +25,8 @@ uphill positive) and the heading turned (degrees), over the six faces, heading u
 the better of the two each time), and prints the share of faces whose CoM ends beyond
 the step: the step height beyond which the cost map blocks a climb
 (``control.ground_steps.STEP_CLIMB_LIMIT``); ``--faces`` (cm) spreads each step's rise over
-that horizontal run instead of one 2 cm pixel.
+that horizontal run instead of one 2 cm pixel; with ``--steps``, ``--headings`` (degrees)
+starts the robot facing that far off straight up the step: a slanting approach.
 """
 
 from __future__ import annotations
@@ -154,31 +155,34 @@ def main() -> None:
 
 
 def steps(arguments, library) -> None:
-    """Each step height, for each face run (``--faces``), from each resting face, heading
-    up the step: how many faces climb it."""
+    """Each step height, for each face run (``--faces``) and heading (``--headings``,
+    degrees from straight up the step), from each resting face: how many faces climb it."""
     print(
         f"{arguments.rolls} rolls per face, the better of roll_forward and roll_backward each "
         f"time; the step {STEP_EDGE:g} m ahead, climbed where the CoM ends {BEYOND:g} m past it"
     )
     print(
-        "| step (cm) | face run (cm) | faces climbing it | median CoM end x (m) "
-        "| lowest CoM end x (m) |"
+        "| step (cm) | face run (cm) | heading (deg) | faces climbing it "
+        "| median CoM end x (m) | lowest CoM end x (m) |"
     )
-    print("|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as folder:
         for run in arguments.faces:
             for height in arguments.steps:
-                course = step_course(height / 100.0, STEP_EDGE, Path(folder), face=run / 100.0)
-                ends = np.array(
-                    [climb(course, face, arguments.rolls, library)[1] for face in range(6)]
-                )
-                climbed = int((ends >= STEP_EDGE + BEYOND).sum())
-                face_run = max(run / 100.0, STEP_PIXEL) * 100.0
-                print(
-                    f"| {height:g} | {face_run:g} | {climbed} of 6 | {np.median(ends):+.3f} "
-                    f"| {ends.min():+.3f} |",
-                    flush=True,
-                )
+                for heading in arguments.headings:
+                    course = step_course(height / 100.0, STEP_EDGE, Path(folder), face=run / 100.0)
+                    start = course.start.model_copy(update={"heading": np.radians(heading)})
+                    course = course.model_copy(update={"start": start})
+                    ends = np.array(
+                        [climb(course, face, arguments.rolls, library)[1] for face in range(6)]
+                    )
+                    climbed = int((ends >= STEP_EDGE + BEYOND).sum())
+                    face_run = max(run / 100.0, STEP_PIXEL) * 100.0
+                    print(
+                        f"| {height:g} | {face_run:g} | {heading:g} | {climbed} of 6 "
+                        f"| {np.median(ends):+.3f} | {ends.min():+.3f} |",
+                        flush=True,
+                    )
 
 
 def turns(arguments, library) -> None:

@@ -1,7 +1,8 @@
 """What the wavefront cost map makes of steps in the terrain (``control.ground_steps``).
 
-Run: ``.venv/bin/python benchmarks/step_cost_map.py [--steps 1 2 3 4 6] [--ramp 0.8 1.4]``.
-For each step height (cm) on ``courses.step_course`` (level ground rising across the whole
+Run: ``.venv/bin/python benchmarks/step_cost_map.py [--steps 1 2 3 4 6] [--faces 0 10]
+[--ramp 0.8 1.4]``. For each step height (cm) and face run (cm; 0: sheer, the face rising
+over one 2 cm pixel) on ``courses.step_course`` (level ground rising across the whole
 width 0.5 m ahead of the robot, the goal 3.5 m ahead on the upper level), builds the cost
 map as ``navigate`` does (the tuned preset's settings) and prints the moves it closes, the
 start's value (m of weighted path to the goal; ``inf``: unreachable, ``navigate`` refuses
@@ -47,16 +48,21 @@ def row(label: str, course: Course) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=float, nargs="+", default=[1, 2, 3, 4, 6])
+    parser.add_argument("--faces", type=float, nargs="+", default=[0.0])
     parser.add_argument("--ramp", type=float, nargs=2, default=[0.8, 1.4])
     arguments = parser.parse_args()
     print(f"step limit {STEP_CLIMB_LIMIT * 100:g} cm within {STEP_RUN * 100:g} cm")
     print(f"{'course':<28} {'closed moves':>12} {'start value m':>14} {'build s':>10}")
     with tempfile.TemporaryDirectory() as folder:
-        for height_cm in arguments.steps:
-            height = height_cm / 100
-            print(row(f"step {height_cm:g} cm", step_course(height, STEP_EDGE, Path(folder))))
-            ramped = step_course(height, STEP_EDGE, Path(folder), ramp=tuple(arguments.ramp))
-            print(row(f"step {height_cm:g} cm + ramp", ramped))
+        for face_cm in arguments.faces:
+            for height_cm in arguments.steps:
+                height, face = height_cm / 100, face_cm / 100
+                label = f"step {height_cm:g} cm" + (f" over {face_cm:g} cm" if face_cm else "")
+                print(row(label, step_course(height, STEP_EDGE, Path(folder), face=face)))
+                ramped = step_course(
+                    height, STEP_EDGE, Path(folder), ramp=tuple(arguments.ramp), face=face
+                )
+                print(row(f"{label} + ramp", ramped))
     for name in ("rough", "rough_hill", "rough_random"):
         course = load_course(name)
         searched = "searched" if may_have_steps(course) else "search skipped"

@@ -16,6 +16,8 @@ from tensegrity_mpc.control.ground_steps import (
     STEP_RUN,
     climbed_steps,
     may_have_steps,
+    steepest_rise,
+    unclimbable_moves,
 )
 from tensegrity_mpc.control.settings import MPPIOptions
 from tensegrity_mpc.courses import load_course, randomize_course, step_course
@@ -36,26 +38,25 @@ def grid(xs: list[float], ys: list[float]) -> tuple[np.ndarray, np.ndarray]:
 def test_a_move_up_the_step_climbs_its_height_and_no_other_move_climbs(tmp_path: Path):
     course = step_course(0.04, EDGE, tmp_path)
     # Cells 2 cm apart around the edge, and far from it.
-    xs, ys = grid([0.46, 0.48, 0.50, 0.52, 1.5, 1.52], [0.0, 0.02])
+    xs, ys = grid([0.41, 0.43, 0.45, 0.51, 0.53, 0.55, 1.5], [0.0, 0.02])
     steps = climbed_steps(course, xs, ys, NEIGHBOURS)
     up = NEIGHBOURS.index((0, 1))  # +x: up the step
     down = NEIGHBOURS.index((0, -1))
     along = NEIGHBOURS.index((1, 0))  # +y: along the edge
-    # The face rises over 2 cm ending at x = 0.5; a move is extended at both ends to
-    # STEP_RUN (5 cm): the move from 0.48 to 0.50 sees all of it, those from 0.46 and
-    # from 0.50 (reaching 0.495, from 0.485) three quarters.
-    assert steps[up, 0, 1] == pytest.approx(0.04)
-    assert steps[up, 0, 0] == pytest.approx(0.03)
-    assert steps[up, 0, 2] == pytest.approx(0.03)
-    assert steps[up, 0, 4] == pytest.approx(0.0)  # on the upper level, far from the edge
+    # The face rises over 2 cm ending at x = 0.5; a 2 cm move is extended at both ends to
+    # STEP_RUN (10 cm), from 4 cm behind its cell to 6 cm ahead: the moves from 0.45 and
+    # 0.51 see all of the face, those from 0.43 (reaching 0.49) and from 0.53 (from 0.49)
+    # half of it, those from 0.41 (reaching 0.47) and 0.55 none.
+    assert pytest.approx(0.10) == STEP_RUN
+    assert list(steps[up, 0]) == pytest.approx([0.0, 0.02, 0.04, 0.04, 0.02, 0.0, 0.0])
     assert np.all(steps[down] <= 1e-12)  # going down climbs nothing
     assert np.all(steps[along] <= 1e-12)
-    # A diagonal move up crosses the whole face too.
-    assert steps[NEIGHBOURS.index((1, 1)), 0, 1] == pytest.approx(0.04)
+    # A diagonal move up climbs it too (its 10 cm spans 7.1 cm in x: most of the face).
+    assert np.all(steps[NEIGHBOURS.index((1, 1)), 0, 2:4] > STEP_CLIMB_LIMIT)
 
 
 def test_a_rise_spread_wider_than_the_run_is_not_a_step(tmp_path: Path):
-    """The same 4 cm, rising over 40 cm (6 degrees): within any 5 cm it rises 5 mm."""
+    """The same 4 cm, rising over 40 cm (6 degrees): within any 10 cm it rises 1 cm."""
     course = step_course(0.04, EDGE, tmp_path, face=0.4)
     xs, ys = grid(list(np.arange(0.0, 0.6, 0.02)), [0.0])
     steps = climbed_steps(course, xs, ys, NEIGHBOURS)
@@ -65,19 +66,57 @@ def test_a_rise_spread_wider_than_the_run_is_not_a_step(tmp_path: Path):
     assert closed is None or not closed.any()
 
 
-def test_the_bound_that_skips_the_search_is_exact_on_the_rough_courses():
-    """No move on the bundled rough courses or their training variants climbs a step, and
-    the gradient bound says so without the search; a 3 cm sheer step is found."""
+def test_the_bound_on_the_rise_holds_and_skips_the_search_on_rough():
+    """The gradient bound is an upper bound on every move's rise on the bundled rough
+    courses and their training variants; on `rough` it skips the search. `rough_hill`'s
+    steepest bumps rise a little over 2 cm within 10 cm: a handful of its moves close,
+    and its start still reaches the goal."""
     base = load_course("rough")
     courses = [base, load_course("rough_hill")]
     courses += [randomize_course(base, np.random.default_rng(seed)) for seed in range(3)]
     for course in courses:
-        assert not may_have_steps(course)
         xmin, xmax, ymin, ymax = course.bounds
         xs, ys = np.arange(xmin, xmax, 0.04), np.arange(ymin, ymax, 0.04)
-        assert climbed_steps(course, xs, ys, NEIGHBOURS).max() <= STEP_CLIMB_LIMIT
-        assert cost_map(course).closed_moves is None
+        assert climbed_steps(course, xs, ys, NEIGHBOURS).max() <= steepest_rise(course) + 1e-9
+        if not may_have_steps(course):
+            assert cost_map(course).closed_moves is None
+    assert not may_have_steps(base)
+    assert cost_map(base).closed_moves is None
+    hill = cost_map(courses[1])
+    assert hill.closed_moves is not None
+    assert 0 < hill.closed_moves.sum() < 0.005 * hill.closed_moves.size
+    assert math.isfinite(hill.value_at(courses[1].start.x, courses[1].start.y))
     assert not may_have_steps(load_course("flat_obstacles"))  # no terrain
+
+
+def test_a_short_face_that_stops_the_rolls_is_closed_and_a_longer_one_is_not(tmp_path: Path):
+    """benchmarks/climbable_slope.py --faces: 2.5 and 3 cm over a 10 cm face are climbed
+    from no face of the robot (3 cm rises 1.5 cm within 5 cm, so a 5 cm run left it open;
+    2.5 cm was open slanting, below); 2.5 cm over 15 cm from all six (1.7 cm within 10 cm),
+    2 cm over 10 cm from four."""
+    for height in (0.025, 0.03):
+        short = cost_map(step_course(height, EDGE, tmp_path, face=0.10))
+        assert math.isinf(short.value_at(0.0, 0.0))
+    for height, face in ((0.025, 0.15), (0.02, 0.10)):
+        longer = cost_map(step_course(height, EDGE, tmp_path, face=face))
+        assert math.isfinite(longer.value_at(0.0, 0.0))
+
+
+def test_a_slanting_move_up_a_short_face_is_closed_and_one_along_it_is_not(tmp_path: Path):
+    """climbable_slope.py --headings 45: the rolls climb 2.5 cm over 10 cm slanting no
+    better than head-on (no face of six), yet a diagonal move rises only cos(45°) of it
+    (1.8 cm) within its 10 cm: it is closed by the face's steepest rise, the move along
+    the face (no rise) and the way down are not."""
+    course = step_course(0.025, EDGE, tmp_path, face=0.10)
+    xs, ys = grid([0.42, 0.44, 0.46], [0.0, 0.02])
+    rises = climbed_steps(course, xs, ys, NEIGHBOURS)
+    closed = unclimbable_moves(course, xs, ys, NEIGHBOURS)
+    head_on, slanting = NEIGHBOURS.index((0, 1)), NEIGHBOURS.index((1, 1))
+    assert rises[slanting, 0, 1] < STEP_CLIMB_LIMIT < rises[head_on, 0, 1]
+    assert closed[head_on, 0, 1] and closed[slanting, 0, 1]
+    assert closed[NEIGHBOURS.index((-1, 1)), 1, 1]
+    for open_move in ((1, 0), (-1, 0), (0, -1), (1, -1)):  # along the face, down it
+        assert not closed[NEIGHBOURS.index(open_move)].any()
 
 
 def test_a_step_closes_the_way_up_and_the_wavefront_leads_round_by_the_ramp(tmp_path: Path):
@@ -100,7 +139,10 @@ def test_the_measured_limit_splits_two_and_two_and_a_quarter_centimetres(tmp_pat
     """Every face climbs a 2 cm step, none a 2.25 cm one (benchmarks/climbable_slope.py
     --steps): the first leaves the goal reachable straight ahead, the second cuts the start
     off."""
-    assert math.isfinite(cost_map(step_course(0.02, EDGE, tmp_path)).value_at(0.0, 0.0))
+    exactly = cost_map(step_course(0.02, EDGE, tmp_path))
+    assert math.isfinite(exactly.value_at(0.0, 0.0))
+    # Its rise is 2 cm to within the 16-bit pixels and the float's last bits: none closes.
+    assert exactly.closed_moves is None or not exactly.closed_moves.any()
     assert math.isinf(cost_map(step_course(0.0225, EDGE, tmp_path)).value_at(0.0, 0.0))
 
 

@@ -17,7 +17,8 @@ footprint) weighs each step by how much slower the robot climbs it
 ground, never blocks (a blocked band across a hill would leave no finite value at the
 start, and MPPI nothing to descend). A step up that the robot cannot climb (a rise of
 more than ``ground_steps.STEP_CLIMB_LIMIT`` within ``ground_steps.STEP_RUN``) closes the
-moves that climb it, not the way down (``closed_moves``): the wavefront leads around it.
+moves that climb it, head-on or slanting, not the way down or along it (``closed_moves``):
+the wavefront leads around it.
 
 Hills steeper than the robot climbs head-on are climbed slanting
 (``CostMap.switchback_direction``, for the hybrid's turn decisions): measured, the roll
@@ -37,9 +38,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from tensegrity_mpc.control.ground_steps import (
-    STEP_CLIMB_LIMIT,
-    climbed_steps,
     may_have_steps,
+    unclimbable_moves,
 )
 from tensegrity_mpc.control.settings import FOOTPRINT_RADIUS, MPPISettings
 from tensegrity_mpc.courses import Box, Course
@@ -219,7 +219,7 @@ class CostMap:
             gradient = terrain_gradient(course, xs, ys, max(footprint_radius, resolution))
             climb_weight = terrain_step_weight(gradient_slope(gradient))
             if may_have_steps(course):
-                closed_moves = climbed_steps(course, xs, ys, NEIGHBOURS) > STEP_CLIMB_LIMIT
+                closed_moves = unclimbable_moves(course, xs, ys, NEIGHBOURS)
         cost_map = cls(
             np.full((ny, nx), np.inf),
             (float(xmin), float(ymin)),

@@ -1,14 +1,18 @@
 """Steps in the terrain that the robot cannot climb, for the wavefront cost map.
 
-A move of the robot's centre from one cost-map cell to a neighbour climbs a step where the
-ground rises by more than ``STEP_CLIMB_LIMIT`` within a horizontal run of ``STEP_RUN``
-somewhere along it. Such a move is closed on the cost map (``CostMap.from_course``): the
-wavefront leads around the step, by a ramp or a gentler slope, or the cells beyond it stay
-unreachable. The way down the same step stays open (the robot drops off a step; measured
-it does not climb one), so the cost map is directed there, as its slope weights already
-make it. Smooth ground never closes a move: a slope rises ``tan(slope) * STEP_RUN`` within
-the run, 2 cm only at 22 degrees, far beyond the 9.4 degrees the rolls climb
-(``costmap.CLIMB_LIMIT``), which the slope weights price instead.
+The ground has a step where it rises by more than ``STEP_CLIMB_LIMIT`` within a horizontal
+run of ``STEP_RUN``. A move of the robot's centre from one cost-map cell to a neighbour
+that climbs such a step, head-on or slanting across its face by up to ``STEP_SLANT``, is
+closed on the cost map (``CostMap.from_course``): the wavefront leads around the step, by
+a ramp or a gentler slope, or the cells beyond it stay unreachable. Measured, the rolls
+climb a short face slanting no better than head-on, so a move must not get up a face by
+taking it at 45 degrees, where the rise along the move is only ``cos(45°)`` of the face's.
+The way down the same step stays open (the robot drops off a step; measured it does not
+climb one), so the cost map is directed there, as its slope weights already make it; so
+does a move along the face. Smooth ground closes moves only where it is steeper than the
+rolls climb: a slope rises ``tan(slope) * STEP_RUN`` within the run, 2 cm at 11.3 degrees,
+beyond the 9.4 degrees the rolls climb (``costmap.CLIMB_LIMIT``); gentler slopes the slope
+weights price instead.
 """
 
 from __future__ import annotations
@@ -26,10 +30,25 @@ from tensegrity_mpc.courses import Course
 #: 34, docs/results/rough_terrain/). A rise of more than this closes a move.
 STEP_CLIMB_LIMIT = 0.02
 #: The horizontal run (m) within which a rise of more than ``STEP_CLIMB_LIMIT`` is a step.
-STEP_RUN = 0.05
-#: Height samples per ``STEP_RUN`` along a move (the terrain is bilinear between its
-#: samples, 2.5 cm apart on the bundled rough courses).
-SAMPLES_PER_RUN = 4
+#: ``benchmarks/climbable_slope.py --steps 3 4 --faces 0 10 20`` and ``--steps 1.5 2 2.5
+#: --faces 10 15`` (session 34): a rise over a short face stops the rolls as a sheer one
+#: does: 2.5 and 3 cm over 10 cm are climbed from no face, 2 cm over 10 cm from four of
+#: six, 2.5 cm over 15 cm and 3 cm over 20 cm (1.7 and 1.5 cm within 10 cm) from six and
+#: four. A 10 cm run fits every row; 5 cm (sessions 33-34) left 3 cm over 10 cm open.
+STEP_RUN = 0.10
+#: How far (rad) off straight up a step's face a move still climbs it: ``climbable_slope.py
+#: --steps 2 2.5 3 --faces 10 --headings 0 45 --rolls 9`` (session 35): 2.5 and 3 cm over
+#: 10 cm are climbed from no face at 45 degrees as head-on, 2 cm over 10 cm from three
+#: faces of six at 45 degrees (six head-on). Beyond 45 degrees is not measured; a move at
+#: 90 degrees, along the face, climbs nothing.
+STEP_SLANT = math.radians(45.0)
+#: Heights (m) this close are equal: 16-bit image heights are exact to their scale /
+#: 65535 (0.3 um on a 2 cm step) and bilinear sums round at the float's last bits, so a
+#: step of exactly the limit is one the robot climbs.
+RISE_TOLERANCE = 1e-6
+#: Height samples per ``STEP_RUN`` along a move, 1.25 cm apart (the terrain is bilinear
+#: between its samples, 2.5 cm apart on the bundled rough courses, 2 cm on step courses).
+SAMPLES_PER_RUN = 8
 
 
 def steepest_rise(course: Course) -> float:
@@ -52,7 +71,7 @@ def steepest_rise(course: Course) -> float:
 def may_have_steps(course: Course) -> bool:
     """Can any move on ``course`` climb a step? ``False`` when ``steepest_rise`` is at most
     ``STEP_CLIMB_LIMIT``: then no rise within the run can exceed the limit, and the search
-    is skipped (the bundled rough courses: at most 1.1 cm)."""
+    is skipped (``rough``: at most 1.2 cm; ``rough_hill`` and ``rough_random`` are searched)."""
     return steepest_rise(course) > STEP_CLIMB_LIMIT
 
 
@@ -89,3 +108,19 @@ def climbed_steps(
             rise = (heights[lag:] - heights[:-lag]).max(axis=0)
             np.maximum(steps[number], rise, out=steps[number])
     return steps
+
+
+def unclimbable_moves(
+    course: Course, xs: np.ndarray, ys: np.ndarray, moves: list[tuple[int, int]]
+) -> np.ndarray:
+    """Which moves ``[len(moves), ny, nx]`` (bool) climb a step the robot cannot: from the
+    cell's centre, ``climbed_steps``' rise along the move exceeds ``cos(STEP_SLANT)`` times
+    the limit and the steepest rise at that cell, the largest along any of ``moves``
+    (within 22.5 degrees of the true steepest for the eight neighbours), exceeds the limit.
+    A move straight up a step's face climbs its whole rise, one at 45 degrees
+    ``cos(45°)`` of it (and both close), one along the face or down it nothing."""
+    rises = climbed_steps(course, xs, ys, moves)  # [moves, ny, nx] m
+    steepest = rises.max(axis=0, initial=0.0)  # [ny, nx] m
+    return (rises > STEP_CLIMB_LIMIT * math.cos(STEP_SLANT) + RISE_TOLERANCE) & (
+        steepest > STEP_CLIMB_LIMIT + RISE_TOLERANCE
+    )
