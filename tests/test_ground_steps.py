@@ -115,7 +115,7 @@ def test_a_slanting_move_up_a_short_face_is_closed_and_one_along_it_is_not(tmp_p
     assert rises[slanting, 0, 1] < STEP_CLIMB_LIMIT < rises[head_on, 0, 1]
     assert closed[head_on, 0, 1] and closed[slanting, 0, 1]
     assert closed[NEIGHBOURS.index((-1, 1)), 1, 1]
-    for open_move in ((1, 0), (-1, 0), (0, -1), (1, -1)):  # along the face, down it
+    for open_move in ((1, 0), (-1, 0), (0, -1), (1, -1), (-1, -1)):  # along it, down it
         assert not closed[NEIGHBOURS.index(open_move)].any()
 
 

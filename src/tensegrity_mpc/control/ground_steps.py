@@ -8,8 +8,8 @@ a ramp or a gentler slope, or the cells beyond it stay unreachable. Measured, th
 climb a short face slanting no better than head-on, so a move must not get up a face by
 taking it at 45 degrees, where the rise along the move is only ``cos(45°)`` of the face's.
 The way down the same step stays open (the robot drops off a step; measured it does not
-climb one), so the cost map is directed there, as its slope weights already make it; so
-does a move along the face. Smooth ground closes moves only where it is steeper than the
+climb one), and so does a move along its face: the cost map is directed there, as its
+slope weights already make it. Smooth ground closes moves only where it is steeper than the
 rolls climb: a slope rises ``tan(slope) * STEP_RUN`` within the run, 2 cm at 11.3 degrees,
 beyond the 9.4 degrees the rolls climb (``costmap.CLIMB_LIMIT``); gentler slopes the slope
 weights price instead.
@@ -36,11 +36,11 @@ STEP_CLIMB_LIMIT = 0.02
 #: six, 2.5 cm over 15 cm and 3 cm over 20 cm (1.7 and 1.5 cm within 10 cm) from six and
 #: four. A 10 cm run fits every row; 5 cm (sessions 33-34) left 3 cm over 10 cm open.
 STEP_RUN = 0.10
-#: How far (rad) off straight up a step's face a move still climbs it: ``climbable_slope.py
-#: --steps 2 2.5 3 --faces 10 --headings 0 45 --rolls 9`` (session 35): 2.5 and 3 cm over
-#: 10 cm are climbed from no face at 45 degrees as head-on, 2 cm over 10 cm from three
-#: faces of six at 45 degrees (six head-on). Beyond 45 degrees is not measured; a move at
-#: 90 degrees, along the face, climbs nothing.
+#: How far (rad) off straight up a step's face a move still counts as climbing it:
+#: ``climbable_slope.py --steps 2 2.5 3 --faces 10 --headings 0 45 --rolls 9`` (session
+#: 35): 2.5 and 3 cm over 10 cm are climbed from no face at 45 degrees as head-on, 2 cm
+#: over 10 cm from three faces of six at 45 degrees (six head-on). Beyond 45 degrees is
+#: not measured; a move at 90 degrees, along the face, climbs nothing.
 STEP_SLANT = math.radians(45.0)
 #: Heights (m) this close are equal: 16-bit image heights are exact to their scale /
 #: 65535 (0.3 um on a 2 cm step) and bilinear sums round at the float's last bits, so a
