@@ -168,16 +168,17 @@ def steps(arguments, library) -> None:
     print("|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as folder:
         for run in arguments.faces:
+            face_run = max(run / 100.0, STEP_PIXEL) * 100.0
             for height in arguments.steps:
+                # One heightfield per step, written once; only the start's heading varies.
+                level = step_course(height / 100.0, STEP_EDGE, Path(folder), face=run / 100.0)
                 for heading in arguments.headings:
-                    course = step_course(height / 100.0, STEP_EDGE, Path(folder), face=run / 100.0)
-                    start = course.start.model_copy(update={"heading": np.radians(heading)})
-                    course = course.model_copy(update={"start": start})
+                    start = level.start.model_copy(update={"heading": np.radians(heading)})
+                    course = level.model_copy(update={"start": start})
                     ends = np.array(
                         [climb(course, face, arguments.rolls, library)[1] for face in range(6)]
                     )
                     climbed = int((ends >= STEP_EDGE + BEYOND).sum())
-                    face_run = max(run / 100.0, STEP_PIXEL) * 100.0
                     print(
                         f"| {height:g} | {face_run:g} | {heading:g} | {climbed} of 6 "
                         f"| {np.median(ends):+.3f} | {ends.min():+.3f} |",
