@@ -39,8 +39,9 @@ STEP_RUN = 0.10
 #: How far (rad) off straight up a step's face a move still counts as climbing it:
 #: ``climbable_slope.py --steps 2 2.5 3 --faces 10 --headings 0 45 --rolls 9`` (session
 #: 35): 2.5 and 3 cm over 10 cm are climbed from no face at 45 degrees as head-on, 2 cm
-#: over 10 cm from three faces of six at 45 degrees (six head-on). Beyond 45 degrees is
-#: not measured; a move at 90 degrees, along the face, climbs nothing.
+#: over 10 cm from three faces of six at 45 degrees (six head-on). Beyond 45 degrees the
+#: benchmark cannot tell (session 36: its 0.1 cm control fails at 60 degrees, the rolls
+#: drift off a steep slant); a move at 90 degrees, along the face, climbs nothing.
 STEP_SLANT = math.radians(45.0)
 #: Heights (m) this close are equal: 16-bit image heights are exact to their scale /
 #: 65535 (0.3 um on a 2 cm step) and bilinear sums round at the float's last bits, so a
