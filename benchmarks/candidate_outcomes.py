@@ -1,0 +1,131 @@
+"""How well does a model tell the planner's candidates apart? Their outcomes, not their costs.
+
+At the states ``evaluate-planning`` judges (``--states`` per course of ``--episodes``, the
+same candidates: ``--samples`` drawn by ``navigate``'s sampler with ``--preset``'s
+settings, seeded), rolls every candidate out with each model and with MuJoCo from the true
+full state, and compares where each says the candidate ends after the horizon: its CoM's
+displacement along the start heading and to its left (m), and its turn (rad). Per model
+and quantity, the medians over the states of: the correlation across the candidates of
+predicted and true outcome; the spread ratio (the predicted outcomes' standard deviation
+over the true ones'); and the regression slope of predicted on true (1 for a model that
+moves with the truth; below 1 where it shrinks the candidates' differences). Spearman of
+the costs (``evaluate-planning``) rests on these: a model that cannot tell which candidate
+turns further cannot rank them by a heading cost.
+
+    .venv/bin/python benchmarks/candidate_outcomes.py \
+        --model bundled=src/tensegrity_mpc/model/data/bundled.pt \
+        --episodes datasets/judging/episodes --states 2
+
+About 30 s per state and model on one thread (MuJoCo's rollouts of the candidates too).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np
+import torch
+
+from tensegrity_mpc import geometry
+from tensegrity_mpc.errors import UserError
+from tensegrity_mpc.experiments.planning import ORACLE, model_factory, prepare_states
+from tensegrity_mpc.primitives.runner import se2_delta
+
+QUANTITIES = ("along", "left", "turn")
+
+
+def outcomes(start_caps: np.ndarray, end_caps: np.ndarray) -> np.ndarray:
+    """``[M, 3]``: each candidate's (along, left, turn) from the start ``[6, 3]`` to its
+    end ``[M, 6, 3]`` (m, m, rad)."""
+    start = geometry.se2_pose(start_caps)
+    return np.stack([se2_delta(start, end) for end in geometry.se2_pose(end_caps)])
+
+
+def agreement(predicted: np.ndarray, true: np.ndarray) -> dict[str, float]:
+    """Correlation, spread ratio and slope of ``predicted`` on ``true`` ``[M]``."""
+    true_centred, predicted_centred = true - true.mean(), predicted - predicted.mean()
+    true_spread = float(np.sqrt((true_centred**2).mean()))
+    predicted_spread = float(np.sqrt((predicted_centred**2).mean()))
+    covariance = float((true_centred * predicted_centred).mean())
+    return {
+        "correlation": covariance / max(true_spread * predicted_spread, 1e-15),
+        "spread_ratio": predicted_spread / max(true_spread, 1e-15),
+        "slope": covariance / max(true_spread**2, 1e-15),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", action="append", required=True, help="NAME=CHECKPOINT")
+    parser.add_argument("--episodes", type=Path, default=Path("datasets/judging/episodes"))
+    parser.add_argument("--states", type=int, default=2, help="per course")
+    parser.add_argument("--samples", type=int, default=128)
+    parser.add_argument("--preset", default="gentle")
+    parser.add_argument("--seed", type=int, default=0)
+    arguments = parser.parse_args()
+    torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
+    try:
+        names = dict(
+            item.split("=", 1) if "=" in item else (item, item) for item in arguments.model
+        )
+        factories = {name: model_factory(path, arguments.samples) for name, path in names.items()}
+        prepared = prepare_states(
+            arguments.episodes,
+            arguments.states,
+            arguments.samples,
+            arguments.seed,
+            arguments.preset,
+        )
+    except (UserError, OSError, ValueError) as error:
+        parser.error(str(error))
+    truth = model_factory(ORACLE, arguments.samples)
+    rows: dict[str, list[tuple[str, dict]]] = {name: [] for name in factories}
+    for state in prepared:
+        start = state.history.observations[-1].end_caps
+        oracle = truth(state.course)
+        true = outcomes(
+            start,
+            oracle.rollout(oracle.belief(state.history), state.controls).end_caps[:, -1].numpy(),
+        )
+        for name, factory in factories.items():
+            model = factory(state.course)
+            with torch.inference_mode():
+                prediction = model.rollout(model.belief(state.history), state.controls)
+            predicted = outcomes(start, prediction.end_caps[:, -1].numpy())
+            record = {q: agreement(predicted[:, k], true[:, k]) for k, q in enumerate(QUANTITIES)}
+            rows[name].append((state.course_name, record))
+            print(
+                f"{name} {state.course_name} index {state.index}: "
+                + ", ".join(
+                    f"{q} r {record[q]['correlation']:.2f} spread {record[q]['spread_ratio']:.2f}"
+                    for q in QUANTITIES
+                ),
+                flush=True,
+            )
+    print()
+    print(
+        "| model | course | states | "
+        + " | ".join(f"{q}: correlation / spread ratio / slope" for q in QUANTITIES)
+        + " |"
+    )
+    print("|---|---|---|" + "---|" * len(QUANTITIES))
+    for name, records in rows.items():
+        courses = [*sorted({course for course, _ in records}), "all"]
+        for course in courses:
+            chosen = [r for c, r in records if course in ("all", c)]
+            cells = []
+            for q in QUANTITIES:
+                medians = [
+                    float(np.median([r[q][key] for r in chosen]))
+                    for key in ("correlation", "spread_ratio", "slope")
+                ]
+                cells.append(" / ".join(f"{value:.2f}" for value in medians))
+            print(f"| {name} | {course} | {len(chosen)} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()
