@@ -32,7 +32,12 @@ import torch
 
 from tensegrity_mpc import geometry
 from tensegrity_mpc.errors import UserError
-from tensegrity_mpc.experiments.planning import ORACLE, model_factory, prepare_states
+from tensegrity_mpc.experiments.planning import (
+    ORACLE,
+    model_factories,
+    model_factory,
+    prepare_states,
+)
 from tensegrity_mpc.primitives.runner import se2_delta
 
 QUANTITIES = ("along", "left", "turn")
@@ -69,10 +74,7 @@ def main() -> None:
     arguments = parser.parse_args()
     torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
     try:
-        names = dict(
-            item.split("=", 1) if "=" in item else (item, item) for item in arguments.model
-        )
-        factories = {name: model_factory(path, arguments.samples) for name, path in names.items()}
+        factories = model_factories(arguments.model, arguments.samples)
         prepared = prepare_states(
             arguments.episodes,
             arguments.states,

@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from conftest import resting_model_state
 
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.model.bundled import bundled_model_path
 from tensegrity_mpc.model.checkpoint import load_model
-from tensegrity_mpc.model.dynamics import state_from_history
 from tensegrity_mpc.model.stepper import GNNStepDynamics
 from tensegrity_mpc.robot import NUM_ACTUATED_CABLES
 from tensegrity_mpc.sim import resting_observations
@@ -27,13 +27,7 @@ def test_driven_open_loop_the_step_wise_gnn_predicts_its_rollout():
     commands = np.random.default_rng(0).uniform(-1.0, 1.0, (2 * h + 7, NUM_ACTUATED_CABLES))
     stepper = GNNStepDynamics(model, course, first, second)
     observed = [stepper.step(command) for command in commands]
-    state = state_from_history(
-        np.stack([first.end_caps, second.end_caps])[None],
-        second.rest_lengths[None],
-        np.zeros((1, 1, NUM_ACTUATED_CABLES)),
-        model.config.command_history,
-        model.dt,
-    )
+    state = resting_model_state(model, course, samples=1)  # the stepper's start, seed 0 face 0
     environment = model.config.environment(course).to("cpu", torch.float32).expand(1)
     with torch.no_grad():
         rollout = model.rollout(

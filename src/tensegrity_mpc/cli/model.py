@@ -213,21 +213,14 @@ def evaluate_planning(
     from tensegrity_mpc.experiments.planning import (
         check_reusable,
         merge_planning,
-        model_factory,
+        model_factories,
         read_planning,
         record_states,
         write_planning,
     )
     from tensegrity_mpc.experiments.planning import evaluate_planning as run
 
-    factories = {}
-    for item in model:
-        name, separator, path = item.partition("=")
-        if not separator or not name or not path:
-            raise UserError(f"--model {item!r}: give NAME=CHECKPOINT or NAME=oracle")
-        if name in factories:
-            raise UserError(f"model name {name!r} given twice")
-        factories[name] = model_factory(path, samples)
+    factories = model_factories(model, samples)
     mppi_options(preset)  # an unknown preset is refused before any work
     courses = with_extra_values(courses, context)
     if (episodes is None) == (not courses):

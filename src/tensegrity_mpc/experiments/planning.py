@@ -143,6 +143,20 @@ def model_factory(path: str, samples: int) -> DynamicsFactory:
     return checkpoint_factory(Path(path), samples)
 
 
+def model_factories(items: list[str], samples: int) -> dict[str, DynamicsFactory]:
+    """``--model NAME=PATH`` items -> {name: factory} (``model_factory``); ``UserError`` for
+    an item without a name or a path, or a name given twice."""
+    factories: dict[str, DynamicsFactory] = {}
+    for item in items:
+        name, separator, path = item.partition("=")
+        if not separator or not name or not path:
+            raise UserError(f"--model {item!r}: give NAME=CHECKPOINT or NAME=oracle")
+        if name in factories:
+            raise UserError(f"model name {name!r} given twice")
+        factories[name] = model_factory(path, samples)
+    return factories
+
+
 def record_states(
     courses: list[str], out: Path, seconds: float, seed: int, starts: str = "anywhere"
 ) -> Path:
