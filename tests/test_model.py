@@ -297,6 +297,66 @@ def test_a_nan_loss_stops_training_and_keeps_the_last_good_checkpoint(
     assert read_checkpoint(out / "latest.pt")["step"] == 2
 
 
+def test_the_turn_error_is_the_squared_sine_of_the_heading_error():
+    from tensegrity_mpc.geometry import rotation_about_z
+    from tensegrity_mpc.model.metrics import turn_error
+
+    caps = TensegritySim(load_course("flat_obstacles"), seed=0).reset().end_caps
+    centre = caps.mean(0)
+    turned = (caps - centre) @ rotation_about_z(np.radians(5.0)).T + centre + [0.3, -0.1, 0.0]
+    truth = torch.as_tensor(caps)
+    assert turn_error(torch.as_tensor(turned), truth).item() == pytest.approx(
+        np.sin(np.radians(5.0)) ** 2, rel=1e-9
+    )
+    # Moved without turning: no error; each rod reversed (the axis is a line): no error.
+    assert turn_error(truth + 0.2, truth).item() == pytest.approx(0.0, abs=1e-20)
+    reversed_rods = truth.reshape(3, 2, 3).flip(1).reshape(6, 3)
+    assert turn_error(reversed_rods, truth).item() == pytest.approx(0.0, abs=1e-20)
+
+
+def test_the_turn_loss_adds_its_weighted_error_to_the_rollout_loss(tiny_dataset: Path):
+    from tensegrity_mpc.data.windows import TrajectoryDataset
+    from tensegrity_mpc.model.metrics import turn_error
+    from tensegrity_mpc.model.train import (
+        TURN_SCALE,
+        WindowSampler,
+        accumulate_normalizers,
+        rollout_loss,
+    )
+
+    config = tiny_config(normalizer_batches=2)
+    data = TrajectoryDataset([tiny_dataset])
+    sampler = WindowSampler(data, list(range(len(data.episodes))), config, RobotParameters(), 8)
+    torch.manual_seed(0)
+    model = GNNModel(config.model, RobotParameters())
+    accumulate_normalizers(model, sampler, config)
+    batch = sampler.random_batch(np.random.default_rng(1), calls=2)
+    with torch.no_grad():
+        parts: dict[str, float] = {}
+        with_turn = rollout_loss(
+            model, batch, 2, config.model_copy(update={"turn_weight": 3.0}), parts
+        )
+        without = rollout_loss(model, batch, 2, config)
+        h = model.horizon
+        first = model.step(batch.state, batch.future_commands[:, :h], batch.environment)
+        second = model.step(first.state, batch.future_commands[:, h : 2 * h], batch.environment)
+        errors = [
+            turn_error(output.end_caps, batch.future_end_caps[:, call * h : (call + 1) * h]).mean()
+            for call, output in enumerate((first, second))
+        ]
+    expected = 3.0 * sum(error.item() for error in errors) / 2 / TURN_SCALE**2
+    assert expected > 0
+    assert (with_turn - without).item() == pytest.approx(expected, rel=1e-4)
+    assert parts["turn"] == pytest.approx(expected, rel=1e-6)
+
+
+def test_training_with_the_turn_loss_records_its_share(tiny_dataset: Path, tmp_path: Path):
+    train([tiny_dataset], tiny_config(turn_weight=2.0), tmp_path / "turn")
+    history = json.loads((tmp_path / "turn" / "history.json").read_text())
+    assert history[-1]["turn_loss"] > 0 and "ranking_loss" not in history[-1]
+    assert history[-1]["turn_loss"] < history[-1]["loss"]
+
+
 def test_bad_checkpoints_are_refused(trained: Path, tmp_path: Path):
     with pytest.raises(UserError, match="no such file"):
         load_model(tmp_path / "missing.pt")

@@ -142,6 +142,13 @@ class TrainConfig(_Strict):
         "candidate's end caps relative to its group's mean, what ranks candidates and a "
         "bias shared by all of them does not change; 0: off (model.train)",
     )
+    turn_weight: float = Field(
+        0.0,
+        ge=0.0,
+        description="weight of the turn loss: the squared error of the robot's heading "
+        "about z at every predicted step, in units of one degree (model.metrics.turn_error); "
+        "0: off (model.train)",
+    )
     ranking_groups: int = Field(2, ge=1, description="candidate groups per batch")
     ranking_candidates: int = Field(
         8, ge=2, description="candidates per group (of those played from its state)"

@@ -21,6 +21,22 @@ def rod_axes(end_caps: torch.Tensor) -> torch.Tensor:
     return axis / torch.sqrt((axis * axis).sum(-1, keepdim=True) + 1e-18)
 
 
+def planar_axis(end_caps: torch.Tensor) -> torch.Tensor:
+    """``[..., 6, 3]`` -> ``[..., 2]``: the mean rod axis projected on the ground and
+    normalised, the line the robot rolls across (its heading turned by 90 degrees)."""
+    planar = rod_axes(end_caps).mean(dim=-2)[..., :2]
+    return planar / torch.sqrt((planar * planar).sum(-1, keepdim=True) + 1e-18)
+
+
+def turn_error(predicted: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
+    """``sin^2`` of the angle about z between the predicted and the true planar axes,
+    ``[...]`` for end caps ``[..., 6, 3]``: about the squared heading error (rad^2) when it is
+    small, and the same for an axis and its reverse (the axis is a line, so the heading's
+    sign is arbitrary)."""
+    first, second = planar_axis(predicted), planar_axis(truth)
+    return (first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0]) ** 2
+
+
 def horizon_errors(
     predicted: torch.Tensor, truth: torch.Tensor, rod_length: float
 ) -> tuple[torch.Tensor, torch.Tensor]:

@@ -16,6 +16,11 @@ history, rotation and input noise per group, as MPPI's candidates share theirs),
 candidates; an error shared by the whole group (a bias) does not change the ranking and is
 left to the other terms.
 
+With ``turn_weight > 0`` the loss adds ``turn_weight`` times the squared error of the
+robot's heading about z (``model.metrics.turn_error``, in units of ``TURN_SCALE``, one
+degree) at every predicted step: how far a candidate turns is what the models tell apart
+worst (``benchmarks/candidate_outcomes.py``), and the end caps' error weighs it little.
+
 Every ``validate_every`` steps a 2 s rollout error on validation episodes (split by
 episode) is measured, and with ``--planning-episodes`` also how the model ranks MPPI's
 candidates at those episodes' states (``experiments.planning.PlanningSelection``);
@@ -53,11 +58,12 @@ from tensegrity_mpc.model.environment import (
     stack_environments,
 )
 from tensegrity_mpc.model.graph import RobotState
-from tensegrity_mpc.model.metrics import horizon_errors
+from tensegrity_mpc.model.metrics import horizon_errors, turn_error
 from tensegrity_mpc.provenance import provenance, robot_parameters_dict
 from tensegrity_mpc.robot import RobotParameters
 
 POSITION_SCALE = 0.01  # m: the position loss is in units of this
+TURN_SCALE = math.radians(1.0)  # rad: the turn loss is in units of this
 
 
 @dataclass
@@ -347,9 +353,11 @@ def rollout_loss(
     parts: dict[str, float] | None = None,
 ) -> torch.Tensor:
     """The training loss of ``calls`` autoregressive calls (the module docstring);
-    ``parts``, if given, receives the weighted ranking term's share of it (``ranking``)."""
+    ``parts``, if given, receives the weighted ranking and turn terms' shares of it
+    (``ranking``, ``turn``)."""
     h = model.horizon
     ranking = batch.state.end_caps.new_zeros(())
+    turn = batch.state.end_caps.new_zeros(())
     state = batch.state
     total = batch.state.end_caps.new_zeros(())
     for call in range(calls):
@@ -367,9 +375,16 @@ def rollout_loss(
             term = config.ranking_weight * ranking_error(output.end_caps, positions, batch.groups)
             total = total + term
             ranking = ranking + term.detach()
+        if config.turn_weight > 0:
+            term = (
+                config.turn_weight * (turn_error(output.end_caps, positions) / TURN_SCALE**2).mean()
+            )
+            total = total + term
+            turn = turn + term.detach()
         state = output.state
     if parts is not None:
         parts["ranking"] = ranking.item() / calls
+        parts["turn"] = turn.item() / calls
     return total / calls
 
 
@@ -676,7 +691,8 @@ def train(
 
     schedule = learning_rate_schedule(optimizer, config, step)
     model.train()
-    running = running_ranking = None
+    running = None
+    running_parts: dict[str, float] = {}
     while step < config.steps:
         rng = np.random.default_rng([config.seed, step])
         calls = calls_at(config, step)
@@ -698,12 +714,12 @@ def train(
         value = loss.item()
         running = value if running is None else 0.98 * running + 0.02 * value
         record = {"step": step, "loss": running, "calls": calls}
-        if config.ranking_weight > 0:  # its share of the loss, averaged alike
-            term = parts["ranking"]
-            running_ranking = (
-                term if running_ranking is None else 0.98 * running_ranking + 0.02 * term
-            )
-            record["ranking_loss"] = running_ranking
+        for name, weight in (("ranking", config.ranking_weight), ("turn", config.turn_weight)):
+            if weight > 0:  # the term's share of the loss, averaged alike
+                term = parts[name]
+                previous = running_parts.get(name)
+                running_parts[name] = term if previous is None else 0.98 * previous + 0.02 * term
+                record[f"{name}_loss"] = running_parts[name]
         if step % config.validate_every == 0 or step == config.steps:
             model.eval()
             e_pos, e_rot = validation_errors(
