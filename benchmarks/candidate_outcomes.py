@@ -16,6 +16,10 @@ turns further cannot rank them by a heading cost.
         --model bundled=src/tensegrity_mpc/model/data/bundled.pt \
         --episodes datasets/judging/episodes --states 2
 
+``--at 1 2 4`` compares the outcomes after 1, 2 and 4 s of the same rollouts instead (one
+table each; default: the horizon's end): whether a model that tells the candidates apart
+badly at the horizon does so from the start, or loses it as its errors compound.
+
 About 30 s per state and model on one thread (MuJoCo's rollouts of the candidates too).
 """
 
@@ -39,6 +43,7 @@ from tensegrity_mpc.experiments.planning import (
     prepare_states,
 )
 from tensegrity_mpc.primitives.runner import se2_delta
+from tensegrity_mpc.robot import RobotParameters
 
 QUANTITIES = ("along", "left", "turn")
 
@@ -71,6 +76,9 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=128)
     parser.add_argument("--preset", default="gentle")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--at", type=float, nargs="+", help="s: compare after these times (default: the end)"
+    )
     arguments = parser.parse_args()
     torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
     try:
@@ -84,31 +92,47 @@ def main() -> None:
         )
     except (UserError, OSError, ValueError) as error:
         parser.error(str(error))
+    steps = prepared[0].controls.shape[1] if prepared else 0
+    period = RobotParameters().control_period  # s between the candidates' commands
+    times = arguments.at or [steps * period]
+    indices = [round(t / period) - 1 for t in times]
+    if any(not 0 <= index < steps for index in indices):
+        parser.error(f"--at: every time must lie in (0, {steps * period:g}] s, the horizon")
     truth = model_factory(ORACLE, arguments.samples)
-    rows: dict[str, list[tuple[str, dict]]] = {name: [] for name in factories}
+    # rows[time][name]: (course, record) per state
+    rows = {t: {name: [] for name in factories} for t in times}
     for state in prepared:
         start = state.history.observations[-1].end_caps
         oracle = truth(state.course)
-        true = outcomes(
-            start,
-            oracle.rollout(oracle.belief(state.history), state.controls).end_caps[:, -1].numpy(),
-        )
+        true_caps = oracle.rollout(oracle.belief(state.history), state.controls).end_caps
         for name, factory in factories.items():
             model = factory(state.course)
             with torch.inference_mode():
                 prediction = model.rollout(model.belief(state.history), state.controls)
-            predicted = outcomes(start, prediction.end_caps[:, -1].numpy())
-            record = {q: agreement(predicted[:, k], true[:, k]) for k, q in enumerate(QUANTITIES)}
-            rows[name].append((state.course_name, record))
-            print(
-                f"{name} {state.course_name} index {state.index}: "
-                + ", ".join(
-                    f"{q} r {record[q]['correlation']:.2f} spread {record[q]['spread_ratio']:.2f}"
-                    for q in QUANTITIES
-                ),
-                flush=True,
-            )
-    print()
+            for t, index in zip(times, indices, strict=True):
+                true = outcomes(start, true_caps[:, index].numpy())
+                predicted = outcomes(start, prediction.end_caps[:, index].numpy())
+                record = {
+                    q: agreement(predicted[:, k], true[:, k]) for k, q in enumerate(QUANTITIES)
+                }
+                rows[t][name].append((state.course_name, record))
+                print(
+                    f"{name} {state.course_name} index {state.index} at {t:g} s: "
+                    + ", ".join(
+                        f"{q} r {record[q]['correlation']:.2f} "
+                        f"spread {record[q]['spread_ratio']:.2f}"
+                        for q in QUANTITIES
+                    ),
+                    flush=True,
+                )
+    for t in times:
+        print(f"\nAfter {t:g} s:\n")
+        print_table(rows[t])
+
+
+def print_table(rows: dict[str, list[tuple[str, dict]]]) -> None:
+    """Per model and course (and all), the medians over states of each quantity's
+    correlation, spread ratio and slope, as a Markdown table."""
     print(
         "| model | course | states | "
         + " | ".join(f"{q}: correlation / spread ratio / slope" for q in QUANTITIES)
