@@ -35,6 +35,7 @@ import numpy as np
 import torch
 
 from tensegrity_mpc import geometry
+from tensegrity_mpc.cli.common import mppi_options
 from tensegrity_mpc.errors import UserError
 from tensegrity_mpc.experiments.planning import (
     ORACLE,
@@ -82,6 +83,7 @@ def main() -> None:
     arguments = parser.parse_args()
     torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
     try:
+        mppi_options(arguments.preset, samples=arguments.samples)  # one line if refused
         factories = model_factories(arguments.model, arguments.samples)
         prepared = prepare_states(
             arguments.episodes,
