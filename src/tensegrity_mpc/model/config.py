@@ -36,6 +36,12 @@ class ModelConfig(_Strict):
         description="ground contact against a course's heightfield; false: the plane z = 0 "
         "everywhere (the planar-only baseline of rough terrain)",
     )
+    exact_rest_lengths: bool = Field(
+        False,
+        description="the cables' rest lengths from the motor model (each command reels at "
+        "its share of max_cable_speed, clamped to the winch's limits: what the simulator "
+        "does) instead of the network's rest-length decoder; false: learned, as the paper",
+    )
 
     def environment(self, course: Course | None, surfaces: int | None = None) -> EnvironmentTensors:
         """The surfaces this model sees of ``course`` (``model.environment``)."""

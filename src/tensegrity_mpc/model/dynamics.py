@@ -184,6 +184,26 @@ class GNNModel(nn.Module):
         )
         return self.integrate(state, future_commands, velocity_change, rest_change)
 
+    def motor_rest_lengths(
+        self, rest_lengths: torch.Tensor, future_commands: torch.Tensor
+    ) -> torch.Tensor:
+        """Rest lengths ``[B, h, 6]`` (m) after each of the commands ``[B, h, 6]`` (in [-1, 1])
+        from ``rest_lengths`` ``[B, 6]``, by the simulator's motor model: a command ``u``
+        reels the cable in at ``u * max_cable_speed`` for one control period, and the winch
+        stops at its limits (``sim.mjcf``'s integrator actuators; the motion within a period
+        is monotone, so clamping once per period is clamping at every physics step)."""
+        low, high = self.params.min_rest_length, self.params.max_rest_length
+        steps = -future_commands.clamp(-1.0, 1.0) * (self.params.max_cable_speed * self.dt)
+        rest = rest_lengths.unsqueeze(1) + torch.cumsum(steps, dim=1)
+        if bool(((rest >= low) & (rest <= high)).all()):
+            return rest  # no winch reached a limit: the sum is exact
+        # Some winch stopped at a limit: clamp step by step (h small steps, rarely taken).
+        current, out = rest_lengths, []
+        for k in range(steps.shape[1]):
+            current = (current + steps[:, k]).clamp(low, high)
+            out.append(current)
+        return torch.stack(out, dim=1)
+
     def integrate(
         self,
         state: RobotState,
@@ -198,8 +218,11 @@ class GNNModel(nn.Module):
         velocities = state.velocities.unsqueeze(1) + torch.cumsum(dv, dim=1)
         end_caps = state.end_caps.unsqueeze(1) + self.dt * torch.cumsum(velocities, dim=1)
         end_caps = rigid_rods(end_caps, self.params.rod_length)
-        rest = state.rest_lengths.unsqueeze(1) + torch.cumsum(dl, dim=1)
-        rest = rest.clamp(self.params.min_rest_length, self.params.max_rest_length)
+        if self.config.exact_rest_lengths:
+            rest = self.motor_rest_lengths(state.rest_lengths, future_commands)
+        else:
+            rest = state.rest_lengths.unsqueeze(1) + torch.cumsum(dl, dim=1)
+            rest = rest.clamp(self.params.min_rest_length, self.params.max_rest_length)
         history = torch.cat([state.command_history, future_commands], dim=1)
         history = history[:, history.shape[1] - state.command_history.shape[1] :]
         new_state = RobotState(
