@@ -217,6 +217,40 @@ def test_batched_rollout_equals_rolling_each_sample_alone():
             torch.testing.assert_close(alone.end_caps[0], batched.end_caps[i], atol=1e-10, rtol=0)
 
 
+def test_the_motor_model_gives_the_simulators_rest_lengths_up_to_the_winch_limits():
+    sim = TensegritySim(load_course("flat"), seed=0)
+    observation = sim.reset()
+    rng = np.random.default_rng(0)
+    # Beyond [-1, 1] and mostly reeling in: several winches reach their inner limit.
+    commands = rng.normal(0.6, 0.8, (300, 6))
+    rest = np.array([sim.step(u).rest_lengths for u in commands])
+    params = RobotParameters()
+    assert (rest <= params.min_rest_length + 1e-9).sum() > 20
+    model = GNNModel(ModelConfig(**TINY_MODEL, exact_rest_lengths=True), params).double()
+    predicted = model.motor_rest_lengths(
+        torch.as_tensor(observation.rest_lengths[None]), torch.as_tensor(commands[None])
+    )
+    np.testing.assert_allclose(predicted[0].numpy(), rest, atol=1e-12, rtol=0)
+
+
+def test_a_model_with_exact_rest_lengths_predicts_the_motor_models_on_both_paths():
+    torch.manual_seed(1)
+    config = ModelConfig(**TINY_MODEL, exact_rest_lengths=True)
+    model = GNNModel(config, RobotParameters()).double()
+    state, environment = _state_and_environment()
+    controls = torch.rand(3, 17, 6, dtype=torch.float64) * 2 - 1
+    with torch.no_grad():
+        fast = model.rollout(state, controls, environment)
+        reference = model.rollout(state, controls, environment, fast=False)
+        learned = GNNModel(ModelConfig(**TINY_MODEL), RobotParameters()).double()
+        learned.load_state_dict(model.state_dict())
+        learned_rest = learned.rollout(state, controls, environment).rest_lengths
+    expected = model.motor_rest_lengths(state.rest_lengths, controls)
+    torch.testing.assert_close(fast.rest_lengths, expected, atol=1e-12, rtol=0)
+    torch.testing.assert_close(reference.rest_lengths, expected, atol=1e-12, rtol=0)
+    assert (learned_rest - expected).abs().max() > 1e-4  # the untrained decoder's differ
+
+
 def test_rollouts_keep_rods_rigid():
     torch.manual_seed(2)
     model = GNNModel(ModelConfig(**TINY_MODEL), RobotParameters()).double()
