@@ -165,3 +165,19 @@ def resting_model_state(model, course, samples: int, shift=0.0, dtype=None):
         model.dt,
         dtype=dtype or torch.float32,
     )
+
+
+def untrained_model_and_batch(sampler, calls: int):
+    """A fresh GNN (seeded) with its normalisers accumulated from ``sampler``'s batches, and
+    one training batch of ``calls`` calls: what a loss term's test weighs."""
+    import numpy as np
+    import torch
+
+    from tensegrity_mpc.model.dynamics import GNNModel
+    from tensegrity_mpc.model.train import accumulate_normalizers
+    from tensegrity_mpc.robot import RobotParameters
+
+    torch.manual_seed(0)
+    model = GNNModel(sampler.config.model, RobotParameters())
+    accumulate_normalizers(model, sampler, sampler.config)
+    return model, sampler.random_batch(np.random.default_rng(1), calls=calls)

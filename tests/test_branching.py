@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import collection_settings, run_cli
+from conftest import collection_settings, run_cli, untrained_model_and_batch
 
 from tensegrity_mpc.courses import Course
 from tensegrity_mpc.data.episode import STATE_KEYS, load_episode
@@ -240,15 +240,11 @@ def test_the_ranking_error_ignores_an_error_shared_by_the_group():
 
 
 def test_the_ranking_loss_adds_its_weighted_error_to_the_rollout_loss(source: Path, branched: Path):
-    from tensegrity_mpc.model.dynamics import GNNModel
-    from tensegrity_mpc.model.train import accumulate_normalizers, ranking_error, rollout_loss
+    from tensegrity_mpc.model.train import ranking_error, rollout_loss
 
     sampler = _ranking_sampler(source, branched, normalizer_batches=5)
     config = sampler.config
-    torch.manual_seed(0)
-    model = GNNModel(config.model, RobotParameters())
-    accumulate_normalizers(model, sampler, config)
-    batch = sampler.random_batch(np.random.default_rng(1), calls=1)
+    model, batch = untrained_model_and_batch(sampler, calls=1)
     with torch.no_grad():
         parts: dict[str, float] = {}
         with_ranking = rollout_loss(

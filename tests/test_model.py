@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import collection_settings, noiseless_dataset, run_cli
+from conftest import collection_settings, noiseless_dataset, run_cli, untrained_model_and_batch
 
 from tensegrity_mpc.courses import load_course
 from tensegrity_mpc.data.collect import collect
@@ -351,20 +351,12 @@ def test_the_turn_error_is_the_squared_sine_of_the_heading_error():
 def test_the_turn_loss_adds_its_weighted_error_to_the_rollout_loss(tiny_dataset: Path):
     from tensegrity_mpc.data.windows import TrajectoryDataset
     from tensegrity_mpc.model.metrics import turn_error
-    from tensegrity_mpc.model.train import (
-        TURN_SCALE,
-        WindowSampler,
-        accumulate_normalizers,
-        rollout_loss,
-    )
+    from tensegrity_mpc.model.train import TURN_SCALE, WindowSampler, rollout_loss
 
     config = tiny_config(normalizer_batches=2)
     data = TrajectoryDataset([tiny_dataset])
     sampler = WindowSampler(data, list(range(len(data.episodes))), config, RobotParameters(), 8)
-    torch.manual_seed(0)
-    model = GNNModel(config.model, RobotParameters())
-    accumulate_normalizers(model, sampler, config)
-    batch = sampler.random_batch(np.random.default_rng(1), calls=2)
+    model, batch = untrained_model_and_batch(sampler, calls=2)
     with torch.no_grad():
         parts: dict[str, float] = {}
         with_turn = rollout_loss(
