@@ -20,6 +20,13 @@ turns further cannot rank them by a heading cost.
 table each; default: the horizon's end): whether a model that tells the candidates apart
 badly at the horizon does so from the start, or loses it as its errors compound.
 
+``--rest-lengths`` also prints, per state, model and time, how far off the predicted cable
+rest lengths are: the mean and largest error (mm, over candidates and cables), the true
+spread between candidates (mm, the standard deviation over candidates, mean over cables)
+and the correlation across candidates (mean over cables). In the simulator they follow
+from the commands alone (``GNNModel.motor_rest_lengths``, which ``[model]
+exact_rest_lengths`` uses instead).
+
 About 30 s per state and model on one thread (MuJoCo's rollouts of the candidates too).
 """
 
@@ -69,6 +76,18 @@ def agreement(predicted: np.ndarray, true: np.ndarray) -> dict[str, float]:
     }
 
 
+def rest_length_agreement(predicted: np.ndarray, true: np.ndarray) -> str:
+    """One line on predicted against true rest lengths ``[M, 6]`` (m) of ``M`` candidates."""
+    error = np.abs(predicted - true)
+    correlation = np.mean(
+        [np.corrcoef(predicted[:, c], true[:, c])[0, 1] for c in range(true.shape[1])]
+    )
+    return (
+        f"rest lengths off by {error.mean() * 1e3:.2f} mm on average, {error.max() * 1e3:.1f} mm "
+        f"at most; true spread {true.std(0).mean() * 1e3:.1f} mm; correlation {correlation:.4f}"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", action="append", required=True, help="NAME=CHECKPOINT")
@@ -79,6 +98,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--at", type=float, nargs="+", help="s: compare after these times (default: the end)"
+    )
+    parser.add_argument(
+        "--rest-lengths", action="store_true", help="also the rest lengths' errors per state"
     )
     arguments = parser.parse_args()
     torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
@@ -106,12 +128,22 @@ def main() -> None:
     for state in prepared:
         start = state.history.observations[-1].end_caps
         oracle = truth(state.course)
-        true_caps = oracle.rollout(oracle.belief(state.history), state.controls).end_caps
+        true_rollout = oracle.rollout(oracle.belief(state.history), state.controls)
+        true_caps = true_rollout.end_caps
         for name, factory in factories.items():
             model = factory(state.course)
             with torch.inference_mode():
                 prediction = model.rollout(model.belief(state.history), state.controls)
             for t, index in zip(times, indices, strict=True):
+                if arguments.rest_lengths:
+                    print(
+                        f"{name} {state.course_name} index {state.index} at {t:g} s: "
+                        + rest_length_agreement(
+                            prediction.rest_lengths[:, index].numpy(),
+                            true_rollout.rest_lengths[:, index].numpy(),
+                        ),
+                        flush=True,
+                    )
                 true = outcomes(start, true_caps[:, index].numpy())
                 predicted = outcomes(start, prediction.end_caps[:, index].numpy())
                 record = {
