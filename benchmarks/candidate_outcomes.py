@@ -104,8 +104,18 @@ def main() -> None:
     )
     arguments = parser.parse_args()
     torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
+    period = RobotParameters().control_period  # s between the candidates' commands
     try:
-        mppi_options(arguments.preset, samples=arguments.samples)  # one line if refused
+        # One line if refused, before any work; the candidates last the preset's horizon.
+        horizon = mppi_options(arguments.preset, samples=arguments.samples).settings().horizon
+    except UserError as error:
+        parser.error(str(error))
+    steps = round(horizon / period)
+    times = arguments.at or [horizon]
+    indices = [round(t / period) - 1 for t in times]
+    if any(not 0 <= index < steps for index in indices):
+        parser.error(f"--at: every time must lie in (0, {horizon:g}] s, the horizon")
+    try:
         factories = model_factories(arguments.model, arguments.samples)
         prepared = prepare_states(
             arguments.episodes,
@@ -116,12 +126,6 @@ def main() -> None:
         )
     except (UserError, OSError, ValueError) as error:
         parser.error(str(error))
-    steps = prepared[0].controls.shape[1] if prepared else 0
-    period = RobotParameters().control_period  # s between the candidates' commands
-    times = arguments.at or [steps * period]
-    indices = [round(t / period) - 1 for t in times]
-    if any(not 0 <= index < steps for index in indices):
-        parser.error(f"--at: every time must lie in (0, {steps * period:g}] s, the horizon")
     truth = model_factory(ORACLE, arguments.samples)
     # rows[time][name]: (course, record) per state
     rows = {t: {name: [] for name in factories} for t in times}

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import torch
 
+from tensegrity_mpc.control.body import heading_vectors
+
 
 def center_of_mass(end_caps: torch.Tensor) -> torch.Tensor:
     """``[..., 6, 3]`` -> ``[..., 3]``: the mean of the rod centres (= of the end caps)."""
@@ -21,19 +23,12 @@ def rod_axes(end_caps: torch.Tensor) -> torch.Tensor:
     return axis / torch.sqrt((axis * axis).sum(-1, keepdim=True) + 1e-18)
 
 
-def planar_axis(end_caps: torch.Tensor) -> torch.Tensor:
-    """``[..., 6, 3]`` -> ``[..., 2]``: the mean rod axis projected on the ground and
-    normalised, the line the robot rolls across (its heading turned by 90 degrees)."""
-    planar = rod_axes(end_caps).mean(dim=-2)[..., :2]
-    return planar / torch.sqrt((planar * planar).sum(-1, keepdim=True) + 1e-18)
-
-
 def turn_error(predicted: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
-    """``sin^2`` of the angle about z between the predicted and the true planar axes,
-    ``[...]`` for end caps ``[..., 6, 3]``: about the squared heading error (rad^2) when it is
-    small, and the same for an axis and its reverse (the axis is a line, so the heading's
-    sign is arbitrary)."""
-    first, second = planar_axis(predicted), planar_axis(truth)
+    """``sin^2`` of the angle about z between the predicted and the true headings
+    (``control.body.heading_vectors``, the cost's own), ``[...]`` for end caps
+    ``[..., 6, 3]``: about the squared heading error (rad^2) when it is small, and the same
+    for a heading and its reverse (the rolling axis is a line, so its sign is arbitrary)."""
+    first, second = heading_vectors(predicted), heading_vectors(truth)
     return (first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0]) ** 2
 
 
