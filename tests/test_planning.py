@@ -110,6 +110,32 @@ def test_a_model_that_predicts_no_motion_scores_clearly_worse(evaluated: Path):
     assert oracle["parts"]["com"]["spearman_alone"] == pytest.approx(1.0)
 
 
+def test_mujoco_with_a_wrong_parameter_is_a_model_of_its_own(evaluated: Path):
+    """``oracle_factory(params=...)``: the true parameters rank as MuJoCo itself; doubled
+    friction and masses move the end caps and cost the ranking something."""
+    import dataclasses
+
+    from tensegrity_mpc.courses import load_course
+    from tensegrity_mpc.experiments.planning import evaluate_planning, oracle_factory
+    from tensegrity_mpc.robot import RobotParameters
+
+    true = RobotParameters()
+    wrong = dataclasses.replace(true, friction=2 * true.friction, motor_mass=2 * true.motor_mass)
+    results = evaluate_planning(
+        {"same": oracle_factory(params=true), "wrong": oracle_factory(params=wrong)},
+        evaluated / "episodes",
+        states=2,
+        samples=8,
+    )
+    same, off = results["models"]["same"]["all"], results["models"]["wrong"]["all"]
+    assert same["spearman"] == pytest.approx(1.0)
+    assert same["cost_error"] == pytest.approx(0.0, abs=1e-9)
+    assert off["cost_error"] > 1e-4, "the wrong parameters reach the simulator"
+    model = oracle_factory(params=wrong)(load_course("flat_obstacles"))
+    assert model.oracle.params == wrong
+    assert model.oracle.model.geom_friction[:, 0].max() == pytest.approx(wrong.friction)
+
+
 def test_the_paired_table_is_written(evaluated: Path, tmp_path: Path):
     from tensegrity_mpc.experiments.planning import paired_comparison, write_planning
 
@@ -544,3 +570,68 @@ def test_a_course_whose_episodes_end_too_early_is_named_not_dropped(tmp_path_fac
     )
     with pytest.raises(UserError, match=r"no episode of flat is long enough for a 2 s horizon"):
         prepare_states(dataset, states=1, samples=4, preset="tuned")
+
+
+def _perturbed_physics_benchmark():
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "benchmarks" / "perturbed_physics_planning.py"
+    spec = importlib.util.spec_from_file_location("perturbed_physics_planning", path)
+    benchmark = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(benchmark)
+    return path, benchmark
+
+
+def test_the_perturbed_physics_benchmark_scales_one_parameter():
+    from tensegrity_mpc.errors import UserError
+    from tensegrity_mpc.robot import RobotParameters
+
+    _, benchmark = _perturbed_physics_benchmark()
+    true, heavy = RobotParameters(), benchmark.scaled_parameters("mass", 2.0)
+    assert heavy.rod_mass == pytest.approx(2 * true.rod_mass)
+    assert heavy.friction == true.friction
+    slippery = benchmark.scaled_parameters("friction", 0.5)
+    assert slippery.friction == pytest.approx(0.4)
+    assert slippery.rod_mass == true.rod_mass
+    with pytest.raises(UserError, match="not a robot parameter"):
+        benchmark.scaled_parameters("stiffness", 2.0)
+
+
+def test_the_perturbed_physics_benchmark_runs_and_refuses_bad_scales(
+    evaluated: Path, tmp_path: Path
+):
+    """On a tiny case the true parameters (scale 1) score as MuJoCo itself: Spearman 1 and no
+    end-cap error; the doubled friction does not; a scale of 0 is refused in one line."""
+    import subprocess
+    import sys
+
+    path, _ = _perturbed_physics_benchmark()
+    common = [sys.executable, str(path), "--episodes", str(evaluated / "episodes")]
+    common += ["--states", "1", "--samples", "6", "--parameters", "friction"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    out = tmp_path / "perturbed"
+    result = subprocess.run(
+        [*common, "--scales", "1", "2", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
+    assert result.returncode == 0, result.stderr
+    rows = {line.split(" | ")[0].strip("| "): line for line in result.stdout.splitlines()}
+    assert rows["friction-x1"].startswith("| friction-x1 | 1.00 | 0.000 | 0.000 |")
+    assert rows["friction-x1"].endswith("| 0.0 |")
+    errors = json.loads((out / "trajectory_error.json").read_text())
+    assert max(errors["friction-x1"]) == pytest.approx(0.0, abs=1e-12)
+    assert min(errors["friction-x2"]) > 1e-4
+    assert (out / "planning.json").is_file() and (out / "planning.md").is_file()
+    refused = subprocess.run(
+        [*common, "--scales", "0", "--out", str(tmp_path / "refused")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
+    assert refused.returncode == 2
+    assert refused.stderr.strip().splitlines()[-1].endswith("every scale must be positive")
+    assert not (tmp_path / "refused").exists()

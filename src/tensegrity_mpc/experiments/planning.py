@@ -111,8 +111,8 @@ class _OracleAsModel:
 
     command_history = 0
 
-    def __init__(self, course: Course) -> None:
-        self.oracle = MujocoOracle(course, threads=torch.get_num_threads())
+    def __init__(self, course: Course, params: RobotParameters | None = None) -> None:
+        self.oracle = MujocoOracle(course, params=params, threads=torch.get_num_threads())
         self.control_period = self.oracle.params.control_period
 
     def belief(self, history: ObservationHistory) -> np.ndarray:
@@ -130,10 +130,18 @@ class _OracleFromObservations(_OracleAsModel):
         return physics_state_from_observations(self.oracle.model, previous, latest)
 
 
-def oracle_factory(observed: bool = False) -> DynamicsFactory:
+def oracle_factory(
+    observed: bool = False, params: RobotParameters | None = None
+) -> DynamicsFactory:
     """MuJoCo itself as a model (Spearman 1, regret 0 by construction: a check); with
-    ``observed``, MuJoCo from the state the observations imply (a ceiling)."""
-    return _OracleFromObservations if observed else _OracleAsModel
+    ``observed``, MuJoCo from the state the observations imply (a ceiling). With
+    ``params``, the simulator built from those physical parameters instead of the true
+    ones (the same state layout), started from the true state: a model whose only error is
+    a wrong parameter, against which to measure what a learned model's errors cost."""
+    kind = _OracleFromObservations if observed else _OracleAsModel
+    if params is None:
+        return kind
+    return lambda course: kind(course, params=params)
 
 
 def model_factory(path: str, samples: int) -> DynamicsFactory:
@@ -507,6 +515,20 @@ def score_states(
     return [score_costs(state, *cost) for state, cost in zip(prepared, costs, strict=True)]
 
 
+def history_needed(models: dict[str, DynamicsFactory], dataset: Path) -> int:
+    """As many steps of history as the longest-remembering of ``models`` needs on
+    ``dataset``'s first course (at least one)."""
+    from tensegrity_mpc.data.episode import load_episode
+
+    manifest = read_manifest(dataset)
+    if not manifest.episodes:
+        raise UserError(f"dataset {dataset}: no episodes")
+    first = Course.model_validate(
+        load_episode(dataset / manifest.episodes[0].file).metadata["course"]
+    )
+    return max([getattr(factory(first), "command_history", 0) for factory in models.values()] + [1])
+
+
 def evaluate_planning(
     models: dict[str, DynamicsFactory],
     dataset: Path,
@@ -518,19 +540,8 @@ def evaluate_planning(
 ) -> dict:
     """The planning-relevant accuracy of ``models`` on ``dataset``'s episodes (see the
     module docstring): ``{"models": {name: {course: metrics}}, "states": [...]}``."""
-    from tensegrity_mpc.data.episode import load_episode
-
-    settings = MPPIOptions(preset=preset, samples=samples).settings()
     manifest = read_manifest(dataset)
-    if not manifest.episodes:
-        raise UserError(f"dataset {dataset}: no episodes")
-    first = Course.model_validate(
-        load_episode(dataset / manifest.episodes[0].file).metadata["course"]
-    )
-    # As many steps of history as the longest-remembering model needs (at least one).
-    history_length = max(
-        [getattr(factory(first), "command_history", 0) for factory in models.values()] + [1]
-    )
+    history_length = history_needed(models, dataset)
     # One tick per state drawn and per state scored by each model.
     total = states * len({entry.course for entry in manifest.episodes}) * (1 + len(models))
     done = 0
@@ -543,6 +554,21 @@ def evaluate_planning(
 
     prepared = prepare_states(dataset, states, samples, seed, preset, history_length, tick)
     scores = {name: score_states(prepared, factory, tick) for name, factory in models.items()}
+    return planning_results(prepared, scores, dataset, samples, seed, preset)
+
+
+def planning_results(
+    prepared: list[PlanningState],
+    scores: dict[str, list[dict]],
+    dataset: Path,
+    samples: int,
+    seed: int,
+    preset: str,
+) -> dict:
+    """``evaluate_planning``'s result from its prepared states and each model's per-state
+    records (``{name: [score_costs record per state]}``, in the order of ``prepared``)."""
+    settings = MPPIOptions(preset=preset, samples=samples).settings()
+    models = list(scores)
     names = {}
     for state in prepared:
         names.setdefault(state.course_name, state.course.name)
