@@ -105,13 +105,10 @@ def main() -> None:
             for scale in arguments.scales:
                 params = scaled_parameters(parameter, scale)
                 factories[f"{parameter}-x{scale:g}"] = oracle_factory(params=params)
+        settings = {key: getattr(arguments, key) for key in ("samples", "seed", "preset")}
+        history = history_needed(factories, arguments.episodes)
         prepared = prepare_states(
-            arguments.episodes,
-            arguments.states,
-            arguments.samples,
-            arguments.seed,
-            arguments.preset,
-            history_needed(factories, arguments.episodes),
+            arguments.episodes, arguments.states, **settings, history_length=history
         )
     except (UserError, OSError, ValueError) as error:
         parser.error(str(error))
