@@ -47,7 +47,9 @@ the name ``oracle`` (as a path) is MuJoCo itself (Spearman 1, regret 0: a check)
 ``oracle-observed`` is MuJoCo started from the state that the last two observations imply
 (``sim.oracle.physics_state_from_observations``: no spin about the rods' axes, velocities
 by finite differences, no warm start): perfect physics with only what a learned model
-sees, the ceiling of any model of the observations.
+sees, the ceiling of any model of the observations. ``oracle_factory(params=...)`` is
+MuJoCo built with other physical parameters, from the true state: a model whose only
+error is a wrong parameter (``benchmarks/perturbed_physics_planning.py``).
 
 With two models or more, each later model is also set against the first **state by state**
 (``paired`` in the JSON, a second table in the Markdown): on how many of the same states
