@@ -17,7 +17,10 @@ each is, on the same footing.
     .venv/bin/python benchmarks/perturbed_physics_planning.py \\
         --model iteration-3=runs/loop_candidates/iteration-3/model/best.pt \\
         --episodes datasets/judging/episodes --states 10 --preset tuned \\
-        --out runs/s39/planning_perturbed
+        --scales 0.5 0.8 1.25 2 --out runs/s39/planning_perturbed
+
+A scale can make MuJoCo unstable at its 2 ms step (contact stiffness x2: it warns, and the
+row is meaningless); the figures of session 39 are in docs/results/planning/README.md.
 
 The ``--out`` folder holds ``evaluate-planning``'s files (``planning.json`` and its tables,
 the paired comparison against the first ``--model``) and ``trajectory_error.json``.
@@ -88,7 +91,7 @@ def main() -> None:
     parser.add_argument("--preset", default="tuned")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--parameters", nargs="+", default=list(DEFAULT_PARAMETERS))
-    parser.add_argument("--scales", type=float, nargs="+", default=[0.9, 1.1])
+    parser.add_argument("--scales", type=float, nargs="+", default=[0.5, 0.8, 1.25, 2.0])
     parser.add_argument("--out", type=Path, required=True)
     arguments = parser.parse_args()
     torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
@@ -96,8 +99,8 @@ def main() -> None:
         parser.error("--states must be at least 1 and --samples at least 2")
     if any(not scale > 0 for scale in arguments.scales):
         parser.error("--scales: every scale must be positive")
-    if arguments.out.exists() and any(arguments.out.iterdir()):
-        parser.error(f"--out {arguments.out}: not empty")
+    if arguments.out.exists() and (not arguments.out.is_dir() or any(arguments.out.iterdir())):
+        parser.error(f"--out {arguments.out}: not an empty folder")
     try:
         mppi_options(arguments.preset, samples=arguments.samples)
         factories = model_factories(arguments.model, arguments.samples)

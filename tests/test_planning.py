@@ -635,3 +635,11 @@ def test_the_perturbed_physics_benchmark_runs_and_refuses_bad_scales(
     assert refused.returncode == 2
     assert refused.stderr.strip().splitlines()[-1].endswith("every scale must be positive")
     assert not (tmp_path / "refused").exists()
+    a_file = tmp_path / "a_file"
+    a_file.write_text("kept\n")
+    refused = subprocess.run(
+        [*common, "--out", str(a_file)], capture_output=True, text=True, timeout=600, env=env
+    )
+    assert refused.returncode == 2
+    assert refused.stderr.strip().splitlines()[-1].endswith("not an empty folder")
+    assert a_file.read_text() == "kept\n"
