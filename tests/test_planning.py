@@ -112,7 +112,7 @@ def test_a_model_that_predicts_no_motion_scores_clearly_worse(evaluated: Path):
 
 def test_mujoco_with_a_wrong_parameter_is_a_model_of_its_own(evaluated: Path):
     """``oracle_factory(params=...)``: the true parameters rank as MuJoCo itself; doubled
-    friction and masses move the end caps and cost the ranking something."""
+    friction and motor masses reach the simulator and give costs other than MuJoCo's."""
     import dataclasses
 
     from tensegrity_mpc.courses import load_course
@@ -601,7 +601,8 @@ def test_the_perturbed_physics_benchmark_runs_and_refuses_bad_scales(
     evaluated: Path, tmp_path: Path
 ):
     """On a tiny case the true parameters (scale 1) score as MuJoCo itself: Spearman 1 and no
-    end-cap error; the doubled friction does not; a scale of 0 is refused in one line."""
+    end-cap error; the doubled friction does not; a scale of 0 and an --out that is a file
+    are refused in one line, before any work."""
     import subprocess
     import sys
 
